@@ -1,0 +1,25 @@
+"""`ecoswarm bench NAME`: benchmarks that print medians and ratios (never timed tests)."""
+
+from __future__ import annotations
+
+import importlib
+import sys
+
+BENCHES: dict[str, tuple[str, str]] = {
+    "sitl": ("firmware_sitl.bench", "real-time factor of the SITL at 4 ms steps, 1 and 10 vehicles"),
+    "plan": ("companion.planning.bench", "planner solve times against the issue goals"),
+}
+
+
+def main(argv: list[str]) -> int:
+    if not argv or argv[0] in ("-h", "--help"):
+        print("usage: ecoswarm bench <name> [options]\n\nbenchmarks:")
+        for name, (_, text) in BENCHES.items():
+            print(f"  {name:<8} {text}")
+        return 0
+    name = argv[0]
+    if name not in BENCHES:
+        print(f"ecoswarm bench: unknown benchmark {name!r}", file=sys.stderr)
+        return 2
+    module = importlib.import_module(BENCHES[name][0])
+    return int(module.main(argv[1:]) or 0)
