@@ -6,7 +6,7 @@ import importlib
 import sys
 
 BENCHES: dict[str, tuple[str, str]] = {
-    "sitl": ("firmware_sitl.bench", "real-time factor of the SITL at 4 ms steps, 1 and 10 vehicles"),
+    "sitl": ("firmware_sitl.bench", "SITL real-time factor at 4 ms steps, 1 and 10 vehicles"),
     "plan": ("companion.planning.bench", "planner solve times against the issue goals"),
 }
 

@@ -112,7 +112,7 @@ class ParameterStore:
         if path is not None and path.exists():
             self._load(path)
 
-    # -- access --------------------------------------------------------------------------------
+    # -- access ----
     def __getitem__(self, name: str) -> float:
         return self._values[name]
 
@@ -141,7 +141,7 @@ class ParameterStore:
     def on_change(self, listener: Callable[[str, float], None]) -> None:
         self._listeners.append(listener)
 
-    # -- change ---------------------------------------------------------------------------------
+    # -- change ----
     def set(self, name: str, value: float, *, persist: bool = True) -> float:
         """Set a parameter after checking name, finiteness and range; returns the stored value."""
         spec = self.spec(name)
@@ -161,7 +161,7 @@ class ParameterStore:
             self.save(self.path)
         return value
 
-    # -- persistence ----------------------------------------------------------------------------
+    # -- persistence ----
     def save(self, path: Path) -> None:
         """Write all values changed from their default, atomically (temp file + rename)."""
         changed = {n: v for n, v in self._values.items() if v != self._specs[n].default}

@@ -82,7 +82,11 @@ class GuidedTarget:
 
 @dataclass(frozen=True, slots=True)
 class StickInput:
-    """Normalised pilot sticks, each in [-1, 1] (throttle in [0, 1]), as RC or MANUAL_CONTROL."""
+    """Normalised pilot sticks, as RC_CHANNELS_OVERRIDE or MANUAL_CONTROL carry them.
+
+    roll +1 = full right, pitch +1 = full forward (nose down), yaw +1 = full clockwise,
+    each in [-1, 1]; throttle in [0, 1] with 0.5 = centre (hover / hold altitude).
+    """
 
     roll: float = 0.0
     pitch: float = 0.0

@@ -1,0 +1,208 @@
+"""Navigation goals that produce a ``PositionTarget`` for the position loop at every step.
+
+A goal is a small object with ``target(t_s, est)`` and ``finished(t_s, est)``. The modes choose
+goals; the goals know nothing of modes. All positions are local NED metres from the origin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from firmware_sitl.control import PositionTarget
+from firmware_sitl.estimator import NavEstimate
+
+Vec3 = tuple[float, float, float]
+
+
+def distance(a: Vec3, b: Vec3) -> float:
+    return math.sqrt((a[0] - b[0]) ** 2 + (a[1] - b[1]) ** 2 + (a[2] - b[2]) ** 2)
+
+
+@dataclass(frozen=True, slots=True)
+class SpeedLimits:
+    horizontal_m_s: float
+    up_m_s: float
+    down_m_s: float
+    accel_m_s2: float
+
+
+class HoldGoal:
+    """Hold a point and a heading."""
+
+    def __init__(self, point: Vec3, yaw_rad: float) -> None:
+        self.point, self.yaw = point, yaw_rad
+
+    def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
+        return PositionTarget(self.point, yaw_rad=self.yaw)
+
+    def finished(self, t_s: float, est: NavEstimate) -> bool:
+        return True
+
+
+class LineGoal:
+    """Fly a straight line from rest to rest with a trapezoidal speed profile.
+
+    The line speed is the largest that keeps the horizontal, climb and descent components
+    within their limits; acceleration is limited along the line.
+    """
+
+    def __init__(self, start: Vec3, end: Vec3, limits: SpeedLimits, t0_s: float,
+                 yaw_rad: float, accept_radius_m: float = 1.0) -> None:
+        self.start, self.end, self.t0, self.yaw = start, end, t0_s, yaw_rad
+        self.accept = accept_radius_m
+        d = distance(start, end)
+        self.length = d
+        if d < 1e-6:
+            self.u = (0.0, 0.0, 0.0)
+            self.v = self.a = 1.0
+            self.t_acc = self.duration = 0.0
+            return
+        u = ((end[0] - start[0]) / d, (end[1] - start[1]) / d, (end[2] - start[2]) / d)
+        self.u = u
+        horiz = math.hypot(u[0], u[1])
+        caps = [limits.horizontal_m_s / horiz if horiz > 1e-9 else math.inf]
+        if u[2] < -1e-9:
+            caps.append(limits.up_m_s / -u[2])
+        elif u[2] > 1e-9:
+            caps.append(limits.down_m_s / u[2])
+        v = min(caps)
+        a = limits.accel_m_s2
+        if d < v * v / a:  # triangular profile
+            v = math.sqrt(d * a)
+        self.v, self.a = v, a
+        self.t_acc = v / a
+        self.duration = d / v + self.t_acc
+
+    def _progress(self, tau: float) -> tuple[float, float, float]:
+        """Arc length, speed and acceleration along the line at ``tau`` s after the start."""
+        v, a, ta, T = self.v, self.a, self.t_acc, self.duration
+        if tau <= 0.0:
+            return 0.0, 0.0, 0.0
+        if tau >= T:
+            return self.length, 0.0, 0.0
+        if tau < ta:
+            return 0.5 * a * tau * tau, a * tau, a
+        if tau <= T - ta:
+            return 0.5 * a * ta * ta + v * (tau - ta), v, 0.0
+        rem = T - tau
+        return self.length - 0.5 * a * rem * rem, a * rem, -a
+
+    def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
+        s, sd, sdd = self._progress(t_s - self.t0)
+        u, p0 = self.u, self.start
+        return PositionTarget(
+            (p0[0] + u[0] * s, p0[1] + u[1] * s, p0[2] + u[2] * s),
+            (u[0] * sd, u[1] * sd, u[2] * sd),
+            (u[0] * sdd, u[1] * sdd, u[2] * sdd),
+            self.yaw,
+        )
+
+    def finished(self, t_s: float, est: NavEstimate) -> bool:
+        return (t_s - self.t0 >= self.duration
+                and distance(est.position_ned_m, self.end) <= self.accept)
+
+
+class VelocityGoal:
+    """Fly a commanded NED velocity: the target point moves with it (ArduCopter's carrot).
+
+    The target velocity slews toward the command at the acceleration limit; the target point
+    is kept within a leash of the vehicle so that a blocked vehicle does not wind up.
+    """
+
+    LEASH_M = 4.0
+
+    def __init__(self, start: Vec3, yaw_rad: float, accel_m_s2: float, t0_s: float) -> None:
+        self.point = list(start)
+        self.vel = [0.0, 0.0, 0.0]
+        self.acc = [0.0, 0.0, 0.0]
+        self.command: Vec3 = (0.0, 0.0, 0.0)
+        self.yaw, self.yaw_rate = yaw_rad, 0.0
+        self.accel = accel_m_s2
+        self._t = t0_s
+
+    def set_velocity(self, v_ned: Vec3, yaw_rate_rad_s: float = 0.0) -> None:
+        self.command, self.yaw_rate = v_ned, yaw_rate_rad_s
+
+    def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
+        dt, self._t = max(0.0, t_s - self._t), t_s
+        dv = [c - v for c, v in zip(self.command, self.vel, strict=True)]
+        n = math.sqrt(sum(x * x for x in dv))
+        step = self.accel * dt
+        k = 1.0 if n <= step or n == 0.0 else step / n
+        self.acc = [x * k / dt if dt > 0 else 0.0 for x in dv]
+        for i in range(3):
+            self.vel[i] += dv[i] * k
+            self.point[i] += self.vel[i] * dt
+        off = [self.point[i] - est.position_ned_m[i] for i in range(3)]
+        m = math.sqrt(sum(x * x for x in off))
+        if m > self.LEASH_M:
+            self.point = [est.position_ned_m[i] + off[i] * self.LEASH_M / m for i in range(3)]
+        self.yaw = math.remainder(self.yaw + self.yaw_rate * dt, math.tau)
+        return PositionTarget(tuple(self.point), tuple(self.vel), tuple(self.acc), self.yaw,
+                              self.yaw_rate)
+
+    def finished(self, t_s: float, est: NavEstimate) -> bool:
+        return all(abs(v) < 0.05 for v in self.vel) and all(c == 0.0 for c in self.command)
+
+
+class StreamGoal:
+    """Follow streamed GUIDED setpoints (position + velocity + acceleration + yaw).
+
+    Between two setpoints (25-50 Hz) the last one is extrapolated for at most 0.1 s with its
+    velocity and acceleration, so the 250 Hz loop sees a smooth reference.
+    """
+
+    EXTRAPOLATE_S = 0.1
+
+    def __init__(self, target: PositionTarget, received_s: float) -> None:
+        self.last, self.received_s = target, received_s
+
+    def update(self, target: PositionTarget, received_s: float) -> None:
+        self.last, self.received_s = target, received_s
+
+    def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
+        tau = min(self.EXTRAPOLATE_S, max(0.0, t_s - self.received_s))
+        if tau == 0.0:
+            return self.last
+        p, v, a = self.last.position_ned_m, self.last.velocity_ned_m_s, \
+            self.last.acceleration_ned_m_s2
+        return PositionTarget(
+            tuple(p[i] + v[i] * tau + 0.5 * a[i] * tau * tau for i in range(3)),
+            tuple(v[i] + a[i] * tau for i in range(3)),
+            a,
+            self.last.yaw_rad + self.last.yaw_rate_rad_s * tau,
+            self.last.yaw_rate_rad_s,
+        )
+
+    def finished(self, t_s: float, est: NavEstimate) -> bool:
+        return False
+
+
+class DescendGoal:
+    """Descend vertically over a point: fast above ``slow_below_m``, then at landing speed."""
+
+    def __init__(self, point_ne: tuple[float, float], start_down_m: float, yaw_rad: float,
+                 fast_m_s: float, slow_m_s: float, t0_s: float, slow_below_m: float = 10.0,
+                 ground_down_m: float = 0.0) -> None:
+        self.ne, self.yaw = point_ne, yaw_rad
+        self.down = start_down_m
+        self.fast, self.slow = fast_m_s, slow_m_s
+        self.slow_below = slow_below_m
+        self.ground = ground_down_m
+        self.speed = 0.0
+        self._t = t0_s
+
+    def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
+        dt, self._t = max(0.0, t_s - self._t), t_s
+        height = self.ground - est.position_ned_m[2]
+        want = self.fast if height > self.slow_below else self.slow
+        self.speed += max(-1.0 * dt, min(1.0 * dt, want - self.speed))
+        self.down += self.speed * dt
+        # never run the target more than 1.5 m ahead of the vehicle (ground contact stops us)
+        self.down = min(self.down, est.position_ned_m[2] + 1.5)
+        return PositionTarget((self.ne[0], self.ne[1], self.down), (0.0, 0.0, self.speed),
+                              yaw_rad=self.yaw)
+
+    def finished(self, t_s: float, est: NavEstimate) -> bool:
+        return False  # ends when the land detector says landed

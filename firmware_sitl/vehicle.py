@@ -1,0 +1,325 @@
+"""One simulated vehicle: physics, sensors, estimator, PD cascade, modes and failsafes at 4 ms.
+
+``Vehicle.step`` advances the simulation by fixed 4 ms steps (the thesis's attitude-loop period).
+Everything the MAVLink endpoint needs is a method here: commands return a ``CommandResult`` with
+the reason when they refuse, ``telemetry()`` builds a snapshot, ``drain_events()`` hands over the
+operator messages. Deterministic for a given seed. Command checks are in ``commands.py``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import pymap3d
+
+from firmware_sitl import motors, rigid_body
+from firmware_sitl.airframe import GRAVITY_M_S2, load_airframe
+from firmware_sitl.commands import CommandsMixin
+from firmware_sitl.control import (
+    AttitudeTarget,
+    ControlLimits,
+    PositionTarget,
+    attitude_for_acceleration,
+    attitude_loop,
+    position_loop,
+)
+from firmware_sitl.estimator import Estimator, NavEstimate
+from firmware_sitl.failsafe import FailsafeInputs, FailsafeLatch, check, horizontal_distance_m
+from firmware_sitl.fence import FenceGeometry
+from firmware_sitl.gains import GainSet, load_gains
+from firmware_sitl.modes import AltHoldSetpoint, FlightModes
+from firmware_sitl.navigation import DescendGoal, LineGoal, SpeedLimits
+from firmware_sitl.params import ParameterStore
+from firmware_sitl.power import Battery, PowerModel
+from firmware_sitl.sensors import GpsFix, Sensors
+from firmware_sitl.types import (
+    Fence,
+    FlightMode,
+    GeoPoint,
+    LandedState,
+    MissionItem,
+    MissionItemReached,
+    Severity,
+    StatusText,
+    StickInput,
+    VehicleEvent,
+)
+
+DEFAULT_HOME = GeoPoint(44.418163, 26.086555, 80.0)  # thesis table 5.1 GPS-hold point
+SLOW_CHECKS_EVERY = 25  # failsafes, fence, land detector run at 10 Hz
+BATTERY_EVERY = 5  # the battery integrates the mean power every 20 ms
+
+
+@dataclass(frozen=True, slots=True)
+class VehicleConfig:
+    sysid: int = 1
+    home: GeoPoint = DEFAULT_HOME
+    seed: int = 0
+    noise: bool = True
+    params_path: Path | None = None
+    airframe: str = "f450"
+    gains: str = "spirala"  # the flight set; "linie" is the thesis line set (yaw zeta 0.025)
+    initial_yaw_rad: float = 0.0
+
+
+class Vehicle(CommandsMixin):
+    STEP_S = 0.004
+
+    def __init__(self, cfg: VehicleConfig = VehicleConfig()) -> None:
+        self.cfg = cfg
+        self.sysid = cfg.sysid
+        self.airframe = af = load_airframe(cfg.airframe)
+        self.body = rigid_body.BodyConstants.of(af)
+        self.rotors = motors.RotorConstants.of(af)
+        self._lag = motors.lag_factor(self.rotors, self.STEP_S)
+        self._energy_j = 0.0  # electrical energy drawn since the last battery update
+        self.power_model = PowerModel.of(af)
+        self.battery = Battery(af)
+        self.params = ParameterStore(load_gains(cfg.gains), cfg.params_path)
+        if self.params["SYSID_THISMAV"] != cfg.sysid:
+            self.params.set("SYSID_THISMAV", cfg.sysid, persist=False)
+        self.params.on_change(lambda _n, _v: self._apply_params())
+        self._apply_params()
+        self.origin = cfg.home  # EKF origin: LOCAL_POSITION_NED is relative to it
+        self.home: GeoPoint | None = None
+        self._home_ned = (0.0, 0.0, 0.0)
+        self.sensors = Sensors(af, cfg.home, cfg.seed, cfg.noise)
+        self.estimator = Estimator(cfg.home, cfg.initial_yaw_rad)
+        self.modes = FlightModes(self)
+        self.x = rigid_body.initial_state(cfg.initial_yaw_rad)
+        self.rotor_speeds = (0.0, 0.0, 0.0, 0.0)
+        self.rotor_thrusts = (0.0, 0.0, 0.0, 0.0)
+        self.thrust_cmd_n = 0.0
+        self.time_s = 0.0
+        self.steps = 0
+        self.armed = False
+        self.landed = True
+        self.contact = True
+        self._contact_change_s = 0.0
+        self._disarm_at: float | None = None
+        self.takeoff_in_progress = False
+        self.sticks: StickInput | None = None
+        self.speed_override_m_s: float | None = None
+        self.last_gcs_heartbeat_s: float | None = None
+        self.last_gps: GpsFix | None = None
+        self.latch = FailsafeLatch()
+        self._mission: tuple[MissionItem, ...] = ()
+        self._fence = Fence()
+        self.fence_geometry = FenceGeometry(Fence(), self.origin)
+        self._events: list[VehicleEvent] = []
+        self.est: NavEstimate = self.estimator.estimate()
+        self._last_baro_s = 0.0
+
+    # -- configuration from parameters ----
+    def _apply_params(self) -> None:
+        p, af = self.params, self.airframe
+        self.gains = GainSet(
+            p["POS_X_KP"], p["POS_X_KD"], p["POS_Y_KP"], p["POS_Y_KD"], p["POS_Z_KP"],
+            p["POS_Z_KD"], p["ATT_RLL_KP"], p["ATT_RLL_KD"], p["ATT_PIT_KP"], p["ATT_PIT_KD"],
+            p["ATT_YAW_KP"], p["ATT_YAW_KD"])
+        f = af.frame
+        self.limits = ControlLimits(
+            f.mass_kg, (f.inertia_xx_kg_m2, f.inertia_yy_kg_m2, f.inertia_zz_kg_m2),
+            math.radians(p["ANGLE_MAX"]), p["ACC_MAX_XY"],
+            0.1 * af.weight_n, 0.95 * af.rotor.max_total_thrust_n)
+
+    # -- the 4 ms step ----
+    def step(self, n: int = 1) -> None:
+        for _ in range(n):
+            self._step_once()
+
+    def _step_once(self) -> None:
+        dt = self.STEP_S
+        self.time_s = t = self.time_s + dt
+        self.steps += 1
+        x = self.x
+        # sensors and estimation
+        if self.contact and self.thrust_cmd_n <= self.airframe.weight_n:
+            force = (0.0, 0.0, -GRAVITY_M_S2)  # resting: the ground holds the weight
+        else:
+            force = rigid_body.specific_force_body(x, sum(self.rotor_thrusts), self.body)
+        sens = self.sensors
+        imu = sens.imu((x[10], x[11], x[12]), force)
+        self.estimator.predict(imu, sens.heading(rigid_body.yaw_of(x)), dt, self.landed)
+        fix = sens.gps(t, (x[0], x[1], x[2]), (x[3], x[4], x[5]))
+        if fix is not None:
+            self.last_gps = fix
+            self.estimator.correct_gps(fix)
+            if self.home is None and fix.fix_type >= 3:
+                self._set_home_point(fix.position)
+        baro = sens.baro(t, x[2])
+        if baro is not None:
+            self.estimator.correct_baro(baro, t - self._last_baro_s)
+            self._last_baro_s = t
+        self.est = est = self.estimator.estimate()
+        # modes -> setpoint -> PD cascade -> rotors
+        sp = self.modes.update(t, est, self.sticks, dt)
+        commanded = self._rotor_commands(sp, est)
+        self.rotor_speeds = speeds = motors.lag(self.rotor_speeds, commanded, self._lag)
+        thrust, torque = motors.wrench(speeds, self.rotors)
+        kf = self.rotors.k_f
+        self.rotor_thrusts = (kf * speeds[0] ** 2, kf * speeds[1] ** 2, kf * speeds[2] ** 2,
+                              kf * speeds[3] ** 2)
+        x = rigid_body.step(x, thrust, torque, self.body, dt)
+        self.x, contact = rigid_body.ground_contact(x)
+        if contact != self.contact:
+            self.contact, self._contact_change_s = contact, t
+        self._energy_j += self.power_model.electrical_power_w(self.rotor_thrusts, self.armed) * dt
+        if self.steps % BATTERY_EVERY == 0:
+            span = BATTERY_EVERY * dt
+            self.battery.draw(self._energy_j / span, span)
+            self._energy_j = 0.0
+        if self.steps % SLOW_CHECKS_EVERY == 0:
+            self._slow_checks(est)
+
+    def _rotor_commands(self, sp, est: NavEstimate) -> tuple[float, ...]:
+        rc = self.rotors
+        if not self.armed:
+            self.thrust_cmd_n = 0.0
+            return (0.0, 0.0, 0.0, 0.0)
+        if sp is None:
+            self.thrust_cmd_n = 4 * rc.thrust_min_n
+            return (rc.omega_min_rad_s,) * 4
+        if isinstance(sp, PositionTarget):
+            att = position_loop(est, sp, self.gains, self.limits)
+        elif isinstance(sp, AltHoldSetpoint):
+            g = self.gains
+            a_down = g.kd_z * (sp.v_down_m_s - est.velocity_ned_m_s[2]) + g.kp_z * (
+                sp.down_m - est.position_ned_m[2])
+            t = attitude_for_acceleration(est, (0.0, 0.0, a_down), sp.yaw_rad,
+                                          sp.yaw_rate_rad_s, self.limits)
+            att = AttitudeTarget(sp.roll_rad, sp.pitch_rad, sp.yaw_rad, sp.yaw_rate_rad_s,
+                                 t.thrust_n)
+        else:
+            att = sp
+        torque = attitude_loop(est, att, self.gains, self.limits)
+        thrusts = motors.mix(att.thrust_n, torque, rc)
+        if not math.isfinite(thrusts[0] + thrusts[1] + thrusts[2] + thrusts[3]):
+            # last guard: a NaN or inf never reaches the motors
+            self.emit(Severity.CRITICAL, "Controller produced a non-finite output: motors held")
+            return self.rotor_speeds
+        self.thrust_cmd_n = att.thrust_n
+        return motors.speeds_for_thrusts(thrusts, rc)
+
+    # -- 10 Hz: land detector, take-off progress, failsafes ----
+    def _slow_checks(self, est: NavEstimate) -> None:
+        t = self.time_s
+        since = t - self._contact_change_s
+        if self.landed and not self.contact and since > 0.2:
+            self.landed = False
+        elif not self.landed and self.contact and since > 0.5:
+            self._touchdown()
+        if self._disarm_at is not None and t >= self._disarm_at:
+            self._disarm_at = None
+            if self.landed and self.armed:
+                self._do_disarm("Landed: disarming")
+        g = self.modes.goal
+        if self.takeoff_in_progress and (not isinstance(g, LineGoal) or g.finished(t, est)):
+            self.takeoff_in_progress = False
+            if not self.landed:
+                self.emit(Severity.INFO, "Takeoff complete")
+        self._run_failsafes(est)
+
+    def _touchdown(self) -> None:
+        self.landed = True
+        mode = self.modes.mode
+        if mode in (FlightMode.LAND, FlightMode.RTL, FlightMode.AUTO) and self.armed:
+            self.emit(Severity.INFO, "Landing complete")
+            if mode == FlightMode.AUTO:
+                self.mission_item_reached(self.modes.mission.current_seq)
+            self._disarm_at = self.time_s + self.params["DISARM_DELAY"]
+
+    def _run_failsafes(self, est: NavEstimate) -> None:
+        home = self._home_ned
+        p = est.position_ned_m
+        geo = self.fence_geometry
+        inputs = FailsafeInputs(
+            self.time_s, self.armed, self.landed, self.modes.mode,
+            self.last_gcs_heartbeat_s, self.modes.guided_stream_s,
+            self.battery.resting_voltage_v(), self.battery.state.consumed_mah,
+            self.battery.capacity_mah, home[2] - p[2], horizontal_distance_m(p, home),
+            geo.inside_exclusion(p), geo.outside_inclusion(p))
+        result = check(inputs, self.latch, self.params)
+        self.latch = result.latch
+        for text in result.notices:
+            self.emit(Severity.WARNING, text)
+        for action in result.actions:
+            self.emit(Severity.CRITICAL, action.reason)
+            if action.disarm:
+                self._do_disarm(action.reason)
+            if action.mode is not None:
+                self.modes.enter(action.mode, est, self.time_s)
+                self.takeoff_in_progress = False
+
+    # -- helpers the modes use ----
+    def emit(self, severity: Severity, text: str) -> None:
+        self._events.append(StatusText(severity, text[:200], self.time_s))
+
+    def mission_item_reached(self, seq: int) -> None:
+        self._events.append(MissionItemReached(seq, self.time_s))
+
+    def drain_events(self) -> list[VehicleEvent]:
+        events, self._events = self._events, []
+        return events
+
+    def home_ned(self) -> tuple[float, float, float]:
+        return self._home_ned
+
+    def geodetic_to_ned(self, lat: float, lon: float, alt_amsl: float) -> tuple[float, ...]:
+        o = self.origin
+        n, e, d = pymap3d.geodetic2ned(lat, lon, alt_amsl, o.latitude_deg, o.longitude_deg,
+                                       o.altitude_amsl_m)
+        return float(n), float(e), float(d)
+
+    def ned_to_geodetic(self, ned: tuple[float, float, float]) -> GeoPoint:
+        o = self.origin
+        lat, lon, alt = pymap3d.ned2geodetic(ned[0], ned[1], ned[2], o.latitude_deg,
+                                             o.longitude_deg, o.altitude_amsl_m)
+        return GeoPoint(float(lat), float(lon), float(alt))
+
+    def _set_home_point(self, point: GeoPoint) -> None:
+        self.home = point
+        self._home_ned = self.geodetic_to_ned(point.latitude_deg, point.longitude_deg,
+                                              point.altitude_amsl_m)
+
+    def speed_limits(self) -> SpeedLimits:
+        p = self.params
+        return SpeedLimits(self.speed_override_m_s or p["WPNAV_SPEED"], p["WPNAV_SPEED_UP"],
+                           p["WPNAV_SPEED_DN"], p["WPNAV_ACCEL"])
+
+    def descend_goal(self, est: NavEstimate, t_s: float,
+                     point_ne: tuple[float, float]) -> DescendGoal:
+        p = self.params
+        return DescendGoal(point_ne, est.position_ned_m[2], est.yaw_rad, p["LAND_SPEED_HIGH"],
+                           p["LAND_SPEED"], t_s)
+
+    def mission(self) -> tuple[MissionItem, ...]:
+        return self._mission
+
+    def fence(self) -> Fence:
+        return self._fence
+
+    @property
+    def landed_state(self) -> LandedState:
+        if self.landed:
+            return LandedState.ON_GROUND
+        if self.takeoff_in_progress:
+            return LandedState.TAKEOFF
+        if isinstance(self.modes.goal, DescendGoal) or self.modes.mode == FlightMode.LAND:
+            return LandedState.LANDING
+        return LandedState.IN_AIR
+
+    # -- truth, for tests and energy measurement ----
+    @property
+    def true_position_ned_m(self) -> tuple[float, float, float]:
+        return self.x[0], self.x[1], self.x[2]
+
+    @property
+    def true_velocity_ned_m_s(self) -> tuple[float, float, float]:
+        return self.x[3], self.x[4], self.x[5]
+
+    @property
+    def true_euler_rad(self) -> tuple[float, float, float]:
+        return rigid_body.euler_zyx(self.x)
