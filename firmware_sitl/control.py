@@ -10,11 +10,17 @@ world with ZXY angles; for small angles the same laws in NED read
     phi_c   = ( a_cmd,e cos psi - a_cmd,n sin psi) / g                         (Alg. 2)
     theta_c = -(a_cmd,n cos psi + a_cmd,e sin psi) / g                         (Alg. 2)
     u_M     = I (K_p (angle_c - angle) + K_d (rate_c - rate))                  (4.2, 4.8)
+with rate_c the time derivative of phi_c, theta_c from the reference jerk (eq. 4.2 keeps
+phi_dot_c; Algorithm 2 sets it to 0, which leaves a lag of K_d/K_p = 0.175 s in the tilt).
 Differences from the print, on purpose: the thrust is divided by cos phi cos theta (tilt
 compensation, ~1 at the thesis's small angles, needed for real manoeuvres); roll/pitch are
 rotated by the estimated yaw instead of the desired yaw (identical when yaw tracks, safer when
 it does not); the horizontal command is limited in acceleration and tilt and the thrust to the
-rotors' range (tilt and thrust limits of the issue).
+rotors' range (tilt and thrust limits of the issue). Two model-based feed-forward terms are
+added to a_d, both from the reference only (no noise, no effect on stability): the airframe's
+linear drag at the reference velocity, (c_d / m) v_d, and the motor lag, tau_m j_d (j_d the
+reference jerk). The thesis's model has neither drag nor motor lag; ours has both, and without
+these terms the soft `linie` altitude gains (K_pz = 1.4) leave ~5 cm of error on the line.
 """
 
 from __future__ import annotations
@@ -35,6 +41,8 @@ class ControlLimits:
     max_horizontal_accel_m_s2: float
     min_thrust_n: float
     max_thrust_n: float
+    drag_per_mass_1_s: float = 0.0  # c_d / m, drag feed-forward; 0 disables
+    motor_lag_s: float = 0.0  # tau_m, jerk feed-forward; 0 disables
 
 
 @dataclass(frozen=True, slots=True)
@@ -46,6 +54,8 @@ class PositionTarget:
     acceleration_ned_m_s2: tuple[float, float, float] = (0.0, 0.0, 0.0)
     yaw_rad: float = 0.0
     yaw_rate_rad_s: float = 0.0
+    jerk_ned_m_s3: tuple[float, float, float] = (0.0, 0.0, 0.0)
+    yaw_accel_rad_s2: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -57,17 +67,21 @@ class AttitudeTarget:
     yaw_rad: float
     yaw_rate_rad_s: float
     thrust_n: float
+    roll_rate_rad_s: float = 0.0
+    pitch_rate_rad_s: float = 0.0
+    yaw_accel_rad_s2: float = 0.0  # psi_ddot_d feed-forward of eq. 4.4
 
 
-def commanded_acceleration(est: NavEstimate, target: PositionTarget,
-                           g: GainSet) -> tuple[float, float, float]:
-    """PD on position and velocity plus acceleration feed-forward, NED m/s^2 (Alg. 2)."""
+def commanded_acceleration(est: NavEstimate, target: PositionTarget, g: GainSet,
+                           lim: ControlLimits) -> tuple[float, float, float]:
+    """PD on position and velocity plus feed-forward, NED m/s^2 (Alg. 2, module docstring)."""
     p, v = est.position_ned_m, est.velocity_ned_m_s
     pd, vd, ad = target.position_ned_m, target.velocity_ned_m_s, target.acceleration_ned_m_s2
+    jd, cd, tau = target.jerk_ned_m_s3, lim.drag_per_mass_1_s, lim.motor_lag_s
     return (
-        ad[0] + g.kd_x * (vd[0] - v[0]) + g.kp_x * (pd[0] - p[0]),
-        ad[1] + g.kd_y * (vd[1] - v[1]) + g.kp_y * (pd[1] - p[1]),
-        ad[2] + g.kd_z * (vd[2] - v[2]) + g.kp_z * (pd[2] - p[2]),
+        ad[0] + cd * vd[0] + tau * jd[0] + g.kd_x * (vd[0] - v[0]) + g.kp_x * (pd[0] - p[0]),
+        ad[1] + cd * vd[1] + tau * jd[1] + g.kd_y * (vd[1] - v[1]) + g.kp_y * (pd[1] - p[1]),
+        ad[2] + cd * vd[2] + tau * jd[2] + g.kd_z * (vd[2] - v[2]) + g.kp_z * (pd[2] - p[2]),
     )
 
 
@@ -95,22 +109,32 @@ def attitude_for_acceleration(est: NavEstimate, accel_ned: tuple[float, float, f
 
 def position_loop(est: NavEstimate, target: PositionTarget, g: GainSet,
                   lim: ControlLimits) -> AttitudeTarget:
-    """Outer loop: trajectory setpoint -> attitude and thrust target."""
-    a = commanded_acceleration(est, target, g)
-    return attitude_for_acceleration(est, a, target.yaw_rad, target.yaw_rate_rad_s, lim)
+    """Outer loop: trajectory setpoint -> attitude and thrust target (+ tilt-rate feed-forward)."""
+    a = commanded_acceleration(est, target, g, lim)
+    att = attitude_for_acceleration(est, a, target.yaw_rad, target.yaw_rate_rad_s, lim)
+    jn, je, _ = target.jerk_ned_m_s3
+    if jn == 0.0 and je == 0.0 and target.yaw_accel_rad_s2 == 0.0:
+        return att
+    c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+    return AttitudeTarget(att.roll_rad, att.pitch_rad, att.yaw_rad, att.yaw_rate_rad_s,
+                          att.thrust_n, (je * c - jn * s) / GRAVITY_M_S2,
+                          -(jn * c + je * s) / GRAVITY_M_S2, target.yaw_accel_rad_s2)
 
 
 def attitude_loop(est: NavEstimate, target: AttitudeTarget, g: GainSet,
                   lim: ControlLimits) -> tuple[float, float, float]:
     """Inner loop: body torques (N m, FRD) from the attitude error (eq. 4.2 / 4.8).
 
-    The commanded roll and pitch rates are zero as in Algorithm 2; the yaw rate is fed forward.
+    The commanded rates are fed forward (zero unless the reference carries jerk or yaw rate).
     """
     ixx, iyy, izz = lim.inertia_kg_m2
     p, q, r = est.rates_frd_rad_s
     yaw_err = math.remainder(target.yaw_rad - est.yaw_rad, math.tau)
     return (
-        ixx * (g.kp_roll * (target.roll_rad - est.roll_rad) - g.kd_roll * p),
-        iyy * (g.kp_pitch * (target.pitch_rad - est.pitch_rad) - g.kd_pitch * q),
-        izz * (g.kp_yaw * yaw_err + g.kd_yaw * (target.yaw_rate_rad_s - r)),
+        ixx * (g.kp_roll * (target.roll_rad - est.roll_rad)
+               + g.kd_roll * (target.roll_rate_rad_s - p)),
+        iyy * (g.kp_pitch * (target.pitch_rad - est.pitch_rad)
+               + g.kd_pitch * (target.pitch_rate_rad_s - q)),
+        izz * (target.yaw_accel_rad_s2 + g.kp_yaw * yaw_err
+               + g.kd_yaw * (target.yaw_rate_rad_s - r)),
     )

@@ -25,8 +25,8 @@ from firmware_sitl.types import GeoPoint
 
 _TAU_XY_S = 1.5
 _TAU_Z_S = 1.5
-_KP_TILT = 1.0  # 1/s, accelerometer tilt correction
-_KI_GYRO = 0.05  # 1/s^2, gyro bias learning
+_KP_TILT = 0.2  # 1/s, accelerometer tilt correction
+_KI_GYRO = 0.01  # 1/s^2, gyro bias learning
 _KP_YAW = 0.5  # 1/s, magnetometer heading correction
 
 

@@ -60,7 +60,10 @@ class RtlSequence:
         self.v = v
         home = v.home_ned()
         p = est.position_ned_m
-        self.safe_down = min(p[2], home[2] - v.params["RTL_ALT_ADD"])
+        climb_to = home[2] - v.params["RTL_ALT_ADD"]
+        if v.params["FENCE_ENABLE"]:  # never climb through the fence ceiling (2 m margin)
+            climb_to = max(climb_to, home[2] - (v.params["FENCE_ALT_MAX"] - 2.0))
+        self.safe_down = min(p[2], climb_to)
         self.home = home
         self.phase = "climb"
         self.goal = LineGoal(p, (p[0], p[1], self.safe_down), v.speed_limits(), t_s, est.yaw_rad)

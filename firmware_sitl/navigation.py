@@ -159,20 +159,33 @@ class StreamGoal:
         self.last, self.received_s = target, received_s
 
     def update(self, target: PositionTarget, received_s: float) -> None:
+        """Take a new setpoint; the reference jerk and yaw acceleration are estimated from
+        successive accelerations and yaw rates (MAVLink setpoints carry neither)."""
+        dt = received_s - self.received_s
+        if 0.0 < dt <= 0.25:
+            a0, a1 = self.last.acceleration_ned_m_s2, target.acceleration_ned_m_s2
+            jerk = ((a1[0] - a0[0]) / dt, (a1[1] - a0[1]) / dt, (a1[2] - a0[2]) / dt)
+            yaw_accel = (target.yaw_rate_rad_s - self.last.yaw_rate_rad_s) / dt
+            target = PositionTarget(target.position_ned_m, target.velocity_ned_m_s,
+                                    target.acceleration_ned_m_s2, target.yaw_rad,
+                                    target.yaw_rate_rad_s, jerk, yaw_accel)
         self.last, self.received_s = target, received_s
 
     def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
         tau = min(self.EXTRAPOLATE_S, max(0.0, t_s - self.received_s))
         if tau == 0.0:
             return self.last
-        p, v, a = self.last.position_ned_m, self.last.velocity_ned_m_s, \
-            self.last.acceleration_ned_m_s2
+        last = self.last
+        p, v, a, j = (last.position_ned_m, last.velocity_ned_m_s, last.acceleration_ned_m_s2,
+                      last.jerk_ned_m_s3)
         return PositionTarget(
-            tuple(p[i] + v[i] * tau + 0.5 * a[i] * tau * tau for i in range(3)),
-            tuple(v[i] + a[i] * tau for i in range(3)),
-            a,
-            self.last.yaw_rad + self.last.yaw_rate_rad_s * tau,
-            self.last.yaw_rate_rad_s,
+            tuple(p[i] + (v[i] + (0.5 * a[i] + j[i] * tau / 6.0) * tau) * tau for i in range(3)),
+            tuple(v[i] + (a[i] + 0.5 * j[i] * tau) * tau for i in range(3)),
+            tuple(a[i] + j[i] * tau for i in range(3)),
+            last.yaw_rad + (last.yaw_rate_rad_s + 0.5 * last.yaw_accel_rad_s2 * tau) * tau,
+            last.yaw_rate_rad_s + last.yaw_accel_rad_s2 * tau,
+            j,
+            last.yaw_accel_rad_s2,
         )
 
     def finished(self, t_s: float, est: NavEstimate) -> bool:

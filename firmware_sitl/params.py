@@ -94,6 +94,11 @@ def _specs() -> list[ParamSpec]:
         s("ACC_MAX_XY", 5.0, 0.5, 15.0, "maximum commanded horizontal acceleration (m/s^2)"),
         s("TKOFF_ALT_MAX", 120.0, 1.0, 1000.0, "largest take-off altitude accepted (m)"),
         s("DISARM_DELAY", 2.0, 0.0, 127.0, "disarm after landing (s)"),
+        s("SIM_GPS_DISABLE", 0, 0, 1, "simulation: 1 makes the GPS report no fix", integer=True),
+        s("CTL_FF_DRAG", 1, 0, 1, "feed forward the airframe drag at the reference velocity",
+          integer=True),
+        s("CTL_FF_LAG", 1, 0, 1, "feed forward the motor lag times the reference jerk",
+          integer=True),
     ]
 
 

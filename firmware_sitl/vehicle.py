@@ -80,12 +80,12 @@ class Vehicle(CommandsMixin):
         self.params = ParameterStore(load_gains(cfg.gains), cfg.params_path)
         if self.params["SYSID_THISMAV"] != cfg.sysid:
             self.params.set("SYSID_THISMAV", cfg.sysid, persist=False)
-        self.params.on_change(lambda _n, _v: self._apply_params())
-        self._apply_params()
         self.origin = cfg.home  # EKF origin: LOCAL_POSITION_NED is relative to it
         self.home: GeoPoint | None = None
         self._home_ned = (0.0, 0.0, 0.0)
         self.sensors = Sensors(af, cfg.home, cfg.seed, cfg.noise)
+        self.params.on_change(lambda _n, _v: self._apply_params())
+        self._apply_params()
         self.estimator = Estimator(cfg.home, cfg.initial_yaw_rad)
         self.modes = FlightModes(self)
         self.x = rigid_body.initial_state(cfg.initial_yaw_rad)
@@ -115,6 +115,7 @@ class Vehicle(CommandsMixin):
     # -- configuration from parameters ----
     def _apply_params(self) -> None:
         p, af = self.params, self.airframe
+        self.sensors.gps_enabled = not p["SIM_GPS_DISABLE"]
         self.gains = GainSet(
             p["POS_X_KP"], p["POS_X_KD"], p["POS_Y_KP"], p["POS_Y_KD"], p["POS_Z_KP"],
             p["POS_Z_KD"], p["ATT_RLL_KP"], p["ATT_RLL_KD"], p["ATT_PIT_KP"], p["ATT_PIT_KD"],
@@ -123,7 +124,9 @@ class Vehicle(CommandsMixin):
         self.limits = ControlLimits(
             f.mass_kg, (f.inertia_xx_kg_m2, f.inertia_yy_kg_m2, f.inertia_zz_kg_m2),
             math.radians(p["ANGLE_MAX"]), p["ACC_MAX_XY"],
-            0.1 * af.weight_n, 0.95 * af.rotor.max_total_thrust_n)
+            0.1 * af.weight_n, 0.95 * af.rotor.max_total_thrust_n,
+            f.drag_n_per_m_s / f.mass_kg if p["CTL_FF_DRAG"] else 0.0,
+            af.rotor.time_constant_s if p["CTL_FF_LAG"] else 0.0)
 
     # -- the 4 ms step ----
     def step(self, n: int = 1) -> None:

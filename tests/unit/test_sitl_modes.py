@@ -1,0 +1,245 @@
+"""Flight modes, RTH (thesis 5.3.2), arming checks and failsafes of the SITL vehicle."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+
+from firmware_sitl.track import hover_vehicle
+from firmware_sitl.types import (
+    Fence,
+    FenceCircle,
+    FlightMode,
+    GuidedTarget,
+    LandedState,
+    MissionItem,
+    StatusText,
+    StickInput,
+)
+from firmware_sitl.vehicle import Vehicle, VehicleConfig
+
+pytestmark = pytest.mark.unit
+
+
+def texts(v: Vehicle) -> list[str]:
+    return [e.text for e in v.drain_events() if isinstance(e, StatusText)]
+
+
+def fly_until(v: Vehicle, predicate, timeout_s: float, every_s: float = 0.1) -> bool:
+    n = int(every_s / v.STEP_S)
+    for _ in range(int(timeout_s / every_s)):
+        v.step(n)
+        if predicate():
+            return True
+    return False
+
+
+def horizontal_m(a, b) -> float:
+    return math.hypot(a[0] - b[0], a[1] - b[1])
+
+
+def test_rth_climbs_20_m_flies_home_lands_and_disarms_with_noise():
+    v = hover_vehicle(VehicleConfig(noise=True, seed=11), altitude_m=5.0, settle_s=2.0)
+    home = v.home_ned()
+    assert v.set_guided_target(GuidedTarget(position_ned_m=(30.0, -20.0, home[2] - 5.0)))
+    assert fly_until(v, lambda: horizontal_m(v.est.position_ned_m, (30, -20)) < 1.0, 40)
+    v.drain_events()
+    assert v.return_to_launch().accepted
+    peak_up = 0.0
+    for _ in range(1200):  # up to 120 s
+        v.step(25)
+        peak_up = max(peak_up, home[2] - v.true_position_ned_m[2])
+        if not v.armed:
+            break
+    said = " | ".join(texts(v))
+    assert not v.armed and v.landed, said
+    assert peak_up == pytest.approx(20.0, abs=1.5)  # take-off altitude + 20 m
+    assert "flying home" in said and "landing" in said and "Disarming" in said or \
+        "Landed: disarming" in said
+    # within 2 m of home: truly (of the take-off point, the NED origin), and as reported (of
+    # the home the vehicle recorded from GPS at arming)
+    assert horizontal_m(v.true_position_ned_m, (0.0, 0.0)) < 2.0
+    assert horizontal_m(v.est.position_ned_m, home) < 2.0
+
+
+def test_arming_checks_say_why():
+    v = Vehicle(VehicleConfig(noise=False))
+    v.params.set("SIM_GPS_DISABLE", 1)
+    v.step(750)
+    v.set_mode(FlightMode.STABILIZE)
+    r = v.arm()
+    assert not r.accepted and "GPS" in r.reason
+    v.params.set("SIM_GPS_DISABLE", 0)
+    v.params.set("BATT_ARM_VOLT", 13.0)
+    v.step(250)
+    r = v.arm()
+    assert not r.accepted and "battery" in r.reason
+    v.params.set("BATT_ARM_VOLT", 11.0)
+    assert v.set_mode(FlightMode.RTL).accepted
+    r = v.arm()
+    assert not r.accepted and "not armable" in r.reason
+    assert v.set_mode(FlightMode.GUIDED).accepted and v.arm().accepted
+    assert v.takeoff(5).accepted
+    v.step(2000)
+    assert not v.disarm().accepted  # flying
+    assert v.disarm(force=True).accepted
+    v.step(10)
+    r = v.arm()
+    assert not r.accepted and "not landed" in r.reason
+
+
+def test_gcs_heartbeat_loss_triggers_rtl_only_after_a_gcs_was_seen():
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
+    v.step(int(10 / v.STEP_S))  # no GCS ever: no failsafe
+    assert v.modes.mode == FlightMode.GUIDED
+    v.gcs_heartbeat()
+    v.drain_events()
+    v.step(int(4.9 / v.STEP_S))
+    assert v.modes.mode == FlightMode.GUIDED
+    v.step(int(0.3 / v.STEP_S))
+    assert v.modes.mode == FlightMode.RTL
+    assert any("GCS heartbeat lost" in t and "RTL" in t for t in texts(v))
+
+
+def test_stale_guided_stream_falls_back_to_loiter():
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
+    assert v.set_guided_target(GuidedTarget(velocity_ned_m_s=(1.0, 0.0, 0.0))).accepted
+    v.drain_events()
+    v.step(int(2.9 / v.STEP_S))
+    assert v.modes.mode == FlightMode.GUIDED
+    v.step(int(0.3 / v.STEP_S))
+    assert v.modes.mode == FlightMode.LOITER
+    assert any("stale" in t and "LOITER" in t for t in texts(v))
+    # a position target alone does not go stale
+    v.set_mode(FlightMode.GUIDED)
+    v.set_guided_target(GuidedTarget(position_ned_m=(0.0, 0.0, -5.0)))
+    v.step(int(5 / v.STEP_S))
+    assert v.modes.mode == FlightMode.GUIDED
+
+
+def test_battery_low_rtl_then_critical_land():
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
+    used = v.battery.state.consumed_mah
+    v.params.set("BATT_LOW_MAH", int(3000 - used - 20))
+    v.params.set("BATT_CRT_MAH", int(3000 - used - 60))
+    v.drain_events()
+    assert fly_until(v, lambda: v.modes.mode == FlightMode.RTL, 20)
+    assert fly_until(v, lambda: v.modes.mode == FlightMode.LAND, 30)
+    said = texts(v)
+    assert any("battery low" in t and "RTL" in t for t in said)
+    assert any("battery critical" in t and "LAND" in t for t in said)
+    assert fly_until(v, lambda: not v.armed, 60)
+
+
+@pytest.mark.parametrize("breach", ["ceiling", "radius", "exclusion"])
+def test_geofence_breach_triggers_rtl(breach):
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
+    target = (0.0, 0.0, -5.0)
+    if breach == "ceiling":
+        v.params.set("FENCE_ALT_MAX", 12.0)
+        target = (0.0, 0.0, -16.0)
+    elif breach == "radius":
+        v.params.set("FENCE_RADIUS", 40.0)
+        target = (50.0, 0.0, -5.0)
+    else:
+        o = v.ned_to_geodetic((20.0, 0.0, 0.0))
+        v.set_fence(Fence(exclusion_circles=(FenceCircle(o.latitude_deg, o.longitude_deg,
+                                                         5.0),)))
+        target = (40.0, 0.0, -5.0)
+    v.drain_events()
+    v.set_guided_target(GuidedTarget(position_ned_m=target))
+    assert fly_until(v, lambda: v.modes.mode == FlightMode.RTL, 40), texts(v)
+    assert any("Fence breach" in t for t in texts(v))
+    top = 0.0
+    for _ in range(1200):
+        v.step(25)
+        top = max(top, -v.true_position_ned_m[2])
+        if not v.armed:
+            break
+    assert not v.armed and v.landed
+    if breach == "ceiling":
+        assert top < 16.5  # RTL did not climb through the 12 m ceiling (it was at 16 m)
+
+
+def test_bad_setpoints_and_commands_are_refused_and_never_reach_the_motors():
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
+    before = v.est.position_ned_m
+    v.drain_events()
+    bad = [
+        GuidedTarget(position_ned_m=(math.nan, 0.0, -5.0)),
+        GuidedTarget(velocity_ned_m_s=(math.inf, 0.0, 0.0)),
+        GuidedTarget(position_ned_m=(0.0, 0.0, -5.0), yaw_rad=math.nan),
+        GuidedTarget(velocity_ned_m_s=(500.0, 0.0, 0.0)),
+        GuidedTarget(position_ned_m=(1e9, 0.0, 0.0)),
+        GuidedTarget(position_ned_m=(0.0, 0.0, -5.0), velocity_ned_m_s=(0, 0, 0),
+                     acceleration_ned_m_s2=(0.0, math.nan, 0.0)),
+        GuidedTarget(velocity_ned_m_s=(1.0, 0.0, 0.0), yaw_rate_rad_s=1e6),
+    ]
+    for t in bad:
+        r = v.set_guided_target(t)
+        assert not r.accepted and r.reason
+    assert not v.takeoff(math.nan).accepted
+    assert not v.reposition(math.nan, 26.0, 10.0).accepted
+    assert not v.reposition(95.0, 26.0, 10.0).accepted
+    assert not v.change_speed(-1.0).accepted
+    assert not v.set_mode(99).accepted
+    assert not v.set_mission([MissionItem(0, 16), MissionItem(1, 16, 3, (0, 0, 0, 0),
+                                                              math.nan, 26.0, 10.0)]).accepted
+    v.set_sticks(StickInput(roll=math.nan))
+    assert v.sticks is None
+    v.step(int(3 / v.STEP_S))
+    assert all(math.isfinite(w) and w > 0 for w in v.rotor_speeds)
+    assert horizontal_m(v.est.position_ned_m, before) < 0.05
+    said = texts(v)
+    assert len(said) >= 8 and all(t for t in said)
+
+
+def test_stabilize_alt_hold_loiter_from_sticks():
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=10.0, settle_s=1.0)
+    assert v.set_mode(FlightMode.ALT_HOLD).accepted
+    d0 = v.est.position_ned_m[2]
+    v.set_sticks(StickInput(roll=0.3, throttle=0.5))
+    v.step(int(3 / v.STEP_S))
+    assert abs(v.est.position_ned_m[2] - d0) < 0.5  # altitude held while rolling
+    assert v.est.velocity_ned_m_s[1] > 1.0  # rolling right flies east
+    assert v.set_mode(FlightMode.LOITER).accepted
+    v.set_sticks(StickInput(throttle=0.5))
+    v.step(int(6 / v.STEP_S))
+    p = v.est.position_ned_m
+    v.step(int(5 / v.STEP_S))
+    assert horizontal_m(v.est.position_ned_m, p) < 0.3  # GPS fixed-point flight
+    v.set_sticks(StickInput(pitch=1.0, throttle=0.5))
+    v.step(int(4 / v.STEP_S))
+    assert v.est.velocity_ned_m_s[0] > 3.0  # full forward stick flies north at ~LOIT_SPEED
+    assert v.set_mode(FlightMode.STABILIZE).accepted
+    v.set_sticks(StickInput(throttle=0.5))
+    v.step(int(1 / v.STEP_S))
+    assert abs(v.true_euler_rad[0]) < 0.05 and not v.landed
+
+
+def test_auto_mission_takeoff_waypoints_hold_and_land():
+    v = Vehicle(VehicleConfig(noise=False))
+    v.step(500)
+    home = v.home
+    wp = [v.ned_to_geodetic((20.0, 0.0, 0.0)), v.ned_to_geodetic((20.0, 20.0, 0.0))]
+    items = [MissionItem(0, 16, 0, (0, 0, 0, 0), home.latitude_deg, home.longitude_deg,
+                         home.altitude_amsl_m),
+             MissionItem(1, 22, 3, (0, 0, 0, 0), 0.0, 0.0, 8.0),
+             MissionItem(2, 16, 3, (2.0, 0, 0, 0), wp[0].latitude_deg, wp[0].longitude_deg, 8.0),
+             MissionItem(3, 178, 3, (1.0, 3.0, -1, 0)),
+             MissionItem(4, 16, 3, (0, 0, 0, 0), wp[1].latitude_deg, wp[1].longitude_deg, 0.0),
+             MissionItem(5, 21, 3)]
+    assert v.set_mission(items).accepted
+    assert v.set_mode(FlightMode.LOITER).accepted and v.arm().accepted
+    assert v.mission_start().accepted
+    reached: list[int] = []
+    for _ in range(1500):
+        v.step(25)
+        reached += [e.seq for e in v.drain_events() if not isinstance(e, StatusText)]
+        if not v.armed:
+            break
+    assert not v.armed
+    assert reached == [1, 2, 4, 5]
+    assert horizontal_m(v.true_position_ned_m, (20.0, 20.0)) < 0.5
+    assert v.landed_state == LandedState.ON_GROUND
