@@ -1,9 +1,12 @@
 """State estimation from the sensors: what the controller flies on when noise is on.
 
-Attitude: a Mahony complementary filter at 250 Hz. The gyro (less an estimated bias) is
-integrated as a quaternion; the accelerometer's specific force is compared with the one expected
-from gravity and the GPS-derived acceleration (as ArduPilot's DCM does: a multicopter's
-accelerometer alone only sees its own thrust), and the magnetometer heading corrects yaw.
+Attitude: a Mahony complementary filter. The gyro (less an estimated bias) is integrated as a
+quaternion at 250 Hz; at each GPS fix the mean specific force the accelerometer measured over
+the fix interval (rotated to NED by the estimate) is compared with the one the GPS velocity
+change implies, (v_k - v_k-1)/dt - g, and the rotation between the two corrects roll and pitch
+(as ArduPilot's DCM does: a multicopter's accelerometer alone only sees its own thrust, so it
+cannot tell tilt; over the same interval both sides are matched, so manoeuvres bias nothing).
+The magnetometer heading corrects yaw.
 
 Position and velocity: a third-order complementary filter per NED axis (position, velocity,
 accelerometer bias), predicted at 250 Hz from the rotated accelerometer and corrected by GPS
@@ -23,10 +26,10 @@ from firmware_sitl.airframe import GRAVITY_M_S2
 from firmware_sitl.sensors import GpsFix, ImuSample
 from firmware_sitl.types import GeoPoint
 
-_TAU_XY_S = 1.5
+_TAU_XY_S = 3.0
 _TAU_Z_S = 1.5
-_KP_TILT = 0.2  # 1/s, accelerometer tilt correction
-_KI_GYRO = 0.01  # 1/s^2, gyro bias learning
+_KP_TILT = 0.5  # 1/s, GPS-matched accelerometer tilt correction
+_KI_GYRO = 0.02  # 1/s^2, gyro bias learning
 _KP_YAW = 0.5  # 1/s, magnetometer heading correction
 
 
@@ -53,44 +56,37 @@ class Estimator:
         self.vel = [0.0, 0.0, 0.0]
         self.acc_bias = [0.0, 0.0, 0.0]
         self.rates = (0.0, 0.0, 0.0)
-        self.gps_accel = [0.0, 0.0, 0.0]  # low-passed GPS-derived acceleration, NED
+        self._sf_sum = [0.0, 0.0, 0.0]  # integral of the NED specific force since the last fix
+        self._sf_time = 0.0
+        self._tilt_rate_ned = (0.0, 0.0, 0.0)  # rad/s correction from the last GPS fix
         self._last_gps: GpsFix | None = None
         self.have_position = False
 
     # -- prediction ----
     def predict(self, imu: ImuSample, heading_rad: float, dt_s: float, on_ground: bool) -> None:
-        q = self.q
+        qw, qx, qy, qz = self.q
         fx, fy, fz = imu.specific_force_m_s2
-        # expected specific force in the body frame: R^T (a_ned - g_ned)
-        an, ae, ad = self.gps_accel if not on_ground else (0.0, 0.0, 0.0)
-        en, ee, ed = an, ae, ad - GRAVITY_M_S2
-        qw, qx, qy, qz = q
-        ex = ((1 - 2 * (qy * qy + qz * qz)) * en + 2 * (qx * qy + qw * qz) * ee
-              + 2 * (qx * qz - qw * qy) * ed)
-        ey = (2 * (qx * qy - qw * qz) * en + (1 - 2 * (qx * qx + qz * qz)) * ee
-              + 2 * (qy * qz + qw * qx) * ed)
-        ez = (2 * (qx * qz + qw * qy) * en + 2 * (qy * qz - qw * qx) * ee
-              + (1 - 2 * (qx * qx + qy * qy)) * ed)
-        nm = math.sqrt(fx * fx + fy * fy + fz * fz) or 1.0
-        ne = math.sqrt(ex * ex + ey * ey + ez * ez) or 1.0
-        # error = measured x expected (unit vectors): rotates the estimate toward the measurement
-        cx = (fy * ez - fz * ey) / (nm * ne)
-        cy = (fz * ex - fx * ez) / (nm * ne)
-        cz = (fx * ey - fy * ex) / (nm * ne)
         # heading error about NED down, expressed in body axes (third row of R)
         yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         dyaw = math.remainder(heading_rad - yaw, math.tau)
-        dz_b = (2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx), 1 - 2 * (qx * qx + qy * qy))
+        r31, r32 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx)
+        r33 = 1 - 2 * (qx * qx + qy * qy)
+        # the tilt correction of the last GPS fix, NED -> body: R^T c
+        cn, ce, cd = self._tilt_rate_ned
+        cx = (1 - 2 * (qy * qy + qz * qz)) * cn + 2 * (qx * qy + qw * qz) * ce + r31 * cd
+        cy = 2 * (qx * qy - qw * qz) * cn + (1 - 2 * (qx * qx + qz * qz)) * ce + r32 * cd
+        cz = 2 * (qx * qz + qw * qy) * cn + 2 * (qy * qz - qw * qx) * ce + r33 * cd
         b = self.gyro_bias
-        b[0] -= _KI_GYRO * cx * dt_s
-        b[1] -= _KI_GYRO * cy * dt_s
-        b[2] -= _KI_GYRO * cz * dt_s
+        ki = _KI_GYRO / _KP_TILT * dt_s
+        b[0] -= ki * cx
+        b[1] -= ki * cy
+        b[2] -= ki * cz
         gx, gy, gz = imu.gyro_rad_s
         p, r_q, r = gx - b[0], gy - b[1], gz - b[2]
         self.rates = (p, r_q, r)
-        wx = p + _KP_TILT * cx + _KP_YAW * dyaw * dz_b[0]
-        wy = r_q + _KP_TILT * cy + _KP_YAW * dyaw * dz_b[1]
-        wz = r + _KP_TILT * cz + _KP_YAW * dyaw * dz_b[2]
+        wx = p + cx + _KP_YAW * dyaw * r31
+        wy = r_q + cy + _KP_YAW * dyaw * r32
+        wz = r + cz + _KP_YAW * dyaw * r33
         h = 0.5 * dt_s
         nw = qw - h * (qx * wx + qy * wy + qz * wz)
         nx = qx + h * (qw * wx + qy * wz - qz * wy)
@@ -108,6 +104,11 @@ class Estimator:
             2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy
             + (1 - 2 * (qx * qx + qy * qy)) * fz + GRAVITY_M_S2,
         )
+        sf = self._sf_sum
+        sf[0] += a[0] * dt_s
+        sf[1] += a[1] * dt_s
+        sf[2] += (a[2] - GRAVITY_M_S2) * dt_s
+        self._sf_time += dt_s
         pos, vel, ab = self.pos, self.vel, self.acc_bias
         for i in range(3):
             acc = a[i] - ab[i]
@@ -136,14 +137,29 @@ class Estimator:
         dt = fix.time_s - last.time_s if last else 0.1
         self._correct(0, float(n), _TAU_XY_S, dt)
         self._correct(1, float(e), _TAU_XY_S, dt)
-        kv = min(1.0, 2.0 * dt)
+        kv = min(1.0, 0.5 * dt)
         for i in range(3):
             self.vel[i] += kv * (fix.velocity_ned_m_s[i] - self.vel[i])
-        if last is not None and last.fix_type >= 3 and dt > 0:
-            k = min(1.0, dt / 0.3)  # 0.3 s low-pass on the GPS-derived acceleration
-            for i in range(3):
-                raw = (fix.velocity_ned_m_s[i] - last.velocity_ned_m_s[i]) / dt
-                self.gps_accel[i] += k * (raw - self.gps_accel[i])
+        if last is not None and last.fix_type >= 3 and self._sf_time > 0:
+            self._tilt_rate_ned = self._tilt_correction(fix, last)
+        self._sf_sum = [0.0, 0.0, 0.0]
+        self._sf_time = 0.0
+
+    def _tilt_correction(self, fix: GpsFix, last: GpsFix) -> tuple[float, float, float]:
+        """Rotation rate (NED, rad/s) taking the IMU's mean specific force onto the GPS one."""
+        dt = fix.time_s - last.time_s
+        if dt <= 0:
+            return (0.0, 0.0, 0.0)
+        g = [(fix.velocity_ned_m_s[i] - last.velocity_ned_m_s[i]) / dt for i in range(3)]
+        g[2] -= GRAVITY_M_S2
+        m = [x / self._sf_time for x in self._sf_sum]
+        ng = math.sqrt(sum(x * x for x in g))
+        nm = math.sqrt(sum(x * x for x in m))
+        if ng < 1.0 or nm < 1.0:  # free fall: no direction to compare
+            return (0.0, 0.0, 0.0)
+        k = _KP_TILT / (ng * nm)
+        return (k * (m[1] * g[2] - m[2] * g[1]), k * (m[2] * g[0] - m[0] * g[2]),
+                k * (m[0] * g[1] - m[1] * g[0]))
 
     def correct_baro(self, altitude_amsl_m: float, dt_s: float) -> None:
         self._correct(2, self.origin.altitude_amsl_m - altitude_amsl_m, _TAU_Z_S, dt_s)

@@ -2,9 +2,12 @@
 
 Noise is seedable (numpy ``default_rng(seed)``, drawn in blocks so the 250 Hz path is cheap)
 and can be switched off (``noise=False``): then every
-reading is exact, GPS included. GPS error is a slowly varying first-order Gauss-Markov process
-(atmosphere, multipath) plus white noise, which is how a NEO-M8 wanders: ~2 m horizontal RMS, but
-only decimetres from one minute to the next. Geodesy goes through pymap3d.
+reading is exact, GPS included. GPS error is a slowly varying second-order Gauss-Markov process
+(a first-order one of correlation time ``gps_correlation_time_s`` seen through a 20 s lag, so it
+is smooth: atmosphere and multipath change the solution gradually) plus a little white noise:
+that is how a NEO-M8 wanders, ~2 m horizontal RMS but only decimetres from one minute to the
+next, without the step-to-step jumps a first-order process would add at 10 Hz. Geodesy goes
+through pymap3d.
 """
 
 from __future__ import annotations
@@ -36,6 +39,9 @@ class GpsFix:
     epv_m: float
 
 
+GPS_SMOOTHING_S = 20.0  # lag of the second stage of the GPS error process
+
+
 class _Normals:
     """Standard normal draws from a seeded numpy generator, served from 4096-sample blocks."""
 
@@ -63,8 +69,9 @@ class Sensors:
         self.accel_bias = tuple(g(0.0, s.accel_bias_m_s2) if noise else 0.0 for _ in range(3))
         self.gps_period_s = 1.0 / s.gps_rate_hz
         self.baro_period_s = 1.0 / s.baro_rate_hz
-        self._gps_error = [g(0.0, s.gps_horizontal_sigma_m), g(0.0, s.gps_horizontal_sigma_m),
+        self._gps_drive = [g(0.0, s.gps_horizontal_sigma_m), g(0.0, s.gps_horizontal_sigma_m),
                            g(0.0, s.gps_vertical_sigma_m)] if noise else [0.0, 0.0, 0.0]
+        self._gps_error = list(self._gps_drive)
         self._next_gps_s = 0.0
         self._next_baro_s = 0.0
         self.gps_enabled = True
@@ -106,14 +113,16 @@ class Sensors:
             return GpsFix(time_s, 0, 0, GeoPoint(0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
         if time_s < self.gps_first_fix_s:
             return GpsFix(time_s, 1, 3, GeoPoint(0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
-        err, vel = self._gps_error, vel_ned
+        err, drive, vel = self._gps_error, self._gps_drive, vel_ned
         if self.noise:
             s, g = self.cfg, self.rng.gauss
             a = math.exp(-self.gps_period_s / s.gps_correlation_time_s)
             q = math.sqrt(1.0 - a * a)
+            lag = self.gps_period_s / GPS_SMOOTHING_S
             sig = (s.gps_horizontal_sigma_m, s.gps_horizontal_sigma_m, s.gps_vertical_sigma_m)
             for i in range(3):
-                err[i] = a * err[i] + q * g(0.0, sig[i])
+                drive[i] = a * drive[i] + q * g(0.0, sig[i])
+                err[i] += lag * (drive[i] - err[i])
             w, sv = s.gps_white_noise_m, s.gps_velocity_noise_m_s
             n = (ned_m[0] + err[0] + g(0.0, w), ned_m[1] + err[1] + g(0.0, w),
                  ned_m[2] + err[2] + g(0.0, 2.0 * w))

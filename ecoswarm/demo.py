@@ -1,0 +1,98 @@
+"""`ecoswarm demo`: two SITL vehicles, the companion and the GCS on localhost, stopped on Ctrl-C.
+
+Each part runs as its own process with its own CLI (exactly what a user would start by hand),
+so the demo shows the real wiring: SITL TCP 5760/5770 <- companion -> GCS over UDP 14550 and
+HTTP 8100; the browser GCS on http://127.0.0.1:8000.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Part:
+    name: str
+    module: str
+    args: tuple[str, ...]
+
+
+def parts(instances: int, speedup: float, gcs_port: int) -> list[Part]:
+    autopilots: list[str] = []
+    for i in range(instances):
+        autopilots += ["--autopilot", f"tcp:127.0.0.1:{5760 + 10 * i}"]
+    return [
+        Part("sitl", "firmware_sitl.cli",
+             ("--instances", str(instances), "--speedup", str(speedup))),
+        Part("companion", "companion.cli",
+             (*autopilots, "--gcs", "udp:127.0.0.1:14550", "--api", "127.0.0.1:8100")),
+        Part("gcs", "gcs.cli", ("--host", "127.0.0.1", "--port", str(gcs_port))),
+    ]
+
+
+def _available(module: str) -> bool:
+    try:
+        return importlib.util.find_spec(module) is not None
+    except ModuleNotFoundError:
+        return False
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="ecoswarm demo", description=__doc__.split("\n")[0])
+    ap.add_argument("--instances", type=int, default=2, help="SITL vehicles (2)")
+    ap.add_argument("--speedup", type=float, default=1.0, help="SITL speed-up (1 = real time)")
+    ap.add_argument("--port", type=int, default=8000, help="GCS HTTP port (8000)")
+    args = ap.parse_args(argv)
+    procs: list[tuple[Part, subprocess.Popen]] = []
+    for part in parts(args.instances, args.speedup, args.port):
+        if not _available(part.module):
+            print(f"ecoswarm demo: {part.name} is not built yet ({part.module}); skipping",
+                  file=sys.stderr)
+            continue
+        cmd = [sys.executable, "-m", part.module, *part.args]
+        procs.append((part, subprocess.Popen(cmd)))
+        time.sleep(1.0)  # let each part bind its ports before the next connects
+    if not procs:
+        return 2
+    names = ", ".join(p.name for p, _ in procs)
+    print(f"\necoswarm demo running ({names}).")
+    if any(p.name == "gcs" for p, _ in procs):
+        print(f"  Ground station: http://127.0.0.1:{args.port}/  (first log-in: admin / admin,"
+              " you will be asked to change it)")
+    for i in range(args.instances):
+        print(f"  SITL vehicle {i + 1}: MAVLink TCP 127.0.0.1:{5760 + 10 * i}"
+              f" (e.g. mavproxy.py --master tcp:127.0.0.1:{5760 + 10 * i})")
+    print("Press Ctrl-C to stop.", flush=True)
+    stopping = False
+
+    def _stop(signum: int, frame: object) -> None:
+        nonlocal stopping
+        stopping = True
+
+    signal.signal(signal.SIGINT, _stop)
+    signal.signal(signal.SIGTERM, _stop)
+    code = 0
+    while not stopping:
+        for part, proc in procs:
+            if proc.poll() is not None:
+                print(f"ecoswarm demo: {part.name} exited with {proc.returncode}; stopping",
+                      file=sys.stderr)
+                stopping, code = True, 1
+        time.sleep(0.2)
+    for _, proc in reversed(procs):
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+    for part, proc in reversed(procs):
+        try:
+            proc.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            print(f"ecoswarm demo: {part.name} did not stop; killing it", file=sys.stderr)
+            proc.kill()
+    print("ecoswarm demo stopped.")
+    return code
