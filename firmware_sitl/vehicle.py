@@ -57,7 +57,7 @@ class VehicleConfig:
     sysid: int = 1
     home: GeoPoint = DEFAULT_HOME
     seed: int = 0
-    noise: bool = True
+    noise: bool = True  # False: ideal sensors, the controller flies on the true state
     params_path: Path | None = None
     airframe: str = "f450"
     gains: str = "spirala"  # the flight set; "linie" is the thesis line set (yaw zeta 0.025)
@@ -138,25 +138,20 @@ class Vehicle(CommandsMixin):
         self.time_s = t = self.time_s + dt
         self.steps += 1
         x = self.x
-        # sensors and estimation
-        if self.contact and self.thrust_cmd_n <= self.airframe.weight_n:
-            force = (0.0, 0.0, -GRAVITY_M_S2)  # resting: the ground holds the weight
-        else:
-            force = rigid_body.specific_force_body(x, sum(self.rotor_thrusts), self.body)
         sens = self.sensors
-        imu = sens.imu((x[10], x[11], x[12]), force)
-        self.estimator.predict(imu, sens.heading(rigid_body.yaw_of(x)), dt, self.landed)
         fix = sens.gps(t, (x[0], x[1], x[2]), (x[3], x[4], x[5]))
         if fix is not None:
             self.last_gps = fix
-            self.estimator.correct_gps(fix)
             if self.home is None and fix.fix_type >= 3:
                 self._set_home_point(fix.position)
-        baro = sens.baro(t, x[2])
-        if baro is not None:
-            self.estimator.correct_baro(baro, t - self._last_baro_s)
-            self._last_baro_s = t
-        self.est = est = self.estimator.estimate()
+        if self.cfg.noise:
+            self.est = est = self._estimate(x, fix, t)
+        else:  # ideal sensors: the controller flies on the true state, as the thesis's sims do
+            if fix is not None and fix.fix_type >= 3:
+                self.estimator.have_position = True
+            roll, pitch, yaw = rigid_body.euler_zyx(x)
+            self.est = est = NavEstimate((x[0], x[1], x[2]), (x[3], x[4], x[5]), roll, pitch,
+                                         yaw, (x[10], x[11], x[12]))
         # modes -> setpoint -> PD cascade -> rotors
         sp = self.modes.update(t, est, self.sticks, dt)
         commanded = self._rotor_commands(sp, est)
@@ -176,6 +171,24 @@ class Vehicle(CommandsMixin):
             self._energy_j = 0.0
         if self.steps % SLOW_CHECKS_EVERY == 0:
             self._slow_checks(est)
+
+    def _estimate(self, x: rigid_body.State, fix: GpsFix | None, t: float) -> NavEstimate:
+        """Run the sensors and the estimator one step (noise on)."""
+        if self.contact and self.thrust_cmd_n <= self.airframe.weight_n:
+            force = (0.0, 0.0, -GRAVITY_M_S2)  # resting: the ground holds the weight
+        else:
+            force = rigid_body.specific_force_body(x, sum(self.rotor_thrusts), self.body)
+        sens = self.sensors
+        imu = sens.imu((x[10], x[11], x[12]), force)
+        self.estimator.predict(imu, sens.heading(rigid_body.yaw_of(x)), self.STEP_S,
+                               self.landed)
+        if fix is not None:
+            self.estimator.correct_gps(fix)
+        baro = sens.baro(t, x[2])
+        if baro is not None:
+            self.estimator.correct_baro(baro, t - self._last_baro_s)
+            self._last_baro_s = t
+        return self.estimator.estimate()
 
     def _rotor_commands(self, sp, est: NavEstimate) -> tuple[float, ...]:
         rc = self.rotors
