@@ -1,0 +1,306 @@
+"""Obstacles and exact segment tests in the local scenario frame (x east, y north, z up, metres).
+
+Obstacles are boxes (2D or 3D), circles (2D) and vertical cylinders (3D). Every test here is
+exact for the set it names, so that a path that passes them is safe without sampling:
+
+- ``segment_distance(obs, p, q)`` is the exact Euclidean distance between the segment [p, q] and
+  a box or circle (0 when they intersect).
+- ``segment_hits_inflated(obs, p, q, d)`` says whether the segment comes closer than ``d`` to the
+  obstacle. For cylinders it tests against the cylinder grown by ``d`` in radius and by ``d``
+  at both caps, a superset of the true Minkowski sum: conservative, never optimistic.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class Box:
+    """Axis-aligned box, ``min_m`` and ``max_m`` corners (2 or 3 coordinates, metres)."""
+
+    min_m: tuple[float, ...]
+    max_m: tuple[float, ...]
+
+    @property
+    def dim(self) -> int:
+        return len(self.min_m)
+
+    def bounds(self, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        return np.asarray(self.min_m) - margin_m, np.asarray(self.max_m) + margin_m
+
+
+@dataclass(frozen=True)
+class Circle:
+    """2D disc of centre ``center_m`` (x, y) and radius ``radius_m``."""
+
+    center_m: tuple[float, float]
+    radius_m: float
+
+    @property
+    def dim(self) -> int:
+        return 2
+
+    def bounds(self, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        c, r = np.asarray(self.center_m), self.radius_m + margin_m
+        return c - r, c + r
+
+
+@dataclass(frozen=True)
+class Cylinder:
+    """Vertical solid cylinder: axis at ``center_m`` (x, y), radius, z in [z_min_m, z_max_m]."""
+
+    center_m: tuple[float, float]
+    radius_m: float
+    z_min_m: float
+    z_max_m: float
+
+    @property
+    def dim(self) -> int:
+        return 3
+
+    def bounds(self, margin_m: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+        c, r = np.asarray(self.center_m), self.radius_m + margin_m
+        return (np.array([c[0] - r, c[1] - r, self.z_min_m - margin_m]),
+                np.array([c[0] + r, c[1] + r, self.z_max_m + margin_m]))
+
+
+Obstacle = Box | Circle | Cylinder
+
+
+def point_distance(obs: Obstacle, p: np.ndarray) -> float:
+    """Euclidean distance from point ``p`` to the obstacle (0 inside); cylinders: exact too."""
+    p = np.asarray(p, dtype=float)
+    if isinstance(obs, Box):
+        lo, hi = obs.bounds()
+        return float(np.linalg.norm(np.maximum(0.0, np.maximum(lo - p, p - hi))))
+    if isinstance(obs, Circle):
+        return max(0.0, float(np.linalg.norm(p - np.asarray(obs.center_m))) - obs.radius_m)
+    radial = max(0.0, float(np.linalg.norm(p[:2] - np.asarray(obs.center_m))) - obs.radius_m)
+    vertical = max(0.0, obs.z_min_m - p[2], p[2] - obs.z_max_m)
+    return float(np.hypot(radial, vertical))
+
+
+def _point_segment_distance(c: np.ndarray, p: np.ndarray, q: np.ndarray) -> float:
+    d = q - p
+    dd = float(d @ d)
+    tau = 0.0 if dd < _EPS else min(1.0, max(0.0, float((c - p) @ d) / dd))
+    return float(np.linalg.norm(p + tau * d - c))
+
+
+def _segment_segment_distance(p1, q1, p2, q2) -> float:
+    """Exact distance between two segments (any dimension), by the clamped closest-point method."""
+    d1, d2, r = q1 - p1, q2 - p2, p1 - p2
+    a, e, f = float(d1 @ d1), float(d2 @ d2), float(d2 @ r)
+    if a < _EPS and e < _EPS:
+        return float(np.linalg.norm(r))
+    if a < _EPS:
+        return _point_segment_distance(p1, p2, q2)
+    if e < _EPS:
+        return _point_segment_distance(p2, p1, q1)
+    c, b = float(d1 @ r), float(d1 @ d2)
+    den = a * e - b * b
+    s = min(1.0, max(0.0, (b * f - c * e) / den)) if den > _EPS else 0.0
+    t = (b * s + f) / e
+    if t < 0.0:
+        t, s = 0.0, min(1.0, max(0.0, -c / a))
+    elif t > 1.0:
+        t, s = 1.0, min(1.0, max(0.0, (b - c) / a))
+    return float(np.linalg.norm(p1 + s * d1 - (p2 + t * d2)))
+
+
+def segment_intersects_box(lo: np.ndarray, hi: np.ndarray, p: np.ndarray, q: np.ndarray) -> bool:
+    """Slab test: does the closed segment [p, q] meet the closed box [lo, hi]?"""
+    t0, t1 = 0.0, 1.0
+    d = q - p
+    for i in range(len(p)):
+        if abs(d[i]) < _EPS:
+            if p[i] < lo[i] or p[i] > hi[i]:
+                return False
+            continue
+        a, b = (lo[i] - p[i]) / d[i], (hi[i] - p[i]) / d[i]
+        if a > b:
+            a, b = b, a
+        t0, t1 = max(t0, a), min(t1, b)
+        if t0 > t1:
+            return False
+    return True
+
+
+def _box_edges(lo: np.ndarray, hi: np.ndarray):
+    dim = len(lo)
+    corners = [np.array(c) for c in product(*[(lo[i], hi[i]) for i in range(dim)])]
+    if dim == 2:
+        return corners, []
+    edges = []
+    for a, b in product(range(len(corners)), repeat=2):
+        if a < b and int(np.sum(corners[a] != corners[b])) == 1:
+            edges.append((corners[a], corners[b]))
+    return corners, edges
+
+
+def segment_distance(obs: Box | Circle, p: np.ndarray, q: np.ndarray) -> float:
+    """Exact Euclidean distance between the segment [p, q] and a box or circle (0 if they meet).
+
+    For a box the minimum is reached at an endpoint of the segment, or against a corner (2D) or an
+    edge (3D) of the box; all candidates are evaluated.
+    """
+    p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+    if isinstance(obs, Circle):
+        return max(0.0, _point_segment_distance(np.asarray(obs.center_m), p, q) - obs.radius_m)
+    lo, hi = obs.bounds()
+    if segment_intersects_box(lo, hi, p, q):
+        return 0.0
+    best = min(point_distance(obs, p), point_distance(obs, q))
+    corners, edges = _box_edges(lo, hi)
+    if edges:
+        for a, b in edges:
+            best = min(best, _segment_segment_distance(p, q, a, b))
+    else:
+        for c in corners:
+            best = min(best, _point_segment_distance(c, p, q))
+    return best
+
+
+def _segment_hits_cylinder(obs: Cylinder, p: np.ndarray, q: np.ndarray, d: float) -> bool:
+    """Segment against the cylinder of radius r+d and z range [z_min-d, z_max+d], exactly."""
+    dz = q[2] - p[2]
+    lo_t, hi_t = 0.0, 1.0
+    zlo, zhi = obs.z_min_m - d, obs.z_max_m + d
+    if abs(dz) < _EPS:
+        if p[2] < zlo or p[2] > zhi:
+            return False
+    else:
+        a, b = sorted(((zlo - p[2]) / dz, (zhi - p[2]) / dz))
+        lo_t, hi_t = max(lo_t, a), min(hi_t, b)
+        if lo_t > hi_t:
+            return False
+    c = np.asarray(obs.center_m)
+    a0 = p[:2] + lo_t * (q[:2] - p[:2])
+    a1 = p[:2] + hi_t * (q[:2] - p[:2])
+    return _point_segment_distance(c, a0, a1) < obs.radius_m + d
+
+
+def segment_hits_inflated(obs: Obstacle, p: np.ndarray, q: np.ndarray, d: float) -> bool:
+    """True if the segment [p, q] comes strictly closer than ``d`` metres to the obstacle
+    (for d = 0: touches it, up to 1 nm)."""
+    p, q = np.asarray(p, dtype=float), np.asarray(q, dtype=float)
+    d = max(float(d), 1e-9)
+    if isinstance(obs, Cylinder):
+        return _segment_hits_cylinder(obs, p, q, d)
+    lo, hi = obs.bounds(d)
+    if not segment_intersects_box(lo, hi, p, q):
+        return False  # cheap reject: the inflated set lies inside the grown bounding box
+    return segment_distance(obs, p, q) < d
+
+
+def point_inside_inflated(obs: Obstacle, p: np.ndarray, d: float) -> bool:
+    """True if ``p`` is strictly closer than ``d`` to the obstacle (cylinder: conservative set)."""
+    return segment_hits_inflated(obs, p, p, d)
+
+
+def point_segment_distance2(cx: float, cy: float, p, q) -> float:
+    """Distance from (cx, cy) to the 2D segment [p, q], plain floats (hot path of the checks)."""
+    ex, ey = q[0] - p[0], q[1] - p[1]
+    ee = ex * ex + ey * ey
+    t = 0.0 if ee < 1e-24 else min(1.0, max(0.0, ((cx - p[0]) * ex + (cy - p[1]) * ey) / ee))
+    return math.hypot(p[0] + t * ex - cx, p[1] + t * ey - cy)
+
+
+def box2_distance(lo, hi, p, q) -> float:
+    """Exact distance segment–2D box in floats (same candidates as geometry.segment_distance)."""
+    t0, t1 = 0.0, 1.0
+    hit = True
+    for a, b, x, y in zip(lo, hi, p, q, strict=True):
+        e = y - x
+        if abs(e) < 1e-12:
+            if x < a or x > b:
+                hit = False
+                break
+            continue
+        u, w = sorted(((a - x) / e, (b - x) / e))
+        t0, t1 = max(t0, u), min(t1, w)
+        if t0 > t1:
+            hit = False
+            break
+    if hit:
+        return 0.0
+
+    def pt_box(x, y):
+        return math.hypot(max(lo[0] - x, 0.0, x - hi[0]), max(lo[1] - y, 0.0, y - hi[1]))
+
+    best = min(pt_box(*p), pt_box(*q))
+    for cx in (lo[0], hi[0]):
+        for cy in (lo[1], hi[1]):
+            best = min(best, point_segment_distance2(cx, cy, p, q))
+    return best
+
+
+def polyline_clearance(obstacles: tuple[Obstacle, ...], pts: np.ndarray) -> np.ndarray:
+    """Per-segment exact clearance (m) of the polyline ``pts`` (K, D) from boxes and circles.
+
+    Cylinders are measured by their conservative capped set, see ``segment_hits_inflated``: the
+    value returned for them is the distance to the cylinder with rounded-off caps treated as flat.
+    """
+    out = np.full(len(pts) - 1, np.inf)
+    flat = np.asarray(pts, dtype=float).tolist()
+    for k in range(len(pts) - 1):
+        for obs in obstacles:
+            if len(flat[k]) == 2 and isinstance(obs, Box):
+                out[k] = min(out[k], box2_distance(obs.min_m, obs.max_m, flat[k], flat[k + 1]))
+            elif isinstance(obs, Circle):
+                out[k] = min(out[k], max(0.0, point_segment_distance2(
+                    obs.center_m[0], obs.center_m[1], flat[k], flat[k + 1]) - obs.radius_m))
+            elif isinstance(obs, Cylinder):
+                out[k] = min(out[k], _cylinder_clearance(obs, pts[k], pts[k + 1]))
+            else:
+                out[k] = min(out[k], segment_distance(obs, pts[k], pts[k + 1]))
+    return out
+
+
+def _cylinder_clearance(obs: Cylinder, p: np.ndarray, q: np.ndarray) -> float:
+    """Largest d (to 1 mm) with ``segment_hits_inflated`` false: a conservative clearance."""
+    if _segment_hits_cylinder(obs, p, q, 0.0):
+        return 0.0
+    lo, hi = 0.0, 1.0
+    while not _segment_hits_cylinder(obs, p, q, hi):
+        lo, hi = hi, 2.0 * hi
+        if hi > 1e6:
+            return np.inf
+    while hi - lo > 1e-3:
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if not _segment_hits_cylinder(obs, p, q, mid) else (lo, mid)
+    return lo
+
+
+def halfspaces(obs: Obstacle, margin_m: float, n_sides: int = 8) -> list[tuple[np.ndarray, float]]:
+    """Half-spaces ``n·x >= h`` whose union is the outside of a polytope containing the obstacle
+    grown by ``margin_m``: box faces; for circles and cylinders a circumscribed regular
+    ``n_sides``-gon (plus the two caps for cylinders). Used by the big-M disjunctions of eq. 7.7.
+    """
+    if isinstance(obs, Box):
+        lo, hi = obs.bounds(margin_m)
+        out = []
+        for i in range(obs.dim):
+            e = np.zeros(obs.dim)
+            e[i] = 1.0
+            out += [(-e, -float(lo[i])), (e, float(hi[i]))]
+        return out
+    c, r = np.asarray(obs.center_m), obs.radius_m + margin_m
+    th = 2.0 * np.pi * np.arange(n_sides) / n_sides
+    dim = obs.dim
+    out = []
+    for a in th:
+        n = np.zeros(dim)
+        n[:2] = (np.cos(a), np.sin(a))
+        out.append((n, float(n[:2] @ c) + r))  # tangent side at distance r: polygon contains disc
+    if isinstance(obs, Cylinder):
+        ez = np.array([0.0, 0.0, 1.0])
+        out += [(-ez, -(obs.z_min_m - margin_m)), (ez, obs.z_max_m + margin_m)]
+    return out

@@ -1,0 +1,405 @@
+"""OPTACC family (thesis eq. 7.7-7.8, 7.10-7.12): mixed-integer planning solved by SCIP via cvxpy.
+
+Model, per vehicle i, steps k = 0..N-1 of δt (frame: scenario local x east, y north, z up, m):
+
+- discrete double integrator (eq. 7.5): r_{k+1} = r_k + δt v_k + δt²/2 u_k, v_{k+1} = v_k + δt u_k,
+  at rest at start and goal (fixed final state);
+- ‖v_k‖ ≤ v_max, ‖u_k‖ ≤ a_max as exact second-order cones;
+- objective Σ‖u_k‖² (OPTACC), Σ‖u_k − u_{k−1}‖² (OPTDACC) or Σ‖u_{k+1} − 2u_k + u_{k−1}‖²
+  (OPTDDACC), with u = 0 before the start and after the goal (the vehicle hovers there).
+
+Obstacle and pair avoidance differ from the printed eq. 7.7 on purpose. The thesis constrains the
+sample points only and inflates the box by v_max·δt·sin(π/4)/2 so that chords between samples do
+not cut a corner. Here, per step k, the three Bézier control points of the exact quadratic motion
+over [t_k, t_{k+1}] — r_k, r_k + v_k δt/2 and r_{k+1} — must lie in one common half-space outside
+the obstacle grown by the safety distance; the curve lies in their convex hull, so the continuous
+motion is safe and no δt-dependent margin is needed. The same holds for the relative motion of a
+pair, with the four half-planes of eq. 7.10 at the scenario's separation distance. For δt > 0.5 s
+each step is split into pieces (de Casteljau) that each choose their half-space, which removes
+most of the conservatism of one half-space per long step (``options.optacc_substeps``).
+
+Binaries only exist where they can matter: a step's reachable set (the lens of points reachable
+from the start and able to reach the goal in time under v_max, a_max, rest to rest) is compared
+with each obstacle's and pair's half-spaces; big-M of each is its largest violation inside that
+set (arena-sized, never 1e6), and half-spaces that cannot hold there are dropped.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+
+import cvxpy as cp
+import numpy as np
+
+from companion.planning.checks import check_all
+from companion.planning.errors import Infeasible, SolverFailure, SolverTimeout
+from companion.planning.geometry import halfspaces, polyline_clearance
+from companion.planning.result import PlanResult, discrete_cost, held_trajectory
+from companion.planning.scenario import Scenario
+from companion.planning.scip import quiet_stderr, solve_scip
+
+# Measured on the thesis scene at δt = 0.2 s (medians over constraint orderings): SCIP's MPEC
+# heuristic took half the solve time and never found the incumbent (subnlp does); capping root
+# separation rounds at 3 halves the rest (the outer-approximation cuts stall early anyway).
+SCIP_TUNING = {"heuristics/mpec/freq": -1, "separating/maxroundsroot": 3}
+
+
+def reach_from_rest_m(t_s: float, v_max: float, a_max: float) -> float:
+    """Farthest distance (m) from a rest point after t_s under |v| ≤ v_max, |a| ≤ a_max."""
+    t_s = max(0.0, t_s)
+    if t_s <= v_max / a_max:
+        return 0.5 * a_max * t_s * t_s
+    return v_max * t_s - v_max * v_max / (2.0 * a_max)
+
+
+@dataclass(frozen=True)
+class StepRegion:
+    """Two balls (centre, radius m) whose intersection contains all control points of one
+    vehicle's step: reachable from the start and able to reach the goal in time."""
+
+    balls: tuple[tuple[np.ndarray, float], ...]
+
+    def max_dot(self, n: np.ndarray) -> float:
+        """Exact support function max n·x over the intersection of the two balls (a lens)."""
+        (c1, r1), (c2, r2) = self.balls
+        x1, x2 = c1 + r1 * n, c2 + r2 * n
+        cands = []
+        if np.linalg.norm(x1 - c2) <= r2:
+            cands.append(float(n @ x1))
+        if np.linalg.norm(x2 - c1) <= r1:
+            cands.append(float(n @ x2))
+        if cands:
+            return max(cands)
+        d = float(np.linalg.norm(c2 - c1))
+        if d < 1e-12:
+            return float(n @ c1) + min(r1, r2)
+        e = (c2 - c1) / d
+        a = (d * d + r1 * r1 - r2 * r2) / (2 * d)
+        rho = np.sqrt(max(r1 * r1 - a * a, 0.0))  # the spheres' intersection circle
+        return float(n @ (c1 + a * e)) + rho * float(np.linalg.norm(n - (n @ e) * e))
+
+    def min_dot(self, n: np.ndarray) -> float:
+        return -self.max_dot(-n)
+
+
+def step_regions(sc: Scenario, start: np.ndarray, goal: np.ndarray) -> list[StepRegion]:
+    """Reachability regions of each step k (from the start after t_{k+1}, to the goal from t_k)."""
+    v, a, dt, n = sc.limits.v_max_m_s, sc.limits.a_max_m_s2, sc.dt_s, sc.n_steps
+    pad = v * dt / 2.0  # the middle control point is up to |v|δt/2 off the curve
+    out = []
+    for k in range(n):
+        ra = reach_from_rest_m((k + 1) * dt, v, a) + pad
+        rb = reach_from_rest_m(sc.horizon_s - k * dt, v, a) + pad
+        out.append(StepRegion(((start, ra), (goal, rb))))
+    return out
+
+
+def _pair_bounds(ri: StepRegion, rj: StepRegion, n: np.ndarray) -> tuple[float, float]:
+    """Bounds on n·(r_i − r_j) over the two regions."""
+    return ri.max_dot(n) - rj.min_dot(n), ri.min_dot(n) - rj.max_dot(n)
+
+
+def objective_value(u: np.ndarray, planner: str) -> float:
+    """Numeric value of the variant's objective for inputs u (n, D), u = 0 outside."""
+    order = 2 if planner.endswith("ddacc") else 1 if planner.endswith("dacc") else 0
+    up = np.vstack([np.zeros((1, u.shape[1])), u, np.zeros((1, u.shape[1]))])
+    w = np.diff(up, n=order, axis=0) if order else u
+    return float(np.sum(w * w))
+
+
+def objective_expression(u: cp.Variable, planner: str) -> cp.Expression:
+    if planner.endswith("ddacc"):
+        z = cp.Constant(np.zeros((1, u.shape[1])))
+        up = cp.vstack([z, u, z])
+        return cp.sum_squares(up[2:] - 2 * up[1:-1] + up[:-2])
+    if planner.endswith("dacc"):
+        z = cp.Constant(np.zeros((1, u.shape[1])))
+        up = cp.vstack([z, u, z])
+        return cp.sum_squares(up[1:] - up[:-1])
+    return cp.sum_squares(u)
+
+
+def epigraph_objective(u: cp.Variable, planner: str, cons: list) -> cp.Expression:
+    """The objective as Σ_k t_k with one small cone t_k ≥ ‖w_k‖² per term w_k (u_k, or its
+    differences) instead of one big cone: SCIP separates the small ones per step (measured a
+    little faster). Same optimum as ``objective_expression``."""
+    z = cp.Constant(np.zeros((1, u.shape[1])))
+    if planner.endswith("ddacc"):
+        up = cp.vstack([z, u, z])
+        w = up[2:] - 2 * up[1:-1] + up[:-2]
+    elif planner.endswith("dacc"):
+        up = cp.vstack([z, u, z])
+        w = up[1:] - up[:-1]
+    else:
+        w = u
+    t = cp.Variable(w.shape[0], nonneg=True)
+    cons.append(cp.sum(cp.square(w), axis=1) <= t)
+    return cp.sum(t)
+
+
+def _bezier_coefficients(dt: float, substeps: int) -> list[list[tuple[float, float]]]:
+    """(c_v, c_u) of the 3 Bézier control points r_k + c_v v_k + c_u u_k of each of ``substeps``
+    equal pieces of r(τ) = r_k + v_k τ + u_k τ²/2 over one step: P0 = r(a),
+    P1 = r(a) + v(a)(b−a)/2, P2 = r(b)."""
+    h = dt / substeps
+    out = []
+    for s in range(substeps):
+        a = s * h
+        out.append([(a, a * a / 2), (a + h / 2, a * a / 2 + a * h / 2),
+                    (a + h, (a + h) ** 2 / 2)])
+    return out
+
+
+class _Rows:
+    """Disjunction rows n·q − M z ≥ h − M collected as sparse triplets, so the whole model has
+    a handful of cvxpy constraints (cvxpy compiles 100s of small ones ~10× slower)."""
+
+    def __init__(self, n: int, dim: int):
+        self.n, self.dim = n, dim
+        self.trip: dict[tuple[int, int], list[list]] = {}
+        self.rhs: list[float] = []
+        self.z_rows: list[int] = []
+        self.z_cols: list[int] = []
+        self.z_vals: list[float] = []
+        self.groups: list[list[int]] = []
+        self.n_z = 0
+
+    def _coef(self, veh: int, kind: int, k: int, d: int, val: float, row: int) -> None:
+        if val != 0.0:
+            rows = self.n + (0 if kind == 2 else 1)
+            self.trip.setdefault((veh, kind), [[], [], []])
+            t = self.trip[(veh, kind)]
+            t[0].append(row)
+            t[1].append(d * rows + k)
+            t[2].append(val)
+
+    def disjunction(self, signs: list[tuple[int, float]], k: int, pieces, cands) -> int:
+        """For every piece, some candidate half-space holds at all its 3 control points."""
+        used = 0
+        for piece in pieces:
+            zs = list(range(self.n_z, self.n_z + len(cands))) if len(cands) > 1 else [None]
+            for zi, (nv, h, m) in zip(zs * (1 if zs[0] is not None else len(cands)), cands,
+                                      strict=False):
+                for cv, cu in piece:
+                    row = len(self.rhs)
+                    for veh, sg in signs:
+                        for d in range(self.dim):
+                            self._coef(veh, 0, k, d, sg * nv[d], row)
+                            self._coef(veh, 1, k, d, sg * cv * nv[d], row)
+                            self._coef(veh, 2, k, d, sg * cu * nv[d], row)
+                    if zi is None:
+                        self.rhs.append(h)
+                    else:
+                        self.rhs.append(h - m)
+                        self.z_rows.append(row)
+                        self.z_cols.append(zi)
+                        self.z_vals.append(-m)
+            if zs[0] is not None:
+                self.groups.append(zs)
+                self.n_z += len(cands)
+                used += len(cands)
+        return used
+
+    def constraints(self, rs, vs, us, z_fixed: np.ndarray | None = None) -> list:
+        """The rows as cvxpy constraints; with ``z_fixed`` the binaries are constants (a convex
+        problem: one face per piece)."""
+        if not self.rhs:
+            return []
+        from scipy import sparse
+
+        m = len(self.rhs)
+        expr = 0
+        self.mats = []
+        for (veh, kind), (ri, ci, val) in self.trip.items():
+            var = (rs, vs, us)[kind][veh]
+            mat = sparse.csr_matrix((val, (ri, ci)), shape=(m, var.size))
+            self.mats.append((mat, var))
+            expr = expr + mat @ cp.vec(var, order="F")
+        cons = []
+        if self.n_z:
+            zmat = sparse.csr_matrix((self.z_vals, (self.z_rows, self.z_cols)),
+                                     shape=(m, self.n_z))
+            if z_fixed is not None:
+                expr = expr + zmat @ z_fixed
+            else:
+                self.z = cp.Variable(self.n_z, boolean=True)
+                expr = expr + zmat @ self.z
+                g_rows = [g for g, grp in enumerate(self.groups) for _ in grp]
+                g_cols = [c for grp in self.groups for c in grp]
+                cons.append(sparse.csr_matrix((np.ones(len(g_cols)), (g_rows, g_cols)),
+                                              shape=(len(self.groups), self.n_z)) @ self.z >= 1)
+        cons.append(expr >= np.asarray(self.rhs))
+        return cons
+
+    def choose(self, values: dict) -> np.ndarray:
+        """One face per disjunction for given trajectories (cvxpy variable -> value): the one
+        whose rows have the largest smallest slack."""
+        lhs = sum(mat @ np.asarray(values[var]).ravel(order="F") for mat, var in self.mats)
+        h = np.asarray(self.rhs).copy()
+        h[self.z_rows] -= np.asarray(self.z_vals)  # binary rows: h − M + M
+        slack = lhs - h
+        by_col: dict[int, float] = {}
+        for row, col in zip(self.z_rows, self.z_cols, strict=True):
+            by_col[col] = min(by_col.get(col, np.inf), slack[row])
+        z0 = np.zeros(self.n_z)
+        for grp in self.groups:
+            z0[max(grp, key=lambda c: by_col.get(c, -np.inf))] = 1.0
+        return z0
+
+
+def _candidates(region_max, region_min, faces):
+    """Half-spaces that can hold somewhere in the region, with their big-M; None if one holds
+    everywhere (nothing to decide)."""
+    cands = [(nv, h, h - region_min(nv)) for nv, h in faces if region_max(nv) >= h]
+    if any(m <= 0 for _, _, m in cands):
+        return None
+    return cands
+
+
+def build_optacc(sc: Scenario) -> OptaccModel:
+    """Build the cvxpy problem of OPTACC / OPTDACC / OPTDDACC for every vehicle of ``sc``."""
+    dim, n, dt = sc.dim, sc.n_steps, sc.dt_s
+    vmax, amax = sc.limits.v_max_m_s, sc.limits.a_max_m_s2
+    rs, vs, us, cons, objective = [], [], [], [], 0
+    regions = []
+    n_bin = n_pruned = 0
+    substeps = sc.options.optacc_substeps or max(1, int(np.ceil(dt / 0.5 - 1e-9)))
+    pieces = _bezier_coefficients(dt, substeps)
+    rows = _Rows(n, dim)
+    obstacle_faces = [halfspaces(o, sc.safety_distance_m, sc.options.polygon_sides)
+                      for o in sc.obstacles]
+    for i, spec in enumerate(sc.vehicles):
+        r, v, u = cp.Variable((n + 1, dim)), cp.Variable((n + 1, dim)), cp.Variable((n, dim))
+        rs.append(r)
+        vs.append(v)
+        us.append(u)
+        cons += [r[0] == spec.start, v[0] == 0, r[n] == spec.goal, v[n] == 0,
+                 r[1:] == r[:-1] + dt * v[:-1] + (dt * dt / 2) * u, v[1:] == v[:-1] + dt * u,
+                 cp.norm(v, 2, axis=1) <= vmax, cp.norm(u, 2, axis=1) <= amax]
+        objective = objective + epigraph_objective(u, sc.planner, cons)
+        reg = step_regions(sc, spec.start, spec.goal)
+        regions.append(reg)
+        lo = np.array([[max(c[d] - rad for c, rad in g.balls) for d in range(dim)] for g in reg])
+        hi = np.array([[min(c[d] + rad for c, rad in g.balls) for d in range(dim)] for g in reg])
+        cons += [r[1:] >= lo, r[1:] <= hi]  # implied by the limits; tightens the relaxation
+        for k in range(n):
+            for faces in obstacle_faces:
+                cands = _candidates(reg[k].max_dot, reg[k].min_dot, faces)
+                if cands is None:
+                    continue
+                if not cands:
+                    raise Infeasible(f"vehicle {spec.id}: obstacle blocks the reachable set at "
+                                     f"t={k * dt:.2f} s", field="obstacles")
+                n_bin += rows.disjunction([(i, 1.0)], k, pieces, cands)
+                n_pruned += len(faces) - len(cands)
+    if len(sc.vehicles) > 1:
+        sep = float(sc.separation_m or 0.0)
+        axes = [(np.eye(dim)[d] * s, sep) for d in range(dim) for s in (1.0, -1.0)]
+        for i in range(len(sc.vehicles)):
+            for j in range(i + 1, len(sc.vehicles)):
+                for k in range(n):
+                    ri, rj = regions[i][k], regions[j][k]
+                    cands = _candidates(lambda nv, ri=ri, rj=rj: _pair_bounds(ri, rj, nv)[0],
+                                        lambda nv, ri=ri, rj=rj: _pair_bounds(ri, rj, nv)[1],
+                                        axes)
+                    if cands is None:
+                        continue
+                    if not cands:
+                        raise Infeasible(f"vehicles {sc.vehicles[i].id}, {sc.vehicles[j].id} "
+                                         "cannot keep separation", field="separation_m")
+                    n_bin += rows.disjunction([(i, 1.0), (j, -1.0)], k, pieces, cands)
+    prob = cp.Problem(cp.Minimize(objective), cons + rows.constraints(rs, vs, us))
+    return OptaccModel(prob, rs, vs, us, {"binaries": n_bin, "half_spaces_pruned": n_pruned},
+                       rows, cons, objective)
+
+
+@dataclass
+class OptaccModel:
+    """The OPTACC problem and what the warm start needs to rebuild it with fixed binaries."""
+
+    problem: cp.Problem
+    r: list
+    v: list
+    u: list
+    info: dict
+    rows: _Rows
+    base_constraints: list
+    objective: cp.Expression
+
+
+def warm_start(sc: Scenario, m: OptaccModel) -> dict | None:
+    """A feasible OPTACC point for SCIP from IRRTOPTACC: its trajectories pick one face per
+    disjunction, the convex problem with those faces fixed is solved by Clarabel. None when
+    any step fails (it is only a hint). Used for formations, where SCIP's own heuristics find
+    poor incumbents late."""
+    from companion.planning.errors import PlanningError
+    from companion.planning.formation import plan_irrtopt
+
+    try:
+        res = plan_irrtopt(replace(sc, planner="irrtoptacc"))
+    except PlanningError:
+        return None
+    guess = {}
+    for tr, r, v, u in zip(res.vehicles, m.r, m.v, m.u, strict=True):
+        guess.update({r: tr.position_m, v: tr.velocity_m_s, u: tr.acceleration_m_s2[:-1]})
+    if not m.rows.n_z:
+        return guess
+    z0 = m.rows.choose(guess)
+    fixed = cp.Problem(cp.Minimize(m.objective),
+                       m.base_constraints + m.rows.constraints(m.r, m.v, m.u, z_fixed=z0))
+    try:
+        fixed.solve(solver=cp.CLARABEL, time_limit=float(sc.options.time_limit_s))
+    except cp.error.SolverError:
+        return None
+    if fixed.status != cp.OPTIMAL:
+        return None
+    warm = {var: var.value for var in (*m.r, *m.v, *m.u)}
+    warm[m.rows.z] = z0
+    return warm
+
+
+def plan_optacc(sc: Scenario) -> PlanResult:
+    """Solve OPTACC / OPTDACC / OPTDDACC for every vehicle jointly; checked ``PlanResult``."""
+    t0 = time.perf_counter()
+    m = build_optacc(sc)
+    prob, rs, vs, us, info = m.problem, m.r, m.v, m.u, m.info
+    warm = warm_start(sc, m) if len(sc.vehicles) > 1 else None
+    info["warm_start"] = warm is not None
+    params = {"limits/gap": float(sc.options.mip_gap), **SCIP_TUNING}
+    with quiet_stderr():  # SCIP gets what is left of time_limit_s after building and warm start
+        model = solve_scip(prob, params, warm, deadline=t0 + sc.options.time_limit_s)
+    elapsed = time.perf_counter() - t0
+    scip_status = model.getStatus()
+    if scip_status == "infeasible":
+        raise Infeasible("SCIP proved the OPTACC problem infeasible (horizon, limits, obstacles "
+                         "or separation)", field="horizon_s")
+    if model.getNSols() > 0:
+        gap = float(model.getGap())
+        gap = None if gap >= 1e19 else gap  # SCIP's infinity: no dual bound yet
+        status = "optimal" if scip_status in ("optimal", "gaplimit") else "feasible"
+    elif warm is not None and scip_status == "timelimit":
+        for var, value in warm.items():  # the warm start is OPTACC-feasible: return it
+            var.value = value
+        bound = float(model.getDualbound())
+        obj = float(sum(objective_value(u.value, sc.planner) for u in us))
+        gap = (obj - bound) / obj if abs(bound) < 1e19 and obj > 0 else None
+        status = "feasible"
+        info["from_warm_start"] = True
+    elif scip_status == "timelimit":
+        raise SolverTimeout(f"SCIP found no solution within {sc.options.time_limit_s} s",
+                            field="options.time_limit_s")
+    else:
+        raise SolverFailure(f"SCIP stopped with status {scip_status!r}", field="planner")
+    trs = tuple(held_trajectory(spec.id, sc.dt_s, r.value, v.value, u.value)
+                for spec, r, v, u in zip(sc.vehicles, rs, vs, us, strict=True))
+    min_sep = check_all(trs, sc.vehicles, sc.limits, sc.obstacles, sc.safety_distance_m,
+                        sc.separation_m)
+    clear = min((float(np.min(polyline_clearance(sc.obstacles, t.dense_position_m)))
+                 for t in trs), default=None) if sc.obstacles else None
+    info.update({"scip_status": scip_status,
+                 "objective": float(sum(objective_value(u.value, sc.planner) for u in us)),
+                 "scip_solve_time_s": float(model.getSolvingTime()),
+                 "nodes": int(model.getNNodes())})
+    return PlanResult(status, sc.planner, discrete_cost([u.value for u in us]), elapsed, trs,
+                      gap=gap, min_separation_m=min_sep, min_clearance_m=clear, info=info)

@@ -1,0 +1,328 @@
+"""IRRT* reference paths (thesis eq. 7.9, first stage): OMPL Informed RRT* + exact segment checks.
+
+Frame: scenario local x east, y north, z up (m). OMPL only sees a point validity callback on the
+obstacles grown by ``clearance_m + h/2``, h being the distance between the states its discrete
+motion check tests: any point of a checked motion is within h/2 of a valid state, so OMPL's paths
+keep ``clearance_m`` even between its checks. Every segment is then verified exactly anyway
+(``geometry.segment_hits_inflated``), and the path is shortcut greedily with the same exact test.
+
+The path is then pulled taut in its homotopy class (``tighten``); ``side_candidates`` offers the
+other classes around the blocking obstacles. The rest-to-rest time law turns a path into
+δt-spaced reference samples compatible with the limits: the minimum-energy arc-length profile of
+the discrete double integrator under v_max and a_max.
+"""
+
+from __future__ import annotations
+
+import functools
+import time
+
+import numpy as np
+
+from companion.planning.errors import Infeasible, InvalidInput, Unreachable
+from companion.planning.geometry import (
+    Box,
+    Circle,
+    Obstacle,
+    box2_distance,
+    point_segment_distance2,
+    segment_hits_inflated,
+)
+
+_SEEDED: list[int] = []
+CHECK_STEP_M = 0.05  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
+TIGHTEN_BUDGET_S = 0.006  # wall budget of one elastic-band tightening (s)
+
+
+def seed_once(seed: int) -> None:
+    """Seed OMPL's RNG once per process (OMPL refuses to reseed after its first sampler)."""
+    from ompl import util as ou
+
+    if not _SEEDED:
+        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+        ou.RNG.setSeed(int(seed))
+        _SEEDED.append(int(seed))
+
+
+def _fast_point_test(obs: Obstacle, d: float):
+    """Plain-float closure 'is p strictly within d of obs' (same sets as point_inside_inflated);
+    OMPL calls it for every sample, so no numpy here."""
+    d = max(float(d), 1e-9)
+    d2 = d * d
+    if isinstance(obs, Box):
+        lo, hi = obs.min_m, obs.max_m
+
+        def box(p) -> bool:
+            acc = 0.0
+            for x, a, b in zip(p, lo, hi, strict=False):
+                e = a - x if x < a else x - b if x > b else 0.0
+                acc += e * e
+                if acc >= d2:
+                    return False
+            return True
+        return box
+    cx, cy = obs.center_m
+    r2 = (obs.radius_m + d) ** 2
+    if isinstance(obs, Circle):
+        return lambda p: (p[0] - cx) ** 2 + (p[1] - cy) ** 2 < r2
+    z0, z1 = obs.z_min_m - d, obs.z_max_m + d
+    return lambda p: z0 < p[2] < z1 and (p[0] - cx) ** 2 + (p[1] - cy) ** 2 < r2
+
+
+@functools.lru_cache(maxsize=64)
+def _segment_tests(obstacles: tuple[Obstacle, ...], d: float):
+    """Per-obstacle closures 'segment (p, q) comes closer than d', plain floats on the common
+    path; exact (they defer to geometry's exact distance whenever the grown bounds are hit)."""
+    d = max(float(d), 1e-9)
+    tests = []
+    for obs in obstacles:
+        if isinstance(obs, Circle):
+            cx, cy = obs.center_m
+            rr = obs.radius_m + d
+
+            def circle(p, q, cx=cx, cy=cy, rr=rr) -> bool:
+                return point_segment_distance2(cx, cy, p, q) < rr
+            tests.append(circle)
+        elif isinstance(obs, Box):
+            lo = [a - d for a in obs.min_m]
+            hi = [b + d for b in obs.max_m]
+
+            def box(p, q, lo=lo, hi=hi, obs=obs, d=d) -> bool:
+                t0, t1 = 0.0, 1.0
+                for a, b, x, y in zip(lo, hi, p, q, strict=False):
+                    e = y - x
+                    if abs(e) < 1e-12:
+                        if x < a or x > b:
+                            return False
+                        continue
+                    u, w = (a - x) / e, (b - x) / e
+                    if u > w:
+                        u, w = w, u
+                    t0, t1 = max(t0, u), min(t1, w)
+                    if t0 > t1:
+                        return False
+                if len(p) == 2:
+                    return box2_distance(obs.min_m, obs.max_m, p, q) < d
+                return segment_hits_inflated(obs, np.asarray(p), np.asarray(q), d)
+            tests.append(box)
+        else:
+            tests.append(lambda p, q, obs=obs, d=d: segment_hits_inflated(
+                obs, np.asarray(p), np.asarray(q), d))
+    return tuple(tests)
+
+
+def segment_free(obstacles: tuple[Obstacle, ...], p: np.ndarray, q: np.ndarray,
+                 clearance_m: float) -> bool:
+    """Exact: the segment [p, q] keeps at least ``clearance_m`` from every obstacle."""
+    pl, ql = [float(x) for x in p], [float(x) for x in q]
+    return not any(t(pl, ql) for t in _segment_tests(tuple(obstacles), float(clearance_m)))
+
+
+def path_free(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: float) -> bool:
+    return all(segment_free(obstacles, path[k], path[k + 1], clearance_m)
+               for k in range(len(path) - 1))
+
+
+def shortcut(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: float) -> np.ndarray:
+    """Greedy exact shortcutting: from each kept vertex jump to the farthest visible vertex."""
+    out = [path[0]]
+    i = 0
+    while i < len(path) - 1:
+        j = len(path) - 1
+        while j > i + 1 and not segment_free(obstacles, path[i], path[j], clearance_m):
+            j -= 1
+        out.append(path[j])
+        i = j
+    return np.asarray(out)
+
+
+def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
+                   clearance_m: float, lo: np.ndarray, hi: np.ndarray, time_s: float,
+                   seed: int = 1, max_time_s: float = 1.0) -> np.ndarray:
+    """Informed RRT* shortest path (K, D) from start to goal keeping ``clearance_m`` (exactly).
+
+    ``lo``/``hi`` bound the sampling box (m); ``time_s`` is OMPL's planning budget, extended up
+    to ``max_time_s`` while no solution exists. The path is then shortcut and pulled taut
+    (``tighten``) with exact checks. Raises ``Unreachable`` when no solution is found in time.
+    """
+    start, goal = np.asarray(start, float), np.asarray(goal, float)
+    if path_free(obstacles, np.vstack([start, goal]), clearance_m):
+        return np.vstack([start, goal])  # the straight line is free: it is the optimum
+    from ompl import base as ob
+    from ompl import geometric as og
+
+    seed_once(seed)
+    dim = len(start)
+    space = ob.RealVectorStateSpace(dim)
+    bounds = ob.RealVectorBounds(dim)
+    for i in range(dim):
+        bounds.setLow(i, float(lo[i]))
+        bounds.setHigh(i, float(hi[i]))
+    space.setBounds(bounds)
+    si = ob.SpaceInformation(space)
+    grown = clearance_m + CHECK_STEP_M / 2.0
+
+    tests = [_fast_point_test(o, grown) for o in obstacles]
+
+    def valid(s) -> bool:
+        p = [s[i] for i in range(dim)]
+        return not any(t(p) for t in tests)
+
+    si.setStateValidityChecker(valid)
+    si.setStateValidityCheckingResolution(CHECK_STEP_M / space.getMaximumExtent())
+    si.setup()
+    s0, s1 = space.allocState(), space.allocState()
+    for i in range(dim):
+        s0[i], s1[i] = float(start[i]), float(goal[i])
+    pdef = ob.ProblemDefinition(si)
+    pdef.setStartAndGoalStates(s0, s1)
+    pdef.setOptimizationObjective(ob.PathLengthOptimizationObjective(si))
+    planner = og.InformedRRTstar(si)
+    planner.setProblemDefinition(pdef)
+    planner.setup()
+    t_end = time.perf_counter() + float(max_time_s)
+    planner.solve(float(time_s))
+    while not pdef.hasExactSolution() and time.perf_counter() < t_end:
+        planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
+    if not pdef.hasExactSolution():
+        raise Unreachable(f"IRRT* found no collision-free path in {max_time_s:.3f} s",
+                          field="vehicles")
+    sol = pdef.getSolutionPath()
+    path = np.array([[sol.getState(k)[i] for i in range(dim)] for k in range(sol.getStateCount())])
+    path[0], path[-1] = start, goal
+    if not path_free(obstacles, path, clearance_m):
+        raise Unreachable("IRRT* path failed the exact segment check", field="vehicles")
+    return tighten(obstacles, shortcut(obstacles, path, clearance_m), clearance_m)
+
+
+def side_candidates(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
+                    clearance_m: float, depth: int = 2, limit: int = 6) -> list[np.ndarray]:
+    """Paths around the obstacles that block the straight line, on each of their sides.
+
+    IRRT* returns one homotopy class, the shortest it found, which is not always the cheapest
+    in energy; these candidates let the caller compare classes. A blocked segment gets a
+    waypoint beside its first blocking obstacle (left or right, and above it in 3D); up to
+    ``depth`` levels, at most ``limit`` paths, each pulled taut. Only exactly free paths.
+    """
+    routes = _routes(np.asarray(start, float), np.asarray(goal, float), obstacles,
+                     clearance_m, depth)
+    if len(routes) == 1 and len(routes[0]) == 2:
+        return []  # the straight line is free
+    return [tighten(obstacles, np.asarray(r), clearance_m) for r in routes[:limit]]
+
+
+def _routes(p: np.ndarray, q: np.ndarray, obstacles, clearance_m: float, depth: int) -> list:
+    if segment_free(obstacles, p, q, clearance_m):
+        return [[p, q]]
+    if depth == 0:
+        return []
+    blocking = [o for o in obstacles if segment_hits_inflated(o, p, q, clearance_m)]
+    first = min(blocking, key=lambda o: float(np.linalg.norm(np.mean(o.bounds(), axis=0) - p)))
+    lo, hi = first.bounds(clearance_m)
+    centre, half = 0.5 * (lo + hi), 0.5 * float(np.linalg.norm((hi - lo)[:2])) + 0.05
+    axis = q - p
+    perp = np.zeros_like(axis)
+    perp[0], perp[1] = -axis[1], axis[0]
+    perp /= max(float(np.linalg.norm(perp)), 1e-12)
+    offsets = [perp * half, -perp * half]
+    if len(p) == 3:
+        offsets.append(np.array([0.0, 0.0, 0.5 * (hi[2] - lo[2]) + 0.05]))
+    out = []
+    for off in offsets:
+        w = centre + off
+        if any(segment_hits_inflated(o, w, w, clearance_m) for o in obstacles):
+            continue
+        for a in _routes(p, w, obstacles, clearance_m, depth - 1):
+            for b in _routes(w, q, obstacles, clearance_m, depth - 1):
+                out.append(a + b[1:])
+    return out
+
+
+def subdivide(path: np.ndarray, max_seg_m: float) -> np.ndarray:
+    out = [path[0]]
+    for k in range(len(path) - 1):
+        m = max(1, int(np.ceil(np.linalg.norm(path[k + 1] - path[k]) / max_seg_m)))
+        out += [path[k] + (path[k + 1] - path[k]) * (i / m) for i in range(1, m + 1)]
+    return np.asarray(out)
+
+
+def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: float,
+            rounds: int = 60, max_seg_m: float = 0.5,
+            budget_s: float = TIGHTEN_BUDGET_S) -> np.ndarray:
+    """Pull the path taut in its homotopy class (elastic band with exact segment checks).
+
+    Each interior vertex moves toward its neighbours' midpoint as far as its two segments stay
+    free (bisection); the result is shortcut again. Stops after ``budget_s`` seconds. Only
+    ever shortens the path.
+    """
+    p = subdivide(path, max_seg_m)
+    deadline = time.perf_counter() + budget_s
+    for _ in range(rounds):
+        moved = 0.0
+        for i in range(1, len(p) - 1):
+            target = 0.5 * (p[i - 1] + p[i + 1])
+            lo_t, hi_t = 0.0, 1.0
+            for _ in range(5):  # bisection on the largest free fraction of the move
+                t = hi_t if hi_t == 1.0 and lo_t == 0.0 else 0.5 * (lo_t + hi_t)
+                cand = p[i] + t * (target - p[i])
+                if segment_free(obstacles, p[i - 1], cand, clearance_m) and \
+                        segment_free(obstacles, cand, p[i + 1], clearance_m):
+                    lo_t = t
+                    if t == 1.0:
+                        break
+                else:
+                    hi_t = t
+            if lo_t > 0.0:
+                moved = max(moved, lo_t * float(np.linalg.norm(target - p[i])))
+                p[i] = p[i] + lo_t * (target - p[i])
+        if moved < 1e-3 or time.perf_counter() > deadline:
+            break
+    return shortcut(obstacles, p, clearance_m)
+
+
+_LAW_CACHE: dict[tuple[int, float], tuple] = {}
+
+
+def _law_problem(n: int, dt: float):
+    """1-D min-energy rest-to-rest problem along the arc on the δt grid (Parameters: L, limits)."""
+    import cvxpy as cp
+
+    key = (n, round(dt, 12))
+    if key not in _LAW_CACHE:
+        length, v_max, a_max = (cp.Parameter(nonneg=True) for _ in range(3))
+        s, v, a = cp.Variable(n + 1), cp.Variable(n + 1), cp.Variable(n)
+        cons = [s[0] == 0, v[0] == 0, s[n] == length, v[n] == 0,
+                s[1:] == s[:-1] + dt * v[:-1] + (dt * dt / 2) * a, v[1:] == v[:-1] + dt * a,
+                v >= 0, v <= v_max, cp.abs(a) <= a_max]
+        prob = cp.Problem(cp.Minimize(cp.sum_squares(a)), cons)
+        _LAW_CACHE[key] = (prob, s, length, v_max, a_max)
+    return _LAW_CACHE[key]
+
+
+def time_law(path: np.ndarray, horizon_s: float, dt_s: float, v_max_m_s: float,
+             a_max_m_s2: float, time_limit_s: float = 1.0) -> tuple[np.ndarray, dict[str, float]]:
+    """Rest-to-rest reference r_irrt,k at t_k = k·δt along ``path`` (eq. 7.9 reference).
+
+    The arc length s_k follows the minimum-energy profile of the discrete double integrator
+    along the path (min Σ a_k², 0 ≤ ṡ ≤ v_max, |s̈| ≤ a_max, at rest at both ends), one tiny
+    Clarabel problem built once per grid. Curvature is ignored here; the corridor problem
+    absorbs it. Raises ``Infeasible`` when the path is too long for the horizon and limits.
+    """
+    import cvxpy as cp
+
+    seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
+    if np.any(seg <= 0):
+        raise InvalidInput("reference path has a zero-length segment", field="vehicles")
+    arc = np.concatenate([[0.0], np.cumsum(seg)])
+    length = float(arc[-1])
+    n = int(round(horizon_s / dt_s))
+    prob, s_var, p_len, p_v, p_a = _law_problem(n, dt_s)
+    p_len.value, p_v.value, p_a.value = length, v_max_m_s, a_max_m_s2
+    prob.solve(solver=cp.CLARABEL, time_limit=float(time_limit_s))
+    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or s_var.value is None:
+        raise Infeasible(f"path of {length:.2f} m cannot be flown rest-to-rest in {horizon_s} s "
+                         "within v_max and a_max", field="horizon_s")
+    s = np.clip(np.maximum.accumulate(s_var.value), 0.0, length)
+    ref = np.column_stack([np.interp(s, arc, path[:, i]) for i in range(path.shape[1])])
+    ref[0], ref[-1] = path[0], path[-1]
+    return ref, {"path_length_m": length}

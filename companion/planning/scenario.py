@@ -1,0 +1,313 @@
+"""Scenario schema (docs/scenario-schema.md): typed dataclasses, JSON load/validate, dispatcher.
+
+Frame: local Cartesian around a home point, x = east, y = north, z = up, metres; GPS is converted
+to this frame at the edges (GCS / companion), never here. Every rule violation raises a typed
+``PlanningError`` whose ``field`` names the JSON path at fault.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from companion.planning.errors import Infeasible, InsideObstacle, InvalidInput
+from companion.planning.geometry import Box, Circle, Cylinder, Obstacle, point_inside_inflated
+
+DISCRETE_PLANNERS = ("optacc", "optdacc", "optddacc", "irrtoptacc", "irrtoptdacc", "irrtoptddacc")
+POLYNOMIAL_PLANNERS = ("minvel", "minacc", "minjerk", "minsnap")
+PLANNERS = POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Norm limits on speed (m/s) and acceleration (m/s²), eq. 7.7."""
+
+    v_max_m_s: float
+    a_max_m_s2: float
+
+
+@dataclass(frozen=True)
+class Options:
+    """Planner knobs; all optional in JSON. Times in seconds, distances in metres."""
+
+    time_limit_s: float = 20.0   # hard wall on every solver call (SCIP, OMPL, Clarabel)
+    mip_gap: float = 1e-4        # relative gap at which SCIP stops and reports "optimal"
+    corridor_m: float = 1.0      # IRRTOPT*: largest corridor radius d of eq. 7.9
+    irrt_margin_m: float = 0.3   # IRRTOPT*: extra clearance of the IRRT* path over safety
+    irrt_time_s: float = 0.012   # OMPL Informed RRT* budget per vehicle
+    irrt_max_time_s: float = 2.0  # extensions of that budget while no path exists (Unreachable)
+    seed: int = 1                # OMPL RNG seed (set once per process)
+    polygon_sides: int = 8       # sides of the polygon circumscribing circles in OPTACC
+    optacc_substeps: int = 0     # OPTACC pieces per step in one half-space; 0: ceil(δt/0.5 s)
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """One vehicle: ``waypoints`` (K, D) in metres, first = start, last = goal (rest to rest)."""
+
+    id: str
+    waypoints: np.ndarray
+    fields: tuple[str, ...] = ()  # JSON field of each point, for error messages
+
+    @property
+    def start(self) -> np.ndarray:
+        return self.waypoints[0]
+
+    @property
+    def goal(self) -> np.ndarray:
+        return self.waypoints[-1]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A planning problem: planner, δt grid over ``horizon_s``, limits, obstacles, vehicles."""
+
+    planner: str
+    dt_s: float
+    horizon_s: float
+    limits: Limits
+    safety_distance_m: float
+    obstacles: tuple[Obstacle, ...]
+    vehicles: tuple[VehicleSpec, ...]
+    separation_m: float | None = None
+    options: Options = Options()
+    name: str = ""
+
+    @property
+    def dim(self) -> int:
+        return int(self.vehicles[0].waypoints.shape[1])
+
+    @property
+    def n_steps(self) -> int:
+        return int(round(self.horizon_s / self.dt_s))
+
+    def with_planner(self, planner: str) -> Scenario:
+        if planner not in PLANNERS:
+            raise InvalidInput(f"unknown planner {planner!r}; one of {PLANNERS}", field="planner")
+        return replace(self, planner=planner)
+
+
+def _num(d: dict, key: str, path: str, *, positive: bool = True, allow_zero: bool = False) -> float:
+    if key not in d:
+        raise InvalidInput(f"missing required field {key!r}", field=f"{path}{key}")
+    x = d[key]
+    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+        raise InvalidInput(f"{key} must be a finite number, got {x!r}", field=f"{path}{key}")
+    if positive and (x < 0 or (x == 0 and not allow_zero)):
+        raise InvalidInput(f"{key} must be > 0, got {x}", field=f"{path}{key}")
+    return float(x)
+
+
+def _vec(x: Any, field: str, dims: tuple[int, ...] = (2, 3)) -> np.ndarray:
+    ok = isinstance(x, list) and len(x) in dims and all(
+        isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) for c in x)
+    if not ok:
+        raise InvalidInput(f"expected {dims} finite coordinates (m), got {x!r}", field=field)
+    return np.asarray(x, dtype=float)
+
+
+def _obstacle(o: Any, path: str) -> Obstacle:
+    if not isinstance(o, dict) or "kind" not in o:
+        raise InvalidInput("obstacle must be an object with a 'kind'", field=path)
+    kind = o["kind"]
+    if kind == "box":
+        lo, hi = _vec(o.get("min"), f"{path}.min"), _vec(o.get("max"), f"{path}.max")
+        if lo.shape != hi.shape or np.any(hi <= lo):
+            raise InvalidInput("box needs max > min on every axis", field=f"{path}.max")
+        return Box(tuple(lo.tolist()), tuple(hi.tolist()))
+    if kind == "circle":
+        c = _vec(o.get("center"), f"{path}.center", (2,))
+        return Circle((float(c[0]), float(c[1])), _num(o, "radius_m", f"{path}."))
+    if kind == "cylinder":
+        c = _vec(o.get("center"), f"{path}.center", (2,))
+        z0, z1 = _num(o, "z_min_m", f"{path}.", positive=False), _num(o, "z_max_m", f"{path}.",
+                                                                          positive=False)
+        if z1 <= z0:
+            raise InvalidInput("cylinder needs z_max_m > z_min_m", field=f"{path}.z_max_m")
+        return Cylinder((float(c[0]), float(c[1])), _num(o, "radius_m", f"{path}."), z0, z1)
+    raise InvalidInput(f"unknown obstacle kind {kind!r} (box, circle, cylinder)",
+                       field=f"{path}.kind")
+
+
+def _vehicle(v: Any, i: int) -> VehicleSpec:
+    path = f"vehicles[{i}]"
+    if not isinstance(v, dict) or not isinstance(v.get("id"), str | int):
+        raise InvalidInput("vehicle must be an object with an 'id'", field=f"{path}.id")
+    pts: list[np.ndarray] = []
+    names: list[str] = []
+    if "start" in v:
+        names.append(f"{path}.start")
+        pts.append(_vec(v["start"], names[-1]))
+    wps = v.get("waypoints", [])
+    if not isinstance(wps, list):
+        raise InvalidInput("waypoints must be a list of points", field=f"{path}.waypoints")
+    for j, w in enumerate(wps):
+        names.append(f"{path}.waypoints[{j}]")
+        pts.append(_vec(w, names[-1]))
+    if "goal" in v:
+        names.append(f"{path}.goal")
+        pts.append(_vec(v["goal"], names[-1]))
+    if len(pts) < 2:
+        raise InvalidInput("need start and goal, or at least two waypoints", field=path)
+    if len({p.shape for p in pts}) != 1:
+        raise InvalidInput("all points of a vehicle need the same dimension", field=path)
+    arr = np.vstack(pts)
+    if np.any(np.linalg.norm(np.diff(arr, axis=0), axis=1) < 1e-6):
+        raise InvalidInput("consecutive duplicate waypoints", field=f"{path}.waypoints")
+    return VehicleSpec(str(v["id"]), arr, tuple(names))
+
+
+def scenario_from_dict(d: Any) -> Scenario:
+    """Validate a parsed JSON scenario and build a ``Scenario``; raises typed errors."""
+    if not isinstance(d, dict):
+        raise InvalidInput("scenario must be a JSON object", field="")
+    planner = d.get("planner")
+    if planner not in PLANNERS:
+        raise InvalidInput(f"planner must be one of {PLANNERS}, got {planner!r}", field="planner")
+    dt, horizon = _num(d, "dt_s", ""), _num(d, "horizon_s", "")
+    lim = d.get("limits")
+    if not isinstance(lim, dict):
+        raise InvalidInput("missing object 'limits'", field="limits")
+    limits = Limits(_num(lim, "v_max_m_s", "limits."), _num(lim, "a_max_m_s2", "limits."))
+    safety = _num(d, "safety_distance_m", "", allow_zero=True)
+    obs = d.get("obstacles", [])
+    if not isinstance(obs, list):
+        raise InvalidInput("obstacles must be a list", field="obstacles")
+    obstacles = tuple(_obstacle(o, f"obstacles[{i}]") for i, o in enumerate(obs))
+    vs = d.get("vehicles")
+    if not isinstance(vs, list) or not vs:
+        raise InvalidInput("need a non-empty list 'vehicles'", field="vehicles")
+    vehicles = tuple(_vehicle(v, i) for i, v in enumerate(vs))
+    if len({v.id for v in vehicles}) != len(vehicles):
+        raise InvalidInput("vehicle ids must be unique", field="vehicles")
+    sep = _num(d, "separation_m", "") if "separation_m" in d else None
+    if len(vehicles) > 1 and sep is None:
+        raise InvalidInput("separation_m is required with two or more vehicles",
+                           field="separation_m")
+    opts = d.get("options", {})
+    if not isinstance(opts, dict) or set(opts) - set(Options.__dataclass_fields__):
+        raise InvalidInput(f"options: known keys are {list(Options.__dataclass_fields__)}",
+                           field="options")
+    ints = ("seed", "polygon_sides", "optacc_substeps")
+    options = Options(**{k: (int(_num(opts, k, "options.", allow_zero=True)) if k in ints
+                             else _num(opts, k, "options.")) for k in opts})
+    sc = Scenario(planner, dt, horizon, limits, safety, obstacles, vehicles, sep, options,
+                  str(d.get("name", "")))
+    validate(sc)
+    return sc
+
+
+def load_scenario(path: str | Path) -> Scenario:
+    """Read and validate a scenario JSON file."""
+    try:
+        text = Path(path).read_text()
+    except OSError as exc:
+        raise InvalidInput(f"cannot read scenario: {exc}", field=None) from exc
+    try:
+        d = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InvalidInput(f"not valid JSON: {exc}", field=None) from exc
+    return scenario_from_dict(d)
+
+
+def _obstacle_to_dict(o: Obstacle) -> dict[str, Any]:
+    if isinstance(o, Box):
+        return {"kind": "box", "min": list(o.min_m), "max": list(o.max_m)}
+    if isinstance(o, Circle):
+        return {"kind": "circle", "center": list(o.center_m), "radius_m": o.radius_m}
+    return {"kind": "cylinder", "center": list(o.center_m), "radius_m": o.radius_m,
+            "z_min_m": o.z_min_m, "z_max_m": o.z_max_m}
+
+
+def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
+    """The JSON form of a scenario (inverse of ``scenario_from_dict``); only non-default
+    options are written."""
+    d: dict[str, Any] = {
+        "schema": "ecoswarm.scenario/1", "name": sc.name, "planner": sc.planner,
+        "dt_s": sc.dt_s, "horizon_s": sc.horizon_s,
+        "limits": {"v_max_m_s": sc.limits.v_max_m_s, "a_max_m_s2": sc.limits.a_max_m_s2},
+        "safety_distance_m": sc.safety_distance_m,
+        "obstacles": [_obstacle_to_dict(o) for o in sc.obstacles],
+        "vehicles": [{"id": v.id, "start": v.start.tolist(),
+                      "waypoints": [w.tolist() for w in v.waypoints[1:-1]],
+                      "goal": v.goal.tolist()} for v in sc.vehicles],
+        "options": {k: v for k, v in sc.options.__dict__.items()
+                    if v != getattr(Options(), k)},
+    }
+    if sc.separation_m is not None:
+        d["separation_m"] = sc.separation_m
+    return d
+
+
+def dump_scenario(sc: Scenario, path: str | Path) -> None:
+    """Write a scenario JSON file."""
+    Path(path).write_text(json.dumps(scenario_to_dict(sc), indent=2) + "\n")
+
+
+def rest_to_rest_reach_m(t_s: float, v_max: float, a_max: float) -> float:
+    """Longest rest-to-rest straight distance in time t under |v| ≤ v_max, |a| ≤ a_max (m)."""
+    if t_s <= 2.0 * v_max / a_max:
+        return a_max * t_s * t_s / 4.0
+    return v_max * t_s - v_max * v_max / a_max
+
+
+def validate(sc: Scenario) -> None:
+    """Cross-field checks: dimensions, grid, obstacles vs points, reachability within horizon."""
+    dim = sc.dim
+    for i, v in enumerate(sc.vehicles):
+        if v.waypoints.shape[1] != dim:
+            raise InvalidInput("all vehicles need the same dimension", field=f"vehicles[{i}]")
+    for j, o in enumerate(sc.obstacles):
+        if o.dim != dim:
+            raise InvalidInput(f"{type(o).__name__.lower()} obstacle does not fit a {dim}D scene",
+                               field=f"obstacles[{j}]")
+    n = sc.horizon_s / sc.dt_s
+    if abs(n - round(n)) > 1e-6 or round(n) < 2:
+        raise InvalidInput("horizon_s must be a multiple (≥ 2) of dt_s", field="dt_s")
+    if sc.planner in DISCRETE_PLANNERS and round(n) > 2000:
+        raise InvalidInput("more than 2000 steps: choose a larger dt_s", field="dt_s")
+    for i, v in enumerate(sc.vehicles):
+        for k, p in enumerate(v.waypoints):
+            for j, o in enumerate(sc.obstacles):
+                if point_inside_inflated(o, p, sc.safety_distance_m):
+                    name = v.fields[k] if len(v.fields) == len(v.waypoints) else \
+                        f"vehicles[{i}]"
+                    raise InsideObstacle(f"point {k} of vehicle {v.id} lies within the safety "
+                                         f"distance of obstacle {j}", field=name)
+        if sc.planner in DISCRETE_PLANNERS:
+            if len(v.waypoints) != 2:
+                raise InvalidInput("OPT*/IRRTOPT* plan start to goal only: give start and goal",
+                                   field=f"vehicles[{i}].waypoints")
+            dist = float(np.linalg.norm(v.goal - v.start))
+            reach = rest_to_rest_reach_m(sc.horizon_s, sc.limits.v_max_m_s, sc.limits.a_max_m_s2)
+            if dist > reach:
+                raise Infeasible(f"vehicle {v.id}: {dist:.2f} m start-goal exceeds the "
+                                 f"{reach:.2f} m reachable rest-to-rest in {sc.horizon_s} s",
+                                 field="horizon_s")
+    if sc.separation_m is not None and len(sc.vehicles) > 1:
+        for a in range(len(sc.vehicles)):
+            for b in range(a + 1, len(sc.vehicles)):
+                for which in (0, -1):
+                    pa, pb = sc.vehicles[a].waypoints[which], sc.vehicles[b].waypoints[which]
+                    if np.linalg.norm(pa - pb) < sc.separation_m:
+                        raise Infeasible(f"vehicles {sc.vehicles[a].id} and {sc.vehicles[b].id}"
+                                         " start or end closer than separation_m",
+                                         field="separation_m")
+
+
+def plan_scenario(sc: Scenario):
+    """Dispatch to the planner named by ``sc.planner``; returns a checked ``PlanResult``."""
+    validate(sc)
+    if sc.planner in ("optacc", "optdacc", "optddacc"):
+        from companion.planning.milp import plan_optacc
+        return plan_optacc(sc)
+    if sc.planner.startswith("irrtopt"):
+        from companion.planning.formation import plan_irrtopt
+        return plan_irrtopt(sc)
+    from companion.planning.polyplan import plan_polynomial
+    return plan_polynomial(sc)

@@ -1,0 +1,88 @@
+"""Corridor problem of IRRTOPT* (eq. 7.9): closed form, corridor bounds, parameter re-use."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from companion.planning import corridor
+from companion.planning.corridor import get_problem, solve_corridor
+from companion.planning.formation import plan_irrtopt
+from companion.planning.milp import plan_optacc
+from companion.planning.scenario import load_scenario
+
+pytestmark = pytest.mark.unit
+EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
+
+
+def _closed_form_cost(start, goal, n, dt):
+    """min Σ‖u‖² of the rest-to-rest discrete double integrator: u = Gᵀ(GGᵀ)⁻¹b per axis."""
+    c = dt * dt / 2 + dt * dt * (n - 1 - np.arange(n))
+    g = np.vstack([c, dt * np.ones(n)])
+    return sum(float(np.array([e - s, 0.0]) @ np.linalg.solve(g @ g.T, np.array([e - s, 0.0])))
+               for s, e in zip(start, goal, strict=True))
+
+
+def _line_ref(start, goal, n):
+    """Rest-to-rest reference along the line (smoothstep arc length: uniform spacing is not
+    compatible with starting at rest)."""
+    tau = np.linspace(0, 1, n + 1)[:, None]
+    s = 3 * tau ** 2 - 2 * tau ** 3
+    return np.asarray(start) + s * (np.asarray(goal) - np.asarray(start))
+
+
+def test_wide_corridor_without_obstacles_gives_the_closed_form():
+    n, dt = 10, 0.5
+    ref = _line_ref([0, 0], [3, 4], n)
+    rad = np.full(n, 100.0)
+    r, v, u, status, obj = solve_corridor([ref], [np.full(n + 1, 100.0)], [rad], dt, 50, 50,
+                                          "optacc")
+    assert status == "optimal"
+    assert np.sum(u[0] ** 2) == pytest.approx(_closed_form_cost([0, 0], [3, 4], n, dt), rel=1e-5)
+
+
+def test_corridor_bounds_hold_and_parameters_are_reused():
+    n, dt = 14, 0.5
+    line = _line_ref([0, 0], [6, 2], n)
+    bump = np.zeros_like(line)
+    bump[:, 1] = 0.8 * np.sin(np.linspace(0, np.pi, n + 1))
+    ref = line + bump
+    rad = np.full(n, 0.3)
+    pts = np.minimum(np.append(rad, np.inf), np.insert(rad, 0, np.inf))
+    before = dict(corridor._CACHE)
+    r, v, u, status, _ = solve_corridor([ref], [pts], [rad], dt, 2.0, 2.0, "optacc")
+    assert np.all(np.linalg.norm(r[0] - ref, axis=1) <= 0.3 + 1e-6)
+    mid = 0.5 * (ref[:-1] + ref[1:])
+    assert np.all(np.linalg.norm(r[0][:-1] + dt / 2 * v[0][:-1] - mid, axis=1) <= 0.3 + 1e-6)
+    prob = get_problem(1, n, 2, dt, "optacc")
+    assert len(corridor._CACHE) <= len(before) + 1
+    t0 = time.perf_counter()
+    ref2 = line - bump
+    r2, *_ = solve_corridor([ref2], [pts], [rad], dt, 2.0, 2.0, "optacc")
+    assert get_problem(1, n, 2, dt, "optacc") is prob  # same compiled problem
+    assert time.perf_counter() - t0 < 0.5
+    assert r2[0][n // 2, 1] < line[n // 2, 1] < r[0][n // 2, 1]
+
+
+def test_irrtoptacc_cost_within_ten_percent_of_optacc_on_the_thesis_scene():
+    sc = load_scenario(EXAMPLES / "thesis_fig7_1_dt0_5.json")
+    opt = plan_optacc(sc)
+    irrt = plan_irrtopt(sc.with_planner("irrtoptacc"))
+    assert irrt.cost <= 1.10 * opt.cost
+    assert irrt.min_clearance_m >= sc.safety_distance_m - 1e-6
+
+
+def test_irrtopt_3d_scene_keeps_the_safety_distance_between_samples():
+    from companion.planning.geometry import point_distance
+
+    sc = load_scenario(EXAMPLES / "scene3d_box_cylinder.json").with_planner("irrtoptacc")
+    res = plan_irrtopt(sc)
+    tr = res.vehicles[0]
+    for k in range(len(tr.t_s) - 1):
+        r, v, a = tr.position_m[k], tr.velocity_m_s[k], tr.acceleration_m_s2[k]
+        for t in np.linspace(0, sc.dt_s, 30):
+            p = r + v * t + 0.5 * a * t * t
+            assert min(point_distance(o, p) for o in sc.obstacles) >= sc.safety_distance_m - 1e-6
