@@ -37,6 +37,9 @@ def validate_items(items: list[MissionItem]) -> str | None:
         values = (*it.params, it.latitude_deg, it.longitude_deg, it.altitude_m)
         if i == 0:
             continue
+        here = it.latitude_deg == 0.0 and it.longitude_deg == 0.0
+        if it.command == NAV_RTL or (it.command == NAV_LAND and here):
+            continue  # position-free items: QGC writes them in MAV_FRAME_MISSION (2)
         if it.command in NAV_COMMANDS:
             if it.frame not in GLOBAL_FRAMES | RELATIVE_FRAMES:
                 return f"mission item {i}: frame {it.frame} not supported (use 0, 3, 5 or 6)"

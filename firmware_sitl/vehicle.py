@@ -142,8 +142,6 @@ class Vehicle(CommandsMixin):
         fix = sens.gps(t, (x[0], x[1], x[2]), (x[3], x[4], x[5]))
         if fix is not None:
             self.last_gps = fix
-            if self.home is None and fix.fix_type >= 3:
-                self._set_home_point(fix.position)
         if self.cfg.noise:
             self.est = est = self._estimate(x, fix, t)
         else:  # ideal sensors: the controller flies on the true state, as the thesis's sims do
@@ -152,6 +150,9 @@ class Vehicle(CommandsMixin):
             roll, pitch, yaw = rigid_body.euler_zyx(x)
             self.est = est = NavEstimate((x[0], x[1], x[2]), (x[3], x[4], x[5]), roll, pitch,
                                          yaw, (x[10], x[11], x[12]))
+        if self.home is None and fix is not None and fix.fix_type >= 3:
+            # home from the estimate (GPS horizontally, barometer vertically), as at arming
+            self._set_home_point(self.ned_to_geodetic(est.position_ned_m))
         # modes -> setpoint -> PD cascade -> rotors
         sp = self.modes.update(t, est, self.sticks, dt)
         commanded = self._rotor_commands(sp, est)

@@ -243,3 +243,15 @@ def test_auto_mission_takeoff_waypoints_hold_and_land():
     assert reached == [1, 2, 4, 5]
     assert horizontal_m(v.true_position_ned_m, (20.0, 20.0)) < 0.5
     assert v.landed_state == LandedState.ON_GROUND
+
+
+def test_position_free_items_in_mission_frame_and_home_altitude_before_arming():
+    v = Vehicle(VehicleConfig(noise=True, seed=0))
+    v.step(750)
+    # QGC writes RTL (and LAND here) in MAV_FRAME_MISSION (2)
+    assert v.set_mission([MissionItem(0, 16), MissionItem(1, 22, 3, altitude_m=10.0),
+                          MissionItem(2, 21, 2), MissionItem(3, 20, 2)]).accepted
+    assert not v.set_mission([MissionItem(0, 16), MissionItem(1, 16, 2, (0, 0, 0, 0),
+                                                              44.4, 26.0, 10.0)]).accepted
+    # home comes from the estimate (baro altitude), so the vehicle reads ~0 m on the ground
+    assert abs(v.telemetry().relative_altitude_m) < 0.5
