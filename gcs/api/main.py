@@ -1,0 +1,9 @@
+"""The /api/v1 router: one router per domain."""
+
+from fastapi import APIRouter
+
+from gcs.api.routes import auth, execution, files, flights, health, missions, plans, vehicles, ws
+
+api_router = APIRouter()
+for r in (health, auth, vehicles, files, missions, execution, plans, flights, ws):
+    api_router.include_router(r.router)

@@ -1,0 +1,77 @@
+"""Log-in, log-out, password change, users (admin) and the audit log."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, Query, Request
+from sqlalchemy import select
+
+from gcs.api.deps import AdminUser, AnyUser, SessionDep, SettingsDep, ViewerUser
+from gcs.auth import authenticate, hash_password, issue_token, revoke_token, verify_password
+from gcs.core.errors import Conflict, InvalidField, Unauthorized
+from gcs.db.models import AuditEntry, User
+from gcs.schemas.auth import AuditOut, LoginIn, PasswordIn, TokenOut, UserIn, UserOut
+
+router = APIRouter(tags=["auth"])
+
+
+@router.post("/auth/login", response_model=TokenOut)
+def login(body: LoginIn, session: SessionDep, settings: SettingsDep) -> TokenOut:
+    user = authenticate(session, body.username, body.password)
+    if user is None:
+        raise Unauthorized("wrong user name or password", field="password")
+    token = issue_token(session, user, settings.token_ttl_s)
+    return TokenOut(access_token=token, username=user.username, role=user.role,
+                    must_change_password=user.must_change_password)
+
+
+@router.post("/auth/logout", status_code=204)
+def logout(request: Request, user: AnyUser, session: SessionDep) -> None:
+    token = request.headers.get("authorization", "").removeprefix("Bearer ").strip()
+    revoke_token(session, token)
+
+
+@router.get("/auth/me", response_model=UserOut)
+def me(user: AnyUser) -> UserOut:
+    return UserOut(username=user.username, role=user.role,
+                   must_change_password=user.must_change_password)
+
+
+@router.post("/auth/password", response_model=UserOut)
+def change_password(body: PasswordIn, user: AnyUser, session: SessionDep) -> UserOut:
+    row = session.get(User, user.id)
+    if row is None or not verify_password(body.old_password, row.password_hash):
+        raise InvalidField("the current password is wrong", field="old_password")
+    if body.new_password == body.old_password:
+        raise InvalidField("the new password must differ from the old one",
+                           field="new_password")
+    row.password_hash = hash_password(body.new_password)
+    row.must_change_password = False
+    session.add(AuditEntry(username=row.username, action="user.password", target=row.username))
+    session.commit()
+    return UserOut(username=row.username, role=row.role, must_change_password=False)
+
+
+@router.get("/users", response_model=list[UserOut])
+def list_users(_: AdminUser, session: SessionDep) -> list[UserOut]:
+    return [UserOut(username=u.username, role=u.role, must_change_password=u.must_change_password)
+            for u in session.scalars(select(User).order_by(User.username))]
+
+
+@router.post("/users", response_model=UserOut, status_code=201)
+def create_user(body: UserIn, admin: AdminUser, session: SessionDep) -> UserOut:
+    if session.scalar(select(User).where(User.username == body.username)) is not None:
+        raise Conflict(f"user {body.username!r} exists", field="username")
+    session.add(User(username=body.username, password_hash=hash_password(body.password),
+                     role=body.role, must_change_password=False))
+    session.add(AuditEntry(username=admin.username, action="user.create", target=body.username,
+                           detail={"role": body.role}))
+    session.commit()
+    return UserOut(username=body.username, role=body.role, must_change_password=False)
+
+
+@router.get("/audit", response_model=list[AuditOut])
+def audit_log(_: ViewerUser, session: SessionDep,
+              limit: int = Query(100, ge=1, le=1000)) -> list[AuditOut]:
+    rows = session.scalars(select(AuditEntry).order_by(AuditEntry.id.desc()).limit(limit))
+    return [AuditOut(at=r.at.isoformat(), username=r.username, action=r.action, target=r.target,
+                     outcome=r.outcome, message=r.message, detail=r.detail or {}) for r in rows]

@@ -1,0 +1,80 @@
+"""Execution of a stored mission: start, pause, resume, abort, return-home, progress."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from fastapi import APIRouter, Body, Path
+from fastapi.concurrency import run_in_threadpool
+
+from gcs.api.deps import ExecutorDep, OperatorUser, SessionsDep, ViewerUser
+from gcs.api.routes.missions import MissionId, get_row
+from gcs.audit import record
+from gcs.core.errors import GcsError
+from gcs.schemas.mission import ExecuteIn, ExecutionOut, MissionIn
+
+router = APIRouter(prefix="/missions", tags=["execution"])
+
+
+def _load(sessions, mission_id: int) -> dict:  # noqa: ANN001
+    with sessions() as s:
+        row = get_row(s, mission_id)
+        return MissionIn.model_validate(row.body).model_dump(mode="json")
+
+
+def _set_state(sessions, mission_id: int, state: str) -> None:  # noqa: ANN001
+    with sessions() as s:
+        row = get_row(s, mission_id)
+        row.state = state
+        s.commit()
+
+
+def _out(run, message: str = "") -> ExecutionOut:  # noqa: ANN001
+    return ExecutionOut(mission_id=run.mission_id, state=run.state, via=run.via,
+                        vehicles=[{"sysid": s, "items": run.counts.get(s)} for s in run.sysids],
+                        message=message)
+
+
+@router.post("/{mission_id}/start", response_model=ExecutionOut)
+async def start(mission_id: MissionId, user: OperatorUser, ex: ExecutorDep,
+                sessions: SessionsDep, body: Annotated[ExecuteIn | None, Body()] = None,
+                ) -> ExecutionOut:
+    via = (body or ExecuteIn()).via
+    mission = await run_in_threadpool(_load, sessions, mission_id)
+    try:
+        run = await ex.start(mission_id, mission, via)
+    except GcsError as exc:
+        await run_in_threadpool(record, sessions, user.username, "mission.start",
+                                f"mission {mission_id}", {"via": via}, exc.cause, exc.message)
+        raise
+    await run_in_threadpool(_set_state, sessions, mission_id, run.state)
+    await run_in_threadpool(record, sessions, user.username, "mission.start",
+                            f"mission {mission_id}", {"via": run.via})
+    return _out(run)
+
+
+@router.post("/{mission_id}/{action}", response_model=ExecutionOut)
+async def act(mission_id: MissionId,
+              action: Annotated[Literal["pause", "resume", "abort", "return-home"], Path()],
+              user: OperatorUser, ex: ExecutorDep, sessions: SessionsDep) -> ExecutionOut:
+    await run_in_threadpool(_load, sessions, mission_id)  # 404 when unknown
+    try:
+        run = await ex.act(mission_id, action)
+    except GcsError as exc:
+        await run_in_threadpool(record, sessions, user.username, f"mission.{action}",
+                                f"mission {mission_id}", {}, exc.cause, exc.message)
+        raise
+    await run_in_threadpool(_set_state, sessions, mission_id, run.state)
+    await run_in_threadpool(record, sessions, user.username, f"mission.{action}",
+                            f"mission {mission_id}")
+    return _out(run)
+
+
+@router.get("/{mission_id}/progress")
+async def progress(mission_id: MissionId, _: ViewerUser, ex: ExecutorDep,
+                   sessions: SessionsDep) -> dict:
+    before = ex.runs[mission_id].state if mission_id in ex.runs else None
+    out = await ex.progress(mission_id)
+    if before is not None and out["state"] != before:
+        await run_in_threadpool(_set_state, sessions, mission_id, out["state"])
+    return out

@@ -1,0 +1,82 @@
+"""The GCS application: FastAPI with the API under /api/v1, the page at /, telemetry hub,
+flight recorder and executor started in the lifespan."""
+
+from __future__ import annotations
+
+import contextlib
+from collections.abc import AsyncIterator
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+
+from gcs.api.main import api_router
+from gcs.core.config import Settings
+from gcs.core.errors import GcsError
+from gcs.db.session import init_db, make_engine
+from gcs.execution import Executor
+from gcs.telemetry.commands import Commander
+from gcs.telemetry.hub import TelemetryHub
+from gcs.tlog import FlightRecorder
+
+API = "/api/v1"
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    settings = settings or Settings()
+
+    @contextlib.asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.state_dir.mkdir(parents=True, exist_ok=True)
+        engine = make_engine(settings.resolved_database_url)
+        app.state.sessions = init_db(engine, settings.first_admin_password)
+        hub = TelemetryHub(settings.links, settings.gcs_sysid, settings.gcs_compid,
+                           settings.request_rate_hz, settings.heartbeat_hz)
+        app.state.hub = hub
+        app.state.commander = Commander(hub, settings.command_timeout_s)
+        app.state.executor = Executor(hub, app.state.commander, settings.companion_url)
+        app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions)
+        await hub.start()
+        try:
+            yield
+        finally:
+            await hub.stop()
+            app.state.recorder.close_all()
+            await app.state.executor.close()
+            engine.dispose()
+
+    app = FastAPI(title="ecoswarm GCS", version="0.1.0", lifespan=lifespan,
+                  openapi_url="/openapi.json",
+                  description="Browser ground control station: vehicles, commands, missions, "
+                              "plan preview, execution, files, flight logs.")
+    app.state.settings = settings
+
+    @app.exception_handler(GcsError)
+    async def _gcs_error(_: Request, exc: GcsError) -> JSONResponse:
+        return JSONResponse(exc.to_dict(), status_code=exc.status_code)
+
+    @app.exception_handler(RequestValidationError)
+    async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:
+        # FastAPI's default echoes the input, which fails to encode when it is NaN: keep
+        # loc/msg/type only, and lead with a sentence naming the first field at fault.
+        detail = [{"loc": list(e.get("loc", ())), "msg": str(e.get("msg", "")),
+                   "type": str(e.get("type", ""))} for e in exc.errors()]
+        first = detail[0] if detail else {"loc": [], "msg": "invalid request"}
+        field = ".".join(str(x) for x in first["loc"][1:]) or None
+        message = f"{field}: {first['msg']}" if field else first["msg"]
+        return JSONResponse({"cause": "invalid_input", "message": message, "field": field,
+                             "detail": detail}, status_code=422)
+
+    app.include_router(api_router, prefix=API)
+    web = settings.web_dir
+    if (web / "node_modules").is_dir():
+        app.mount("/vendor", StaticFiles(directory=web / "node_modules"), name="vendor")
+    if web.is_dir():
+        app.mount("/static", StaticFiles(directory=web), name="static")
+
+        @app.get("/", include_in_schema=False)
+        async def index() -> FileResponse:
+            return FileResponse(web / "index.html")
+
+    return app

@@ -1,0 +1,78 @@
+"""Passwords (stdlib scrypt, salted) and opaque bearer tokens (only their SHA-256 is stored).
+
+Roles: ``viewer`` may read; ``operator`` may also command and edit missions; ``admin`` may
+also manage users. A user with ``must_change_password`` may only change the password.
+"""
+
+from __future__ import annotations
+
+import base64
+import hashlib
+import hmac
+import os
+import secrets
+from datetime import UTC, datetime, timedelta
+
+from sqlalchemy import delete, select
+from sqlalchemy.orm import Session
+
+from gcs.db.models import Token, User
+
+ROLES = ("viewer", "operator", "admin")
+_N, _R, _P = 2**14, 8, 1  # scrypt cost: ~20 ms, 16 MiB
+
+
+def hash_password(password: str) -> str:
+    salt = os.urandom(16)
+    dk = hashlib.scrypt(password.encode(), salt=salt, n=_N, r=_R, p=_P, dklen=32)
+    enc = base64.b64encode
+    return f"scrypt${_N}${_R}${_P}${enc(salt).decode()}${enc(dk).decode()}"
+
+
+def verify_password(password: str, stored: str) -> bool:
+    try:
+        scheme, n, r, p, salt_b64, dk_b64 = stored.split("$")
+        if scheme != "scrypt":
+            return False
+        dk = hashlib.scrypt(password.encode(), salt=base64.b64decode(salt_b64), n=int(n),
+                            r=int(r), p=int(p), dklen=32)
+    except (ValueError, TypeError):
+        return False
+    return hmac.compare_digest(dk, base64.b64decode(dk_b64))
+
+
+def _digest(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def issue_token(session: Session, user: User, ttl_s: float) -> str:
+    token = secrets.token_urlsafe(32)
+    now = datetime.now(UTC)
+    session.execute(delete(Token).where(Token.expires_at < now))
+    session.add(Token(token_hash=_digest(token), user_id=user.id,
+                      expires_at=now + timedelta(seconds=ttl_s)))
+    session.commit()
+    return token
+
+
+def user_for_token(session: Session, token: str) -> User | None:
+    row = session.get(Token, _digest(token))
+    if row is None:
+        return None
+    expires = row.expires_at if row.expires_at.tzinfo else row.expires_at.replace(tzinfo=UTC)
+    if expires < datetime.now(UTC):
+        return None
+    return session.get(User, row.user_id)
+
+
+def revoke_token(session: Session, token: str) -> None:
+    session.execute(delete(Token).where(Token.token_hash == _digest(token)))
+    session.commit()
+
+
+def authenticate(session: Session, username: str, password: str) -> User | None:
+    user = session.scalar(select(User).where(User.username == username))
+    if user is None:
+        verify_password(password, hash_password("x"))  # same cost whether or not the user exists
+        return None
+    return user if verify_password(password, user.password_hash) else None

@@ -1,0 +1,64 @@
+"""GCS settings (pydantic-settings): environment variables prefixed ``ECOSWARM_GCS_``.
+
+Example: ``ECOSWARM_GCS_DATABASE_URL=postgresql+psycopg://...`` or
+``ECOSWARM_GCS_LINKS='["tcp:127.0.0.1:5760","udpin:0.0.0.0:14550"]'``.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+def _default_state_dir() -> Path:
+    return Path.home() / ".local" / "state" / "ecoswarm" / "gcs"
+
+
+class Settings(BaseSettings):
+    """Everything the GCS reads at start-up; nothing is read from the environment later."""
+
+    model_config = SettingsConfigDict(env_prefix="ECOSWARM_GCS_", extra="ignore")
+
+    host: str = "127.0.0.1"
+    port: int = Field(8000, ge=1, le=65535)
+    state_dir: Path = Field(default_factory=_default_state_dir)
+    database_url: str = ""  # empty = SQLite file in state_dir
+    web_dir: Path = REPO_ROOT / "web"
+    # MAVLink links, one reader task each: tcp:HOST:PORT (client) or udpin:HOST:PORT (listen)
+    links: list[str] = Field(default_factory=lambda: ["udpin:127.0.0.1:14550"])
+    gcs_sysid: int = Field(255, ge=1, le=255)
+    gcs_compid: int = Field(190, ge=0, le=255)
+    companion_url: str = ""  # e.g. http://127.0.0.1:8100; empty = plain MAVLink missions
+    tile_url: str = "https://tile.openstreetmap.org/{z}/{x}/{y}.png"
+    tile_attribution: str = "© OpenStreetMap contributors"
+    fence_ceiling_m: float = Field(100.0, gt=0)  # ArduCopter FENCE_ALT_MAX default
+    fence_radius_m: float = Field(300.0, gt=0)  # ArduCopter FENCE_RADIUS default
+    max_mission_extent_m: float = Field(20000.0, gt=0)  # every point within this of the first
+    token_ttl_s: float = Field(12 * 3600.0, gt=0)
+    first_admin_password: str = "admin"  # must be changed at first log-in
+    ws_rate_hz: float = Field(10.0, gt=0, le=50)  # max snapshot rate per vehicle per client
+    # GCS HEARTBEAT rate; raise it when vehicles/companion run faster than real time (their
+    # 5 s GCS-loss timers run on simulated time)
+    heartbeat_hz: float = Field(1.0, gt=0, le=50)
+    command_timeout_s: float = Field(1.5, gt=0)
+    request_rate_hz: float = Field(10.0, ge=0)  # position/attitude stream rate asked of vehicles
+
+    @property
+    def resolved_database_url(self) -> str:
+        if self.database_url:
+            return self.database_url
+        return f"sqlite:///{self.state_dir / 'gcs.sqlite3'}"
+
+    @property
+    def tlog_dir(self) -> Path:
+        return self.state_dir / "tlogs"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()

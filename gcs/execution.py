@@ -1,0 +1,188 @@
+"""Mission execution: through the companion's HTTP API, or as a plain MAVLink waypoint mission
+(AUTO) to any ArduCopter-compatible autopilot when there is no companion.
+
+``via="auto"`` picks the companion when ``companion_url`` is set and its health answers, else
+MAVLink. Pause = LOITER (hold in place), resume = AUTO (continues the current item), abort =
+LOITER and forget, return-home = RTL; through the companion these are its own endpoints.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from dataclasses import dataclass, field
+
+import httpx
+
+from gcs.core.errors import CommandRejected, Conflict, GcsError, VehicleUnavailable
+from gcs.missions.items import vehicle_items
+from gcs.telemetry.commands import Commander
+from gcs.telemetry.hub import TelemetryHub
+
+ACTIONS = ("start", "pause", "resume", "abort", "return-home")
+
+
+@dataclass
+class Run:
+    mission_id: int
+    via: str
+    sysids: list[int]
+    state: str = "uploading"
+    companion_id: str | None = None
+    message: str = ""
+    counts: dict[int, int] = field(default_factory=dict)
+    flown: bool = False  # seen armed since the start
+
+
+class CompanionError(GcsError):
+    status_code = 502
+    cause = "companion_error"
+
+
+class Executor:
+    def __init__(self, hub: TelemetryHub, commander: Commander, companion_url: str = "",
+                 client: httpx.AsyncClient | None = None) -> None:
+        self.hub, self.cmd = hub, commander
+        self.companion_url = companion_url.rstrip("/")
+        self.client = client or httpx.AsyncClient(timeout=5.0)
+        self.runs: dict[int, Run] = {}
+
+    async def companion_available(self) -> bool:
+        if not self.companion_url:
+            return False
+        try:
+            r = await self.client.get(f"{self.companion_url}/api/v1/health", timeout=1.0)
+            return r.status_code == 200
+        except httpx.HTTPError:
+            return False
+
+    async def start(self, mission_id: int, body: dict, via: str = "auto") -> Run:
+        current = self.runs.get(mission_id)
+        if current and current.state in ("uploading", "running", "paused"):
+            raise Conflict(f"mission {mission_id} is already {current.state}", field="id")
+        if via == "auto":
+            via = "companion" if await self.companion_available() else "mavlink"
+        if via == "companion" and not self.companion_url:
+            raise Conflict("no companion configured (ECOSWARM_GCS_COMPANION_URL)", field="via")
+        sysids = [v["sysid"] for v in body["vehicles"]]
+        missing = [s for s in sysids if s not in self.hub.vehicles
+                   or not self.hub.vehicles[s].connected()]
+        if via == "mavlink" and missing:
+            raise VehicleUnavailable(f"vehicle(s) {missing} not connected", field="vehicles")
+        run = self.runs[mission_id] = Run(mission_id, via, sysids)
+        try:
+            if via == "companion":
+                await self._start_companion(run, body)
+            else:
+                await asyncio.gather(*(self._start_mavlink(run, body, s) for s in sysids))
+        except GcsError as exc:
+            run.state, run.message = "failed", exc.message
+            raise
+        run.state = "running"
+        return run
+
+    async def _start_mavlink(self, run: Run, body: dict, sysid: int) -> None:
+        st = self.hub.vehicles[sysid]
+        if st.lat is None or st.alt_amsl_m is None:
+            raise VehicleUnavailable(f"vehicle {sysid} has no position yet", field="vehicles")
+        if st.armed and st.landed_state not in (None, 1):
+            raise Conflict(f"vehicle {sysid} is flying: land it or use go-to", field="vehicles")
+        home = (st.lat, st.lon, st.alt_amsl_m - (st.relative_alt_m or 0.0))
+        items = vehicle_items(body, sysid, home)
+        await self.cmd.upload_mission(sysid, items)
+        run.counts[sysid] = len(items)
+        await self.cmd.set_mode(sysid, "GUIDED")
+        if not st.armed:
+            await self.cmd.arm(sysid, True)
+        await self.cmd.set_mode(sysid, "AUTO")
+
+    async def _start_companion(self, run: Run, body: dict) -> None:
+        payload = {k: v for k, v in body.items() if k != "sensors"}
+        r = await self._post("/api/v1/missions", payload)
+        run.companion_id = str(r["id"])
+        await self._post(f"/api/v1/missions/{run.companion_id}/start", {})
+
+    async def _post(self, path: str, payload: dict) -> dict:
+        try:
+            r = await self.client.post(f"{self.companion_url}{path}", json=payload)
+        except httpx.HTTPError as exc:
+            raise CompanionError(f"companion unreachable: {exc}") from None
+        if r.status_code >= 400:
+            try:
+                detail = r.json()
+            except ValueError:
+                detail = r.text
+            raise CompanionError(f"companion refused {path} ({r.status_code}): {detail}")
+        return r.json() if r.content else {}
+
+    async def act(self, mission_id: int, action: str) -> Run:
+        run = self.runs.get(mission_id)
+        if run is None or run.state in ("failed",):
+            raise Conflict(f"mission {mission_id} is not running", field="id")
+        if run.via == "companion":
+            await self._post(f"/api/v1/missions/{run.companion_id}/{action}", {})
+        else:
+            mode = {"pause": "LOITER", "resume": "AUTO", "abort": "LOITER",
+                    "return-home": "RTL"}[action]
+            errors = []
+            for sysid, res in zip(run.sysids, await asyncio.gather(
+                    *(self.cmd.set_mode(s, mode) for s in run.sysids), return_exceptions=True),
+                    strict=True):
+                if isinstance(res, Exception):
+                    errors.append(f"vehicle {sysid}: {res}")
+            if errors:
+                raise CommandRejected("; ".join(errors), field="action")
+        run.state = {"pause": "paused", "resume": "running", "abort": "aborted",
+                     "return-home": "returning"}[action]
+        return run
+
+    async def progress(self, mission_id: int) -> dict:
+        run = self.runs.get(mission_id)
+        if run is None:
+            return {"mission_id": mission_id, "state": "idle", "via": None, "vehicles": []}
+        if run.via == "companion" and run.state not in ("failed",):
+            return await self._companion_progress(run)
+        return self._mavlink_progress(run)
+
+    async def _companion_progress(self, run: Run) -> dict:
+        """The companion's own view: state, phase and progress of the flown trajectory."""
+        try:
+            r = await self.client.get(
+                f"{self.companion_url}/api/v1/missions/{run.companion_id}", timeout=2.0)
+            m = r.json() if r.status_code == 200 else {}
+        except (httpx.HTTPError, ValueError):
+            m = {}
+        if m:
+            run.state = {"flying": "running", "planned": "uploading"}.get(m["state"], m["state"])
+            run.message = m.get("reason") or m.get("phase") or ""
+        vs = []
+        for s in run.sysids:
+            st = self.hub.vehicles.get(s)
+            vs.append({"sysid": s, "current_item": None, "items": None,
+                       "fraction": m.get("progress"), "mode": st.mode if st else None,
+                       "armed": st.armed if st else None})
+        return {"mission_id": run.mission_id, "state": run.state, "via": run.via,
+                "message": run.message if m else "companion not answering", "vehicles": vs}
+
+    def _mavlink_progress(self, run: Run) -> dict:
+        mission_id = run.mission_id
+        vs = []
+        for s in run.sysids:
+            st = self.hub.vehicles.get(s)
+            seq = st.mission_seq if st else None
+            total = run.counts.get(s)
+            vs.append({"sysid": s, "current_item": seq, "items": total,
+                       "fraction": (min(1.0, seq / max(1, total - 1))
+                                    if seq is not None and total else None),
+                       "mode": st.mode if st else None, "armed": st.armed if st else None})
+        run.flown = run.flown or any(v["armed"] for v in vs)
+        if run.state in ("running", "returning") and run.flown and all(
+                v["armed"] is False for v in vs):
+            run.state = "done"
+        if run.state == "done":
+            for v in vs:
+                v["fraction"] = 1.0
+        return {"mission_id": mission_id, "state": run.state, "via": run.via,
+                "message": run.message, "vehicles": vs}
+
+    async def close(self) -> None:
+        await self.client.aclose()

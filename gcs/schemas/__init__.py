@@ -1,0 +1,1 @@
+"""Pydantic input (``*In``) and output (``*Out``) schemas of the HTTP API."""

@@ -1,0 +1,158 @@
+"""The telemetry hub: owns the links, the latest-state cache and the WebSocket subscribers.
+
+Fan-out: a vehicle's snapshot is serialised once and put on every subscriber's bounded queue
+(oldest dropped when a client is slow), on HEARTBEAT, GLOBAL_POSITION_INT and status changes.
+Message waiters (``wait_for``) let the command layer await COMMAND_ACK and mission replies.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import json
+import time
+from collections.abc import Callable
+
+from pymavlink.dialects.v20 import ardupilotmega as M
+
+from gcs.telemetry.link import MavLink
+from gcs.telemetry.state import VehicleState
+
+SUBSCRIBER_QUEUE = 64
+STREAMS_HZ = {M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 1.0,
+              M.MAVLINK_MSG_ID_VFR_HUD: 0.5, M.MAVLINK_MSG_ID_SYS_STATUS: 0.2,
+              M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.2, M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.2}
+
+
+class Subscriber:
+    def __init__(self) -> None:
+        self.queue: asyncio.Queue[str] = asyncio.Queue(SUBSCRIBER_QUEUE)
+        self.dropped = 0
+
+    def put(self, text: str) -> None:
+        if self.queue.full():
+            with contextlib.suppress(asyncio.QueueEmpty):
+                self.queue.get_nowait()
+                self.dropped += 1
+        self.queue.put_nowait(text)
+
+
+class Waiter:
+    def __init__(self, sysid: int, types: set[str], cond: Callable | None) -> None:
+        self.sysid, self.types, self.cond = sysid, types, cond
+        self.future: asyncio.Future = asyncio.get_running_loop().create_future()
+
+
+class TelemetryHub:
+    def __init__(self, uris: list[str], sysid: int = 255, compid: int = 190,
+                 request_rate_hz: float = 10.0, heartbeat_hz: float = 1.0) -> None:
+        self.heartbeat_hz = heartbeat_hz
+        self.uris = list(uris)
+        self.sysid, self.compid = sysid, compid
+        self.request_rate_hz = request_rate_hz
+        self.links: list[MavLink] = []
+        self.vehicles: dict[int, VehicleState] = {}
+        self.vehicle_link: dict[int, MavLink] = {}
+        self.subscribers: set[Subscriber] = set()
+        self.waiters: list[Waiter] = []
+        self.frame_hooks: list[Callable[[int, bytes, bool], None]] = []
+        self.state_hooks: list[Callable[[VehicleState, str], None]] = []
+
+    async def start(self) -> None:
+        for uri in self.uris:
+            link = MavLink(uri, self.sysid, self.compid, self._on_message, self._on_frame,
+                           self.heartbeat_hz)
+            link.start()
+            self.links.append(link)
+
+    async def stop(self) -> None:
+        for link in self.links:
+            await link.stop()
+        self.links.clear()
+
+    # -- incoming ----
+    def _on_frame(self, sysid: int, raw: bytes, incoming: bool) -> None:
+        for hook in self.frame_hooks:
+            hook(sysid, raw, incoming)
+
+    def _on_message(self, link: MavLink, msg: M.MAVLink_message) -> None:
+        sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
+        kind = msg.get_type()
+        for w in list(self.waiters):
+            if (w.sysid == sysid and kind in w.types and not w.future.done()
+                    and (w.cond is None or w.cond(msg))):
+                w.future.set_result(msg)
+        if sysid == 0 or sysid == self.sysid or compid != M.MAV_COMP_ID_AUTOPILOT1:
+            return
+        if kind == "HEARTBEAT" and msg.type in (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER):
+            return
+        now = time.monotonic()
+        state = self.vehicles.get(sysid)
+        if state is None:
+            state = self.vehicles[sysid] = VehicleState(sysid, link.uri)
+            self.vehicle_link[sysid] = link
+            self._request_streams(link, sysid)
+        was_armed = state.armed
+        if state.apply(msg, now):
+            self.publish(state, now)
+        if state.armed != was_armed:
+            for hook in self.state_hooks:
+                hook(state, "armed" if state.armed else "disarmed")
+
+    def _request_streams(self, link: MavLink, sysid: int) -> None:
+        if self.request_rate_hz <= 0:
+            return
+        link.target_sysid = sysid
+        for msg_id, share in STREAMS_HZ.items():
+            interval_us = 1e6 / (self.request_rate_hz * share)
+            link.mav.command_long_send(sysid, 1, M.MAV_CMD_SET_MESSAGE_INTERVAL, 0, msg_id,
+                                       interval_us, 0, 0, 0, 0, 0)
+
+    # -- fan-out ----
+    def publish(self, state: VehicleState, now: float | None = None) -> None:
+        if not self.subscribers:
+            return
+        snap = state.snapshot(now)
+        snap["server_time"] = time.time()
+        text = json.dumps({"type": "vehicle", "vehicle": snap}, separators=(",", ":"))
+        for sub in self.subscribers:
+            sub.put(text)
+
+    def broadcast(self, payload: dict) -> None:
+        text = json.dumps(payload, separators=(",", ":"))
+        for sub in self.subscribers:
+            sub.put(text)
+
+    def subscribe(self) -> Subscriber:
+        sub = Subscriber()
+        self.subscribers.add(sub)
+        for state in self.vehicles.values():
+            snap = state.snapshot()
+            snap["server_time"] = time.time()
+            sub.put(json.dumps({"type": "vehicle", "vehicle": snap}))
+        return sub
+
+    def unsubscribe(self, sub: Subscriber) -> None:
+        self.subscribers.discard(sub)
+
+    # -- waiting for replies ----
+    async def wait_for(self, sysid: int, types: set[str], timeout_s: float,
+                       cond: Callable | None = None) -> M.MAVLink_message | None:
+        w = Waiter(sysid, types, cond)
+        self.waiters.append(w)
+        try:
+            return await asyncio.wait_for(w.future, timeout_s)
+        except TimeoutError:
+            return None
+        finally:
+            self.waiters.remove(w)
+
+    def expect(self, sysid: int, types: set[str], cond: Callable | None = None) -> Waiter:
+        """Register a waiter before sending (so a fast reply is not missed); await .future."""
+        w = Waiter(sysid, types, cond)
+        self.waiters.append(w)
+        return w
+
+    def release(self, w: Waiter) -> None:
+        if w in self.waiters:
+            self.waiters.remove(w)

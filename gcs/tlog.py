@@ -1,0 +1,139 @@
+"""Telemetry logs in the standard .tlog format: (8-byte big-endian µs UNIX time + raw MAVLink
+frame) repeated, as MAVProxy and QGroundControl write them.
+
+One log per flight and vehicle: it opens when the vehicle arms and closes when it disarms;
+frames in both directions are recorded. ``read_track`` turns a log into a replayable track.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import struct
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import BinaryIO
+
+from pymavlink.dialects.v20 import ardupilotmega as M
+from sqlalchemy.orm import Session, sessionmaker
+
+from gcs.db.models import Flight
+from gcs.telemetry.hub import TelemetryHub
+from gcs.telemetry.state import VehicleState
+
+STAMP = struct.Struct(">Q")
+
+
+def write_frame(f: BinaryIO, raw: bytes, t_s: float | None = None) -> None:
+    f.write(STAMP.pack(int((time.time() if t_s is None else t_s) * 1e6)) + raw)
+
+
+def iter_tlog(data: bytes):
+    """Yield (t_s, message) from .tlog bytes; frames that do not decode are skipped."""
+    mav = M.MAVLink(None)
+    mav.robust_parsing = True
+    i = 0
+    while i + 8 < len(data):
+        t_us = STAMP.unpack_from(data, i)[0]
+        i += 8
+        magic = data[i]
+        if magic == 0xFD and i + 10 <= len(data):
+            n = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
+        elif magic == 0xFE and i + 6 <= len(data):
+            n = 8 + data[i + 1]
+        else:
+            i += 1  # lost sync: try the next byte as a timestamp start
+            continue
+        frame = data[i:i + n]
+        i += n
+        try:
+            msgs = mav.parse_buffer(frame) or []
+        except Exception:  # noqa: BLE001 - a corrupt frame is skipped, not fatal
+            continue
+        for m in msgs:
+            if m.get_type() != "BAD_DATA":
+                yield t_us / 1e6, m
+
+
+def read_track(data: bytes, sysid: int | None = None, max_points: int = 5000) -> list[dict]:
+    """Positions (GLOBAL_POSITION_INT) with mode and armed state, for replay on the map."""
+    pts: list[dict] = []
+    mode, armed = "UNKNOWN", False
+    state = VehicleState(sysid or 0, "tlog")
+    t0 = None
+    for t, m in iter_tlog(data):
+        if sysid is not None and m.get_srcSystem() != sysid:
+            continue
+        if m.get_srcComponent() != 1:
+            continue
+        state.apply(m, t)
+        kind = m.get_type()
+        if kind == "HEARTBEAT":
+            mode, armed = state.mode, state.armed
+        elif kind == "GLOBAL_POSITION_INT":
+            t0 = t if t0 is None else t0
+            pts.append({"t_s": round(t - t0, 3), "lat": state.lat, "lon": state.lon,
+                        "alt_m": state.relative_alt_m, "heading_deg": state.heading_deg,
+                        "speed_m_s": state.ground_speed_m_s, "mode": mode, "armed": armed})
+    step = max(1, len(pts) // max_points)
+    return pts[::step]
+
+
+class FlightRecorder:
+    """Hooks into the hub: opens a .tlog when a vehicle arms, closes it on disarm."""
+
+    def __init__(self, hub: TelemetryHub, directory: Path,
+                 sessions: sessionmaker[Session]) -> None:
+        self.dir = directory
+        self.sessions = sessions
+        self.open: dict[int, tuple[int | None, BinaryIO, list[int]]] = {}
+        hub.frame_hooks.append(self.on_frame)
+        hub.state_hooks.append(self.on_state)
+
+    def on_frame(self, sysid: int, raw: bytes, incoming: bool) -> None:
+        entry = self.open.get(sysid)
+        if entry is not None:
+            write_frame(entry[1], raw)
+            entry[2][0] += 1
+
+    def on_state(self, state: VehicleState, event: str) -> None:
+        if event == "armed" and state.sysid not in self.open:
+            self.dir.mkdir(parents=True, exist_ok=True)
+            stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
+            path = self.dir / f"{stamp}_sys{state.sysid}.tlog"
+            f = open(path, "ab", buffering=256 * 1024)  # noqa: SIM115 - closed on disarm
+            self.open[state.sysid] = (None, f, [0])
+            self._in_thread(self._create, state.sysid, path)
+        elif event == "disarmed" and state.sysid in self.open:
+            _, f, frames = self.open.pop(state.sysid)
+            self._in_thread(self._finish, state.sysid, f, frames[0])
+
+    def _in_thread(self, fn, *args) -> None:  # noqa: ANN001
+        try:
+            asyncio.get_running_loop().run_in_executor(None, fn, *args)
+        except RuntimeError:
+            fn(*args)
+
+    def _create(self, sysid: int, path: Path) -> None:
+        with self.sessions() as s:
+            row = Flight(sysid=sysid, path=str(path))
+            s.add(row)
+            s.commit()
+            entry = self.open.get(sysid)
+            if entry is not None:
+                self.open[sysid] = (row.id, entry[1], entry[2])
+
+    def _finish(self, sysid: int, f: BinaryIO, frames: int) -> None:
+        path = f.name
+        f.close()
+        with self.sessions() as s:
+            row = s.query(Flight).filter(Flight.path == str(path)).one_or_none()
+            if row is not None:
+                row.ended_at = datetime.now(UTC)
+                row.frames = frames
+                s.commit()
+
+    def close_all(self) -> None:
+        for sysid in list(self.open):
+            _, f, frames = self.open.pop(sysid)
+            self._finish(sysid, f, frames[0])

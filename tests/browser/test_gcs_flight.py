@@ -1,0 +1,118 @@
+"""The operator's path in real headless Chromium against a SITL vehicle: log in (first-run
+password change), click four waypoints, preview the path, fly it, watch the marker move and the
+HUD update, return home, find the flight's .tlog and replay it on the map.
+
+Flown twice: through the companion (SITL → companion → GCS, the companion streams the planned
+trajectory in GUIDED; "Return home" is the companion's return-home), and without a companion
+as a plain MAVLink AUTO mission (the vehicle card's RTH button). Screenshots in artifacts/."""
+
+from __future__ import annotations
+
+import re
+import time
+
+import pytest
+
+pytestmark = pytest.mark.browser
+
+OFFSETS = [(-120, -80), (120, -90), (130, 80), (-110, 90)]
+
+
+def hud(page, key: str) -> float:
+    text = page.locator(f'.vcard [data-k="{key}"]').first.inner_text()
+    m = re.search(r"-?\d+(\.\d+)?", text)
+    return float(m.group()) if m else float("nan")
+
+
+def marker_xy(page) -> tuple[float, float]:
+    box = page.locator(".veh-icon").first.bounding_box()
+    return box["x"], box["y"]
+
+
+@pytest.fixture(params=["companion", "mavlink"])
+def setup(request):  # noqa: ANN001, ANN201
+    name = "gcs_with_companion" if request.param == "companion" else "gcs_with_sitl"
+    return request.param, request.getfixturevalue(name)
+
+
+def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa: ANN001
+    via, env = setup
+    page = browser.new_page(viewport={"width": 1600, "height": 960})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(env["url"] + "/")
+
+    page.fill("#login-user", "admin")
+    page.fill("#login-pass", "admin")
+    page.click("#login-form button[type=submit]")
+    page.wait_for_selector("#password-form:not([hidden])")
+    page.fill("#pw-new", "operator-pass-1")
+    page.click("#password-form button[type=submit]")
+    page.wait_for_selector("#login", state="hidden")
+    page.wait_for_selector(".vcard", timeout=20_000)
+    page.wait_for_function(
+        "document.querySelector('.vcard [data-k=gps]')?.textContent.includes('3D')",
+        timeout=20_000)
+    page.wait_for_selector(".veh-icon")
+    assert page.locator("#map").get_attribute("data-base") == "grid"  # no internet here
+
+    box = page.locator("#map").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    for dx, dy in OFFSETS:
+        page.mouse.click(cx + dx, cy + dy)
+    assert page.locator("#wp-body tr[data-i]").count() == 4
+    assert page.locator(".wp-icon").count() == 4
+
+    page.click("#btn-preview")
+    page.wait_for_selector("#plan-stats:not([hidden])", timeout=30_000)
+    assert page.locator("path.plan-path").count() > 10
+    length = float(page.locator('[data-stat="length"]').inner_text().split()[0])
+    energy = float(page.locator('[data-stat="energy"]').inner_text().split()[0])
+    assert 150 < length < 1500 and energy > 0
+    page.screenshot(path=str(artifacts / f"gcs_{via}_preview.png"))
+
+    page.click("#btn-fly")
+    page.wait_for_selector(".toast.info:has-text('Mission started')", timeout=30_000)
+    started = page.locator(".toast.info:has-text('Mission started')").inner_text()
+    assert ("MAVLink" in started) == (via == "mavlink"), started
+    page.wait_for_function(
+        "parseFloat(document.querySelector('.vcard [data-k=alt]').textContent) > 6",
+        timeout=60_000)
+    x0, y0 = marker_xy(page)
+    deadline, moved, fastest = time.monotonic() + 25, 0.0, 0.0
+    while time.monotonic() < deadline and (moved < 20 or fastest < 0.5):
+        time.sleep(0.5)
+        x1, y1 = marker_xy(page)
+        moved = abs(x1 - x0) + abs(y1 - y0)
+        fastest = max(fastest, hud(page, "gs"))
+    if moved < 20:
+        page.screenshot(path=str(artifacts / f"gcs_{via}_stuck.png"))
+    assert moved >= 20, (f"the vehicle marker moved only {moved} px; progress: "
+                         + page.locator("#mission-progress").inner_text())
+    assert fastest >= 0.5, "the HUD ground speed never rose"
+    mode = page.locator(".vcard [data-k=mode]").inner_text()
+    assert mode == ("AUTO" if via == "mavlink" else "GUIDED")
+    assert page.locator(".vcard [data-k=armed]").inner_text() == "ARMED"
+    page.wait_for_function(
+        "(document.querySelector('[data-k=run-state]')?.textContent || '') === 'running'")
+    time.sleep(4)
+    page.screenshot(path=str(artifacts / f"gcs_{via}_flight.png"))
+
+    page.click("#btn-home" if via == "companion" else ".vcard button[data-mode=RTL]")
+    page.wait_for_function(
+        "document.querySelector('.vcard [data-k=mode]').textContent === 'RTL'", timeout=10_000)
+    page.wait_for_function(
+        "document.querySelector('.vcard [data-k=armed]').textContent === 'DISARMED'",
+        timeout=120_000)
+    assert hud(page, "alt") < 1.5
+    page.wait_for_selector("#flight-list [data-tlog]", timeout=15_000)
+    page.click("#flight-list [data-replay]")
+    page.wait_for_selector("path[stroke-dasharray='6 5']", timeout=10_000)
+    time.sleep(1)
+    page.screenshot(path=str(artifacts / f"gcs_{via}_home.png"))
+
+    if via == "mavlink":  # the vehicle goes silent: the operator is told
+        env["sitl"].stop()
+        page.wait_for_selector(".toast.error:has-text('link lost')", timeout=10_000)
+        assert page.locator(".vcard [data-k=mode]").inner_text() == "LINK LOST"
+    assert not errors, errors

@@ -1,0 +1,128 @@
+"""Editing and refusals in real headless Chromium, two SITL vehicles at once: both HUDs and
+markers, obstacles (rectangle, circle) and a sensor with its radio range drawn on the map, a
+route per vehicle previewed together, a geofence imported from a real QGC file, every refusal
+shown to the operator (altitude above the fence, a file item that cannot be flown, a viewer
+pressing Arm)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import httpx
+import pytest
+
+pytestmark = pytest.mark.browser
+MISSIONS = Path(__file__).resolve().parents[3] / "shared" / "testdata" / "missions"
+if not MISSIONS.is_dir():
+    MISSIONS = Path("/work/shared/testdata/missions")
+
+
+@pytest.fixture
+def two_vehicles(sitl_factory, gcs_factory):  # noqa: ANN001, ANN201
+    sitl = sitl_factory(instances=2, speedup=2.0, params={"FS_GCS_ENABLE": 0})
+    url = gcs_factory([sitl[0].pymavlink_url, sitl[1].pymavlink_url])
+    c = httpx.Client(base_url=url + "/api/v1")
+    h = {"Authorization": "Bearer " + c.post("/auth/login", json={
+        "username": "admin", "password": "admin"}).json()["access_token"]}
+    c.post("/auth/password", headers=h, json={"old_password": "admin",
+                                              "new_password": "operator-pass-1"})
+    c.post("/users", headers=h, json={"username": "watcher", "password": "viewer-pass",
+                                      "role": "viewer"})
+    return url
+
+
+def login(page, user: str, password: str) -> None:  # noqa: ANN001
+    page.fill("#login-user", user)
+    page.fill("#login-pass", password)
+    page.click("#login-form button[type=submit]")
+    page.wait_for_selector("#login", state="hidden")
+
+
+def error_toast(page, needle: str) -> str:  # noqa: ANN001
+    loc = page.locator(f".toast.error:has-text('{needle}')").first
+    loc.wait_for(timeout=15_000)
+    return loc.inner_text()
+
+
+def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> None:  # noqa: ANN001
+    page = browser.new_page(viewport={"width": 1600, "height": 960})
+    errors: list[str] = []
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(two_vehicles + "/")
+    login(page, "admin", "operator-pass-1")
+    page.wait_for_function("document.querySelectorAll('.vcard').length === 2", timeout=20_000)
+    page.wait_for_function("document.querySelectorAll('.veh-icon').length === 2",
+                           timeout=20_000)
+
+    box = page.locator("#map").bounding_box()
+    cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
+    page.click("[data-tool=rect]")
+    page.mouse.click(cx + 150, cy - 150)
+    page.mouse.click(cx + 230, cy - 90)
+    page.click("[data-tool=circle]")
+    page.mouse.click(cx - 200, cy + 120)
+    page.mouse.click(cx - 160, cy + 120)
+    page.fill("#sensor-range", "45")
+    page.click("[data-tool=sensor]")
+    page.mouse.click(cx - 60, cy - 140)
+    page.click("[data-tool=waypoint]")
+    page.mouse.click(cx + 60, cy - 40)
+    page.mouse.click(cx + 90, cy + 60)
+    assert page.locator("#feature-list li").count() == 3
+    assert page.locator("path.obstacle").count() == 2
+    assert page.locator("path.sensor-range").count() == 1
+
+    # drag waypoint 2 on the map: the list follows
+    lat_before = page.locator("#wp-body tr[data-i='1'] input[data-f=lat]").input_value()
+    wp = page.locator(".wp-icon[data-wp='1']").bounding_box()
+    page.mouse.move(wp["x"] + 11, wp["y"] + 11)
+    page.mouse.down()
+    page.mouse.move(wp["x"] + 11, wp["y"] + 61, steps=5)
+    page.mouse.up()
+    assert page.locator("#wp-body tr[data-i='1'] input[data-f=lat]").input_value() != lat_before
+
+    # an altitude above the 100 m fence ceiling, typed in the list: refused, field named
+    alt = page.locator("#wp-body tr[data-i='0'] input[data-f=alt_m]")
+    alt.fill("500")
+    alt.dispatch_event("change")
+    page.click("#btn-preview")
+    text = error_toast(page, "fence ceiling")
+    assert "vehicles[0].waypoints[0].alt_m" in text
+
+    alt.fill("10")
+    alt.dispatch_event("change")
+
+    # a route for the second vehicle: select its card, click, preview both
+    page.locator(".vcard").nth(1).locator(".vcard-head").click()
+    assert page.locator("#m-vehicle").input_value() == "2"
+    assert page.locator("#wp-body tr[data-i]").count() == 0
+    page.mouse.click(cx - 60, cy + 40)
+    page.mouse.click(cx - 100, cy - 40)
+    # both SITL instances share one home: plan from the first waypoints, not from the vehicles
+    page.uncheck("#m-from-vehicle")
+    page.click("#btn-preview")
+    try:
+        page.wait_for_selector("#plan-stats:not([hidden]) >> text=2 vehicles", timeout=30_000)
+    finally:
+        page.screenshot(path=str(artifacts / "gcs_two_vehicles_preview.png"))
+    page.screenshot(path=str(artifacts / "gcs_two_vehicles_preview.png"))
+
+    # a real QGC geofence file: its exclusion polygon becomes an obstacle
+    page.set_input_files("#file-input", str(MISSIONS / "qgc_geofence_inclusion_exclusion.plan"))
+    page.locator(".toast.info:has-text('1 obstacles')").wait_for(timeout=10_000)
+    assert page.locator("path.obstacle").count() == 3
+    # ArduPilot's autotest mission: CONDITION_YAW cannot be flown, said so
+    ardu = MISSIONS / "ardupilot_autotest_copter_mission.waypoints"
+    page.set_input_files("#file-input", str(ardu))
+    assert "CONDITION_YAW" in error_toast(page, "item 3")
+    page.screenshot(path=str(artifacts / "gcs_editor_errors.png"))
+
+    # a viewer sees everything and cannot command
+    page.click("#logout")
+    page.wait_for_selector("#login:not([hidden])")
+    login(page, "watcher", "viewer-pass")
+    page.wait_for_function("document.querySelectorAll('.vcard').length === 2", timeout=20_000)
+    page.locator(".vcard").nth(1).locator("button[data-cmd=arm]").click()
+    assert "viewer" in error_toast(page, "Arm failed")
+    page.screenshot(path=str(artifacts / "gcs_viewer.png"))
+    assert not errors, errors
