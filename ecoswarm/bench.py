@@ -8,6 +8,8 @@ import sys
 BENCHES: dict[str, tuple[str, str]] = {
     "sitl": ("firmware_sitl.bench", "SITL real-time factor at 4 ms steps, 1 and 10 vehicles"),
     "plan": ("companion.planning.bench", "planner solve times against the issue goals"),
+    "gcs": ("gcs.bench", "telemetry latency and WebSocket fan-out"),
+    "companion": ("companion.bench", "setpoint period error and routing latency"),
 }
 
 

@@ -1,0 +1,67 @@
+"""The companion's HTTP/JSON API (FastAPI): one router per domain, OpenAPI at /openapi.json."""
+
+from __future__ import annotations
+
+import math
+
+from fastapi import FastAPI, Request
+from fastapi.encoders import jsonable_encoder
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+
+from companion.api.health import router as health_router
+from companion.api.missions import missions, plans
+from companion.geo import GeoError
+from companion.planning.errors import PlanningError
+from companion.service import CompanionService, ServiceError
+
+
+def _loc(field: str | None) -> list[str]:
+    return ["body"] + ([p for p in field.replace("[", ".").replace("]", "").split(".") if p]
+                       if field else [])
+
+
+def _json_safe(x: object) -> object:
+    """NaN and infinities (which the 422 echoes back as the bad input) as strings."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return str(x)
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_json_safe(v) for v in x]
+    return x
+
+
+def create_app(service: CompanionService) -> FastAPI:
+    app = FastAPI(title="ecoswarm companion",
+                  description="Plans, flies and relays: the thesis's on-board RETPINC unit.",
+                  version="1.0")
+    app.state.service = service
+    app.include_router(health_router)
+    app.include_router(plans)
+    app.include_router(missions)
+
+    @app.exception_handler(RequestValidationError)
+    async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:
+        errors = jsonable_encoder(exc.errors(), custom_encoder={
+            float: lambda f: f if math.isfinite(f) else str(f)})
+        return JSONResponse(status_code=422, content={"detail": _json_safe(errors)})
+
+    @app.exception_handler(PlanningError)
+    async def planning_error(request: Request, exc: PlanningError) -> JSONResponse:
+        return JSONResponse(status_code=422, content={"detail": [
+            {"loc": _loc(exc.field), "msg": exc.message, "type": exc.cause}]})
+
+    @app.exception_handler(GeoError)
+    async def geo_error(request: Request, exc: GeoError) -> JSONResponse:
+        return JSONResponse(status_code=422, content={"detail": [
+            {"loc": _loc(exc.field), "msg": str(exc), "type": "invalid_input"}]})
+
+    @app.exception_handler(ServiceError)
+    async def service_error(request: Request, exc: ServiceError) -> JSONResponse:
+        if exc.status == 422:
+            return JSONResponse(status_code=422, content={"detail": [
+                {"loc": _loc(exc.field), "msg": str(exc), "type": "invalid_input"}]})
+        return JSONResponse(status_code=exc.status, content={"detail": str(exc)})
+
+    return app

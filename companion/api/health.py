@@ -1,0 +1,33 @@
+"""GET /api/v1/health and the vehicles' latest telemetry."""
+
+from __future__ import annotations
+
+from fastapi import APIRouter, HTTPException
+
+from companion.api.deps import ServiceDep
+from companion.api.schemas import HealthOut, VehicleOut
+
+router = APIRouter(prefix="/api/v1", tags=["health", "vehicles"])
+
+
+@router.get("/health", response_model=HealthOut)
+async def health(service: ServiceDep) -> HealthOut:
+    return HealthOut(
+        status="ok",
+        vehicles=[{"sysid": ap.sysid, "link": ap.link_name, "connected": ap.connected}
+                  for ap in service.autopilots],  # type: ignore[misc]
+        gcs_link=service.gcs_state(),  # type: ignore[arg-type]
+        gcs_loss_action=service.settings.gcs_loss_action, speedup=service.settings.speedup)
+
+
+@router.get("/vehicles", response_model=list[VehicleOut])
+async def vehicles(service: ServiceDep) -> list[dict]:
+    return [ap.summary() for ap in service.autopilots]
+
+
+@router.get("/vehicles/{sysid}", response_model=VehicleOut)
+async def vehicle(sysid: int, service: ServiceDep) -> dict:
+    ap = service.autopilot(sysid)
+    if ap is None:
+        raise HTTPException(404, f"no vehicle with sysid {sysid}")
+    return ap.summary()

@@ -1,0 +1,345 @@
+"""Flying a planned mission: pre-flight, arm, take off, stream setpoints, monitor, finish.
+
+One thread per mission runs the state machine; its tracking phase is one fixed-rate loop on the
+companion clock (``Periodic``: t0 + k/rate, no drift, late ticks skipped, never bursted) that,
+every tick, handles operator commands, sends every vehicle its position + velocity +
+acceleration + yaw setpoint for the common trajectory time τ, and checks tracking error,
+separation, obstacle clearance and the links. Operator commands arrive through a queue;
+nothing here blocks the HTTP server. Replanning (deviation beyond a threshold, an obstacle
+added in flight) first brings the formation to a smooth stop along its paths (``TimeWarp``),
+plans from the vehicles' current positions in a worker thread while holding, then restarts
+all vehicles at one common time.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import queue
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+
+import numpy as np
+
+from companion.autopilot import Autopilot, AutopilotError
+from companion.clock import Clock, Periodic, raise_thread_priority
+from companion.geo import VehicleFrame, vec_enu_to_ned
+from companion.mission_store import MissionStore
+from companion.mission_types import Command, ExecutorSettings, MissionFailure, _Ended
+from companion.monitor import VehicleMonitor
+from companion.outcomes import OutcomeMixin
+from companion.planner import (
+    MissionPlan,
+    MissionSpec,
+    planning_obstacles,
+)
+from companion.planning.geometry import point_distance
+from companion.preflight import PreflightError, at_altitude, measure_frame, preflight_problem
+from companion.replanning import ReplanMixin
+from companion.timewarp import TimeWarp
+
+__all__ = ["Command", "ExecutorSettings", "MissionFailure", "MissionRun", "measure_frame",
+           "preflight_problem"]
+
+log = logging.getLogger(__name__)
+EXTRAPOLATION_S = 0.1  # how long an autopilot carries a setpoint on (SITL StreamGoal: 0.1 s)
+
+
+class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
+    def __init__(self, mission_id: str, spec: MissionSpec, plan: MissionPlan,
+                 autopilots: dict[int, Autopilot], clock: Clock, store: MissionStore,
+                 settings: ExecutorSettings, gcs_lost: Callable[[], bool]) -> None:
+        super().__init__(name=f"mission {mission_id}", daemon=True)
+        self.mission_id, self.spec, self.plan = mission_id, spec, plan
+        self.aps, self.clock, self.store, self.cfg = autopilots, clock, store, settings
+        self.gcs_lost = gcs_lost
+        self.commands: queue.Queue[Command] = queue.Queue()
+        self.monitors = {s: VehicleMonitor() for s in autopilots}
+        self.frames: dict[int, VehicleFrame] = {}
+        self.yaw_ned: dict[int, float] = {}
+        self.obstacles = tuple(spec.obstacles)
+        self._obstacle_shapes = planning_obstacles(self.obstacles, plan.frame, 2)
+        self.min_sep = math.inf
+        self.min_clear = math.inf
+        self.energy_start: dict[int, tuple[float | None, float, float]] = {}
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan")
+        self._replan: Future | None = None
+        self._replan_reason = ""
+        self._paused_by_operator = False
+        self._deviating: dict[int, int] = {}
+        self._last_persist = -1e9
+        self.stop_event = threading.Event()
+
+    # -- helpers -------------------------------------------------------------------------------
+    def _update(self, event: str | None = None, persist: bool = True, **changes: object) -> None:
+        self.store.update(self.mission_id, event=event, persist=persist, **changes)
+        if event:
+            log.info("mission %s: %s", self.mission_id, event)
+
+    def _safe_mode(self, mode: str, only_connected: bool = True) -> None:
+        for ap in self.aps.values():
+            if only_connected and not ap.connected:
+                continue
+            try:
+                ap.set_mode(mode)
+            except AutopilotError as exc:
+                self._update(event=f"sysid {ap.sysid}: {mode} failed: {exc}")
+
+    # -- the state machine -----------------------------------------------------------------
+    def run(self) -> None:
+        try:
+            self._update(event="start requested", state="flying", phase="preflight")
+            self._preflight()
+            self._takeoff()
+            outcome = self._track()
+            if outcome == "completed":
+                self._finish()
+        except _Ended:
+            pass
+        except (MissionFailure, PreflightError, AutopilotError) as exc:
+            self._update(event=f"failed: {exc}", state="failed", reason=str(exc))
+            self._safe_mode("LOITER")
+        except Exception as exc:  # a bug must still leave the vehicles safe
+            log.exception("mission %s crashed", self.mission_id)
+            self._update(state="failed", reason=f"internal error: {exc!r}")
+            self._safe_mode("LOITER")
+        finally:
+            for s, ap in self.aps.items():
+                if self.monitors[s].on_sample in ap.position_listeners:
+                    ap.position_listeners.remove(self.monitors[s].on_sample)
+            self._pool.shutdown(wait=False, cancel_futures=True)
+
+    def _preflight(self) -> None:
+        for sysid, ap in self.aps.items():
+            why = preflight_problem(ap, self.cfg)
+            if why:
+                raise MissionFailure(f"pre-flight: sysid {sysid}: {why}")
+            if self.cfg.gcs_loss_action == "continue":
+                fs = ap.read_param("FS_GCS_ENABLE")
+                if fs:
+                    self._update(event=f"sysid {sysid}: gcs_loss_action=continue but the "
+                                 "autopilot's FS_GCS_ENABLE=1 will RTL on its own")
+
+    def _takeoff(self) -> None:
+        self._update(phase="takeoff")
+        alt = {s: float(self.plan.vehicle(s).waypoints_m[0, 2]) for s in self.aps}
+        for sysid, ap in self.aps.items():
+            if ap.armed and ap.landed is False:
+                ap.set_mode("GUIDED")  # already flying: fly from where it is
+                continue
+            ap.set_mode("GUIDED")
+            ap.arm()
+            ap.takeoff(alt[sysid])
+        deadline = self.clock.now_s() + self.cfg.takeoff_timeout_s
+        while True:
+            waiting = [s for s, ap in self.aps.items() if not at_altitude(ap, alt[s])]
+            if not waiting:
+                break
+            for s, ap in self.aps.items():
+                if not ap.connected:
+                    raise MissionFailure(f"take-off: autopilot link to sysid {s} lost")
+                if ap.mode != "GUIDED":
+                    raise MissionFailure(f"take-off: sysid {s} left GUIDED for {ap.mode}: "
+                                         f"{ap.recent_text(5.0) or 'no reason given'}")
+            if self.clock.now_s() > deadline:
+                raise MissionFailure(f"take-off: sysid {waiting} not at altitude after "
+                                     f"{self.cfg.takeoff_timeout_s:.0f} s")
+            self._check_commands_before_tracking()
+            self.clock.sleep(0.1)
+        self.clock.sleep(1.0)  # let the climb settle
+        for sysid, ap in self.aps.items():
+            self.frames[sysid] = measure_frame(ap, self.plan)
+            att = ap.latest.get("ATTITUDE")
+            self.yaw_ned[sysid] = float(att.yaw) if att is not None else 0.0  # type: ignore
+
+    def _check_commands_before_tracking(self) -> None:
+        try:
+            cmd = self.commands.get_nowait()
+        except queue.Empty:
+            return
+        if cmd.kind in ("abort", "return_home"):
+            mode = "LOITER" if cmd.kind == "abort" else "RTL"
+            self._safe_mode(mode)
+            self._update(event=f"operator {cmd.kind} during take-off", state="aborted",
+                         reason=f"operator {cmd.kind} during take-off: {mode}")
+            raise _Ended()
+        self.commands.put(cmd)  # pause/resume/obstacle: handled once tracking runs
+
+    def _current_positions(self) -> dict[int, np.ndarray]:
+        out = {}
+        for s, ap in self.aps.items():
+            p = ap.position_ned()
+            if p is None:
+                raise MissionFailure(f"sysid {s}: no LOCAL_POSITION_NED")
+            out[s] = np.array(self.frames[s].to_enu(p))
+        return out
+
+    # -- tracking ------------------------------------------------------------------------------
+    def _track(self) -> str:
+        here = self._current_positions()
+        far = [s for s in self.aps if np.linalg.norm(
+            here[s] - self.plan.vehicle(s).waypoints_m[0]) > self.cfg.start_tolerance_m]
+        if far:
+            self._update(event=f"sysid {far} off the planned start: replanning from here")
+            self.plan = self._plan_from(here, tau_s=0.0)
+        for s, ap in self.aps.items():
+            ap.position_listeners.append(self.monitors[s].on_sample)
+            self.energy_start[s] = (ap.energy_wh, ap.energy_integrated_wh,
+                                    ap.vehicle_time_s() or self.clock.now_s())
+        self.loop = loop = Periodic(self.clock, self.spec.setpoint_rate_hz)
+        raise_thread_priority()
+        vt_prev = self._vehicle_times()
+        t_f = 0.0  # formation time: advances with the slowest vehicle's clock (see _advance)
+        warp = TimeWarp(t_f)
+        self._update(event="tracking", phase="tracking")
+        end_since: float | None = None
+        while True:
+            loop.wait()
+            if self.stop_event.is_set():  # the service is shutting down under us
+                self._safe_mode("LOITER")
+                self._update(event="companion stopped in flight: LOITER", state="failed",
+                             reason="companion stopped in flight: vehicles in LOITER")
+                return "failed"
+            late = loop.late_s[-1]
+            vts = self._vehicle_times(EXTRAPOLATION_S + late)
+            if late > 2.0 * loop.period_s:
+                for s, mon in self.monitors.items():
+                    mon.mark_stall(vt_prev[s], vts[s])
+            t_f += self._advance(vt_prev, vts, loop.period_s + late)
+            vt_prev = vts
+            now = t_f
+            outcome = self._handle_commands(now, warp)
+            if outcome:
+                return outcome
+            w = warp.state(now)
+            for sysid, ap in self.aps.items():
+                if not ap.connected:
+                    return self._link_lost(sysid)
+                if ap.mode != "GUIDED":
+                    return self._left_guided(sysid, ap)
+                self._stream(sysid, ap, vts[sysid], w)
+            self._monitor(vts)
+            if self.gcs_lost():
+                outcome = self._gcs_lost(now)
+                if outcome:
+                    return outcome
+            if self._replan is not None:
+                self._poll_replan(now, warp)
+            elif w.tau_s >= self.plan.duration_s and w.rate == 1.0:
+                end_since = now if end_since is None else end_since
+                if now - end_since >= self.cfg.settle_s:
+                    self._measure_end()
+                    return "completed"
+            self._persist_progress(self.clock.now_s(), w.tau_s)
+
+    def _vehicle_times(self, cap_s: float = EXTRAPOLATION_S) -> dict[int, float]:
+        """Each vehicle's clock now. When this loop woke ``late``, our reader threads were
+        probably held up too: the vehicle's clock is then extrapolated that much further."""
+        out = {}
+        for s, ap in self.aps.items():
+            vt = ap.vehicle_time_s(cap_s)
+            out[s] = vt if vt is not None else self.clock.now_s()
+        return out
+
+    @staticmethod
+    def _advance(prev: dict[int, float], now: dict[int, float], period_s: float) -> float:
+        """How far formation time moves this tick: as far as the slowest vehicle's clock moved,
+        at most this tick's period (plus our own lateness) and EXTRAPOLATION_S. A SITL that
+        lags (or a vehicle whose telemetry stalls) slows the trajectory instead of being left
+        behind by it; after a stall of the companion itself the reference catches up with the
+        vehicle, which flew on along the last setpoint. On a real vehicle both clocks run at
+        wall speed and this is the plain clock."""
+        step = min(now[s] - prev[s] for s in now)
+        return min(max(step, 0.0), period_s + EXTRAPOLATION_S)  # period_s includes lateness
+
+    def _stream(self, sysid: int, ap: Autopilot, vt: float, w: object) -> None:
+        ref = self.plan.vehicle(sysid).reference
+        s = ref.sample(w.tau_s)  # type: ignore[attr-defined]
+        r, rd = w.rate, w.rate_dot_1_s  # type: ignore[attr-defined]
+        vel = tuple(c * r for c in s.velocity_m_s)
+        acc = tuple(a * r * r + v * rd for a, v in zip(s.acceleration_m_s2, s.velocity_m_s,
+                                                       strict=True))
+        frame = self.frames[sysid]
+        ap.setpoint(int(self.clock.now_s() * 1000), frame.to_ned(s.position_m),
+                    vec_enu_to_ned(vel), vec_enu_to_ned(acc), self.yaw_ned[sysid])
+        self.monitors[sysid].log(vt, w.tau_s)  # type: ignore[attr-defined]
+
+    def _monitor(self, vts: dict[int, float]) -> None:
+        latest: dict[int, np.ndarray] = {}
+        for sysid, mon in self.monitors.items():
+            frame = self.frames[sysid]
+            ref = self.plan.vehicle(sysid).reference
+            for smp in mon.drain():
+                t_meas = smp.boot_s
+                tau = mon.tau_at(t_meas)
+                if tau is None or tau <= 0.0:
+                    continue
+                p = np.array(frame.to_enu(smp.position_ned_m))
+                err = float(np.linalg.norm(p - np.array(ref.sample(tau).position_m)))
+                mon.trace.append((t_meas, tau, err))
+                if self._replan is None:
+                    mon.add_error(t_meas, err)
+                    self._check_deviation(sysid, err)
+                for obs in self._obstacle_shapes:
+                    self.min_clear = min(self.min_clear, point_distance(obs, p[:2]))
+            if mon.latest is not None:
+                smp = mon.latest
+                age = vts[sysid] - smp.boot_s
+                p = np.array(frame.to_enu(smp.position_ned_m))
+                v = np.array(vec_enu_to_ned(smp.velocity_ned_m_s))
+                latest[sysid] = p + v * max(0.0, min(age, 0.2))
+        ids = sorted(latest)
+        for i, a in enumerate(ids):
+            for b in ids[i + 1:]:
+                d = float(np.linalg.norm(latest[a] - latest[b]))
+                if d < self.spec.min_separation_m <= self.min_sep:
+                    self._update(event=f"separation of sysid {a} and {b}: {d:.2f} m < "
+                                 f"{self.spec.min_separation_m:g} m")
+                self.min_sep = min(self.min_sep, d)
+
+    def _check_deviation(self, sysid: int, err: float) -> None:
+        if err <= self.cfg.replan_deviation_m:
+            self._deviating[sysid] = 0
+            return
+        self._deviating[sysid] = self._deviating.get(sysid, 0) + 1
+        if self._deviating[sysid] == 3 and self._replan is None and not self._replan_reason:
+            self._replan_reason = f"sysid {sysid} deviates {err:.2f} m from its trajectory"
+
+    # -- operator commands ---------------------------------------------------------------------
+    def _handle_commands(self, now: float, warp: object) -> str | None:
+        if self._replan_reason and self._replan is None:
+            self._start_replan(now, warp, self._replan_reason)
+        try:
+            cmd = self.commands.get_nowait()
+        except queue.Empty:
+            return None
+        w = warp.state(now)  # type: ignore[attr-defined]
+        if cmd.kind == "pause":
+            self._paused_by_operator = True
+            warp.ramp_to(now, 0.0, self._ramp_s(now, warp))  # type: ignore[attr-defined]
+            self._update(event=f"paused at τ={w.tau_s:.2f} s", state="paused")
+        elif cmd.kind == "resume":
+            self._paused_by_operator = False
+            if self._replan is None:
+                warp.ramp_to(now, 1.0, max(0.5, 1.5 * self.spec.v_max_m_s /  # type: ignore
+                                           self.spec.a_max_m_s2))
+            self._update(event=f"resumed at τ={w.tau_s:.2f} s", state="flying")
+        elif cmd.kind == "abort":
+            self._safe_mode("LOITER")
+            self._measure_end()
+            self._update(event="operator abort: LOITER", state="aborted",
+                         reason="operator abort: vehicles in LOITER")
+            return "aborted"
+        elif cmd.kind == "return_home":
+            self._safe_mode("RTL")
+            self._measure_end()
+            self._update(event="operator return home: RTL", state="aborted",
+                         reason="operator return home: vehicles in RTL")
+            return "aborted"
+        elif cmd.kind == "obstacle" and cmd.obstacle is not None:
+            self.obstacles = self.obstacles + (cmd.obstacle,)
+            self._obstacle_shapes = planning_obstacles(self.obstacles, self.plan.frame, 2)
+            self._start_replan(now, warp, "obstacle added in flight")
+        return None
+

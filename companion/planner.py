@@ -1,0 +1,326 @@
+"""Plan a GPS mission with companion.planning: GPS → mission frame → planner → references.
+
+Polynomial planners (minvel..minsnap) fly every waypoint in 3-D through
+``plan_min_derivative`` (allocation "per_segment" by default: the binding limit is reached, so
+the flight is shorter and hover energy lower) and pass the planning library's final checks
+(limits, obstacles, separation). OPT*/IRRTOPT* planners plan start → goal in 2-D at the
+vehicle's altitude through ``plan_scenario``; their horizon is chosen here from the
+rest-to-rest time and grown when the planner says it is too short. Obstacles: a circle is a
+planning Circle (2-D) or an unbounded vertical Cylinder (3-D); a polygon or box is replaced by
+the axis-aligned box around its vertices in the mission frame (conservative). Plans keep
+``tracking_allowance_m`` more than the mission's safety distance from obstacles and twice it
+more than its separation between vehicles, so that tracking error does not eat the margin that
+is monitored live.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+
+from companion.geo import MissionFrame
+from companion.planning.checks import check_all
+from companion.planning.energy import TrajectorySamples
+from companion.planning.errors import Infeasible, InvalidInput, PlanningError
+from companion.planning.geometry import Box, Circle, Cylinder, polyline_clearance
+from companion.planning.result import SUBSTEPS, VehicleTrajectory
+from companion.planning.scenario import (
+    DISCRETE_PLANNERS,
+    POLYNOMIAL_PLANNERS,
+    Limits,
+    Options,
+    Scenario,
+    VehicleSpec,
+    plan_scenario,
+)
+from companion.reference import HeldReference, PolynomialReference, Reference
+
+PLANNERS = POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS
+Z_FLOOR_M, Z_CEILING_M = -100.0, 10_000.0  # vertical extent of 2-D obstacles in 3-D plans
+PATH_DT_S = 0.5
+TRACKING_ALLOWANCE_M = 0.15  # planned margin for tracking error, per vehicle (m)
+MERGE_START_M = 3.0  # a first waypoint this close (GPS accuracy) to the vehicle is its start
+
+
+@dataclass(frozen=True)
+class WaypointSpec:
+    lat_deg: float
+    lon_deg: float
+    alt_m: float  # above the vehicle's home
+
+
+@dataclass(frozen=True)
+class ObstacleSpec:
+    kind: str  # "circle" | "polygon" | "box"
+    lat_deg: float = math.nan
+    lon_deg: float = math.nan
+    radius_m: float = 0.0
+    vertices: tuple[tuple[float, float], ...] = ()  # (lat, lon)
+
+
+@dataclass(frozen=True)
+class VehicleMissionSpec:
+    sysid: int
+    waypoints: tuple[WaypointSpec, ...]
+
+
+@dataclass(frozen=True)
+class MissionSpec:
+    name: str
+    planner: str
+    v_max_m_s: float
+    a_max_m_s2: float
+    safety_distance_m: float
+    altitude_m: float
+    finish: str
+    setpoint_rate_hz: float
+    vehicles: tuple[VehicleMissionSpec, ...]
+    obstacles: tuple[ObstacleSpec, ...] = ()
+    separation_m: float | None = None  # between vehicles; default: safety_distance_m
+    allocation: str = "per_segment"
+    dt_s: float = 0.5  # OPT*/IRRTOPT* step
+    tracking_allowance_m: float = TRACKING_ALLOWANCE_M
+
+    @property
+    def min_separation_m(self) -> float:
+        """What the vehicles must keep in flight (monitored live)."""
+        return self.separation_m if self.separation_m is not None else self.safety_distance_m
+
+    @property
+    def planned_separation_m(self) -> float:
+        """What the plan keeps: each vehicle may be off its trajectory by the allowance."""
+        return self.min_separation_m + 2.0 * self.tracking_allowance_m
+
+    @property
+    def planned_safety_m(self) -> float:
+        return self.safety_distance_m + self.tracking_allowance_m
+
+
+@dataclass(frozen=True)
+class VehiclePlan:
+    sysid: int
+    reference: Reference
+    waypoints_m: np.ndarray  # (K, 3) mission frame, first = start
+    length_m: float
+    energy_wh: float
+    mean_power_w: float
+
+
+@dataclass(frozen=True)
+class MissionPlan:
+    frame: MissionFrame
+    vehicles: tuple[VehiclePlan, ...]
+    min_separation_m: float | None
+    min_clearance_m: float | None
+    info: dict = field(default_factory=dict)
+
+    @property
+    def duration_s(self) -> float:
+        return max(v.reference.duration_s for v in self.vehicles)
+
+    def vehicle(self, sysid: int) -> VehiclePlan:
+        return next(v for v in self.vehicles if v.sysid == sysid)
+
+    def path(self, sysid: int, alt_offset_m: float = 0.0) -> list[dict]:
+        v = self.vehicle(sysid)
+        ts = np.append(np.arange(0.0, v.reference.duration_s, PATH_DT_S), v.reference.duration_s)
+        out = []
+        for t in ts:
+            s = v.reference.sample(float(t))
+            lat, lon = self.frame.to_geo(s.position_m[0], s.position_m[1])
+            out.append({"t_s": round(float(t), 3), "lat": lat, "lon": lon,
+                        "alt_m": s.position_m[2] + alt_offset_m,
+                        "speed_m_s": float(np.linalg.norm(s.velocity_m_s))})
+        return out
+
+
+def mission_frame(spec: MissionSpec) -> MissionFrame:
+    w = spec.vehicles[0].waypoints[0]
+    return MissionFrame(w.lat_deg, w.lon_deg)
+
+
+def local_waypoints(spec: MissionSpec, frame: MissionFrame) -> dict[int, np.ndarray]:
+    out = {}
+    for v in spec.vehicles:
+        out[v.sysid] = np.array([(*frame.to_local(w.lat_deg, w.lon_deg), w.alt_m)
+                                 for w in v.waypoints])
+    return out
+
+
+def planning_obstacles(obs: tuple[ObstacleSpec, ...], frame: MissionFrame, dim: int) -> tuple:
+    out = []
+    for i, o in enumerate(obs):
+        if o.kind == "circle":
+            c = frame.to_local(o.lat_deg, o.lon_deg)
+            out.append(Circle(c, o.radius_m) if dim == 2 else
+                       Cylinder(c, o.radius_m, Z_FLOOR_M, Z_CEILING_M))
+        elif o.kind in ("polygon", "box"):
+            pts = np.array([frame.to_local(lat, lon) for lat, lon in o.vertices])
+            lo, hi = pts.min(axis=0), pts.max(axis=0)
+            if np.any(hi - lo < 1e-3):
+                raise InvalidInput("polygon has no area", field=f"obstacles[{i}].vertices")
+            if dim == 2:
+                out.append(Box(tuple(lo.tolist()), tuple(hi.tolist())))
+            else:
+                out.append(Box((*lo.tolist(), Z_FLOOR_M), (*hi.tolist(), Z_CEILING_M)))
+        else:
+            raise InvalidInput(f"unknown obstacle kind {o.kind!r}", field=f"obstacles[{i}].kind")
+    return tuple(out)
+
+
+def _route(points: np.ndarray, start: np.ndarray | None) -> np.ndarray:
+    if start is None:
+        return points
+    rest = points
+    if len(rest) and np.linalg.norm(rest[0] - start) < MERGE_START_M:
+        rest = rest[1:]
+    return np.vstack([start[None, :], rest])
+
+
+def _poly_trajectory(vid: str, poly: object, duration: float, dim: int) -> VehicleTrajectory:
+    t = np.append(np.arange(0.0, duration - 1e-9, 0.1), duration)
+    dense_t = np.append(np.arange(0.0, duration - 1e-9, 0.1 / SUBSTEPS), duration)
+    own = poly.duration_s  # type: ignore[attr-defined]
+    pos, vel, acc, _ = poly.sample_all(np.minimum(t, own))  # type: ignore[attr-defined]
+    moving = (t <= own)[:, None]
+    dense = poly.sample(np.minimum(dense_t, own))  # type: ignore[attr-defined]
+    return VehicleTrajectory(vid, t, pos[:, :dim], vel[:, :dim] * moving,
+                             acc[:, :dim] * moving, dense_t, dense[:, :dim], False)
+
+
+def _plan_polynomial(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: tuple,
+                     ) -> tuple[list[VehiclePlan], float | None, float | None]:
+    from companion.planning.polynomial import PLANNER_ORDERS
+    from companion.planning.timing import plan_min_derivative
+
+    order = PLANNER_ORDERS[spec.planner]
+    polys = {}
+    for sysid, pts in routes.items():
+        try:
+            polys[sysid] = plan_min_derivative(pts, order, spec.v_max_m_s, spec.a_max_m_s2,
+                                               allocation=spec.allocation)  # type: ignore
+        except PlanningError as exc:
+            raise type(exc)(f"vehicle {sysid}: {exc.message}",
+                            field=_vfield(spec, sysid, exc)) from exc
+    duration = max(p.duration_s for p in polys.values())
+    trs = tuple(_poly_trajectory(str(s), p, duration, 3) for s, p in polys.items())
+    specs = [VehicleSpec(str(s), routes[s]) for s in polys]
+    min_sep = check_all(trs, specs, Limits(spec.v_max_m_s, spec.a_max_m_s2), obstacles,
+                        spec.planned_safety_m, spec.planned_separation_m)
+    clear = min((float(np.min(polyline_clearance(obstacles, tr.dense_position_m)))
+                 for tr in trs), default=None) if obstacles else None
+    plans = []
+    for sysid, poly in polys.items():
+        est = TrajectorySamples.from_polynomial(poly, 0.02).fast()
+        ref = PolynomialReference(poly)
+        length = float(np.sum(np.linalg.norm(np.diff(ref.positions(
+            np.linspace(0, ref.duration_s, 400)), axis=0), axis=1)))
+        plans.append(VehiclePlan(sysid, ref, routes[sysid], length, est.energy_wh,
+                                 est.mean_power_w))
+    return plans, min_sep, clear
+
+
+def _vfield(spec: MissionSpec, sysid: int, exc: PlanningError) -> str:
+    i = next(k for k, v in enumerate(spec.vehicles) if v.sysid == sysid)
+    return f"vehicles[{i}].waypoints" if exc.field in (None, "waypoints") else \
+        (exc.field or "")
+
+
+def _horizon(spec: MissionSpec, routes: dict[int, np.ndarray]) -> float:
+    longest = max(float(np.linalg.norm(p[-1, :2] - p[0, :2])) for p in routes.values())
+    v, a = spec.v_max_m_s, spec.a_max_m_s2
+    t = 2.0 * math.sqrt(longest / a) if longest < v * v / a else longest / v + v / a
+    return max(2.0, 1.5 * t + 2.0)
+
+
+def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: tuple,
+                   ) -> tuple[list[VehiclePlan], float | None, float | None, dict]:
+    for i, (sysid, pts) in enumerate(routes.items()):
+        if len(pts) != 2:
+            raise InvalidInput(f"{spec.planner} plans start to goal: vehicle {sysid} needs "
+                               "exactly one waypoint after its start",
+                               field=f"vehicles[{i}].waypoints")
+    dt = spec.dt_s
+    horizon = math.ceil(_horizon(spec, routes) / dt) * dt
+    vehicles = tuple(VehicleSpec(str(s), p[:, :2]) for s, p in routes.items())
+    last: PlanningError | None = None
+    for _ in range(4):
+        sc = Scenario(spec.planner, dt, horizon, Limits(spec.v_max_m_s, spec.a_max_m_s2),
+                      spec.planned_safety_m, obstacles, vehicles,
+                      spec.planned_separation_m if len(vehicles) > 1 else None, Options(),
+                      spec.name)
+        try:
+            result = plan_scenario(sc)
+            break
+        except Infeasible as exc:
+            last = exc
+            horizon = math.ceil(max(horizon * 1.4, horizon + 2 * dt) / dt) * dt
+    else:
+        raise last or Infeasible("no horizon found", field="vehicles")
+    plans = []
+    for tr, (sysid, pts) in zip(result.vehicles, routes.items(), strict=True):
+        z = float(pts[0, 2])
+        ref = HeldReference(tr.t_s, tr.position_m, tr.velocity_m_s, tr.acceleration_m_s2, z)
+        est = TrajectorySamples.from_held(tr.t_s, tr.position_m, tr.velocity_m_s,
+                                          tr.acceleration_m_s2, dt_s=0.02).fast()
+        plans.append(VehiclePlan(sysid, ref, pts, tr.path_length_m, est.energy_wh,
+                                 est.mean_power_w))
+    info = {"status": result.status, "solve_time_s": result.solve_time_s,
+            "horizon_s": horizon, "gap": result.gap}
+    return plans, result.min_separation_m, result.min_clearance_m, info
+
+
+def plan_mission(spec: MissionSpec, frame: MissionFrame | None = None,
+                 starts: dict[int, np.ndarray] | None = None,
+                 remaining: dict[int, np.ndarray] | None = None,
+                 obstacles: tuple[ObstacleSpec, ...] | None = None) -> MissionPlan:
+    """Plan ``spec``; ``starts`` (mission frame) replace or precede each first waypoint;
+    ``remaining`` replaces the waypoints (a replan in flight). Raises PlanningError."""
+    if spec.planner not in PLANNERS:
+        raise InvalidInput(f"planner must be one of {PLANNERS}", field="planner")
+    frame = frame or mission_frame(spec)
+    points = remaining or local_waypoints(spec, frame)
+    routes = {s: _route(p, None if starts is None else starts.get(s)) for s, p in points.items()}
+    for i, (sysid, pts) in enumerate(routes.items()):
+        if len(pts) < 2:
+            raise InvalidInput(f"vehicle {sysid}: needs somewhere to go (≥ 2 points with the "
+                               "start)", field=f"vehicles[{i}].waypoints")
+        steps = np.linalg.norm(np.diff(pts, axis=0), axis=1)
+        if np.any(steps < 1e-3):
+            raise InvalidInput(f"vehicle {sysid}: two consecutive waypoints coincide",
+                               field=f"vehicles[{i}].waypoints")
+    obs_specs = spec.obstacles if obstacles is None else obstacles
+    info: dict = {}
+    if spec.planner in POLYNOMIAL_PLANNERS:
+        obs = planning_obstacles(obs_specs, frame, 3)
+        plans, sep, clear = _plan_polynomial(spec, routes, obs)
+    else:
+        obs = planning_obstacles(obs_specs, frame, 2)
+        plans, sep, clear, info = _plan_discrete(spec, routes, obs)
+    return MissionPlan(frame, tuple(plans), sep, clear, info)
+
+
+def with_obstacle(spec: MissionSpec, obstacle: ObstacleSpec) -> MissionSpec:
+    return replace(spec, obstacles=spec.obstacles + (obstacle,))
+
+
+def replan_from(spec: MissionSpec, plan: MissionPlan, here: dict[int, np.ndarray], tau_s: float,
+                obstacles: tuple[ObstacleSpec, ...]) -> MissionPlan:
+    """A new plan from the vehicles' positions ``here`` (mission frame) through the waypoints
+    the current plan has not reached by trajectory time ``tau_s``."""
+    remaining = {}
+    for s in here:
+        vp = plan.vehicle(s)
+        times = vp.reference.waypoint_times_s
+        todo = [vp.waypoints_m[k + 1] for k, t in enumerate(times) if t > tau_s + 1e-6]
+        if not todo:
+            todo = [vp.waypoints_m[-1]]
+        remaining[s] = np.vstack([here[s][None, :], np.array(todo)])
+    return plan_mission(spec, plan.frame, None, remaining, obstacles)
+
+
+def plan_figures(plan: MissionPlan) -> list[dict]:
+    return [{"sysid": v.sysid, "duration_s": v.reference.duration_s, "length_m": v.length_m,
+             "energy_wh": v.energy_wh, "mean_power_w": v.mean_power_w} for v in plan.vehicles]
