@@ -149,11 +149,14 @@ class VelocityGoal:
 class StreamGoal:
     """Follow streamed GUIDED setpoints (position + velocity + acceleration + yaw).
 
-    Between two setpoints (25-50 Hz) the last one is extrapolated for at most 0.1 s with its
-    velocity and acceleration, so the 250 Hz loop sees a smooth reference.
+    Between two setpoints (25-50 Hz) the last one is extrapolated with its velocity,
+    acceleration and estimated jerk, so the 250 Hz loop sees a smooth reference. A stream that
+    stalls (a companion descheduled for a few frames) is carried on for up to 0.3 s; after that
+    the vehicle holds the extrapolated point at rest until the stream resumes or GUID_TIMEOUT
+    sends it to LOITER.
     """
 
-    EXTRAPOLATE_S = 0.1
+    EXTRAPOLATE_S = 0.3
 
     def __init__(self, target: PositionTarget, received_s: float) -> None:
         self.last, self.received_s = target, received_s
@@ -172,17 +175,23 @@ class StreamGoal:
         self.last, self.received_s = target, received_s
 
     def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
-        tau = min(self.EXTRAPOLATE_S, max(0.0, t_s - self.received_s))
-        if tau == 0.0:
+        age = max(0.0, t_s - self.received_s)
+        if age == 0.0:
             return self.last
+        tau = min(self.EXTRAPOLATE_S, age)
         last = self.last
         p, v, a, j = (last.position_ned_m, last.velocity_ned_m_s, last.acceleration_ned_m_s2,
                       last.jerk_ned_m_s3)
+        point = tuple(p[i] + (v[i] + (0.5 * a[i] + j[i] * tau / 6.0) * tau) * tau
+                      for i in range(3))
+        yaw = last.yaw_rad + (last.yaw_rate_rad_s + 0.5 * last.yaw_accel_rad_s2 * tau) * tau
+        if age > self.EXTRAPOLATE_S:  # stalled stream: hold where the reference had got to
+            return PositionTarget(point, yaw_rad=yaw)
         return PositionTarget(
-            tuple(p[i] + (v[i] + (0.5 * a[i] + j[i] * tau / 6.0) * tau) * tau for i in range(3)),
+            point,
             tuple(v[i] + (a[i] + 0.5 * j[i] * tau) * tau for i in range(3)),
             tuple(a[i] + j[i] * tau for i in range(3)),
-            last.yaw_rad + (last.yaw_rate_rad_s + 0.5 * last.yaw_accel_rad_s2 * tau) * tau,
+            yaw,
             last.yaw_rate_rad_s + last.yaw_accel_rad_s2 * tau,
             j,
             last.yaw_accel_rad_s2,
