@@ -32,7 +32,9 @@ def parts(instances: int, speedup: float, gcs_port: int) -> list[Part]:
              ("--instances", str(instances), "--speedup", str(speedup))),
         Part("companion", "companion.cli",
              (*autopilots, "--gcs", "udp:127.0.0.1:14550", "--api", "127.0.0.1:8100")),
-        Part("gcs", "gcs.cli", ("--host", "127.0.0.1", "--port", str(gcs_port))),
+        Part("gcs", "gcs.cli", ("--host", "127.0.0.1", "--port", str(gcs_port),
+                                "--link", "udpin:127.0.0.1:14550",
+                                "--companion", "http://127.0.0.1:8100")),
     ]
 
 

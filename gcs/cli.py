@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from gcs.core.config import Settings
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ecoswarm gcs", description=__doc__)
     p.add_argument("--host", default=None, help="listen address (127.0.0.1)")
     p.add_argument("--port", type=int, default=None, help="HTTP port (8000)")
@@ -20,7 +21,11 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--state-dir", default=None, help="database and tlogs directory")
     p.add_argument("--tile-url", default=None, help="map tiles; '' for the offline grid only")
     p.add_argument("--log-level", default="warning")
-    a = p.parse_args(argv)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
     overrides = {k: v for k, v in {"host": a.host, "port": a.port, "links": a.link,
                                    "companion_url": a.companion, "database_url": a.database_url,
                                    "state_dir": a.state_dir, "tile_url": a.tile_url}.items()
@@ -35,3 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
                 log_level=a.log_level)
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
