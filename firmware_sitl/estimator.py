@@ -20,8 +20,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import pymap3d
-
 from firmware_sitl.airframe import GRAVITY_M_S2
 from firmware_sitl.sensors import GpsFix, ImuSample
 from firmware_sitl.types import GeoPoint
@@ -124,10 +122,7 @@ class Estimator:
     def correct_gps(self, fix: GpsFix) -> None:
         if fix.fix_type < 3:
             return
-        o = self.origin
-        n, e, _ = pymap3d.geodetic2ned(fix.position.latitude_deg, fix.position.longitude_deg,
-                                       fix.position.altitude_amsl_m, o.latitude_deg,
-                                       o.longitude_deg, o.altitude_amsl_m)
+        n, e, _ = fix.position_ned_m  # the receiver's solution in our local frame
         last, self._last_gps = self._last_gps, fix
         if not self.have_position:
             self.pos[0], self.pos[1] = float(n), float(e)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 import pymap3d
@@ -28,15 +29,30 @@ class ImuSample:
     specific_force_m_s2: tuple[float, float, float]  # body FRD, what the accelerometer reads
 
 
-@dataclass(frozen=True, slots=True)
+@dataclass(frozen=True)
 class GpsFix:
+    """A receiver solution. Its position is kept in the local NED frame of ``origin`` (where
+    the model makes it) and converted to WGS-84 by pymap3d only when someone asks (GPS_RAW_INT
+    at a few Hz), instead of a geodetic round trip at every 10 Hz fix."""
+
     time_s: float
     fix_type: int  # GPS_FIX_TYPE: 0 no GPS, 1 no fix, 3 3D fix
     satellites: int
-    position: GeoPoint
+    position_ned_m: tuple[float, float, float]
     velocity_ned_m_s: tuple[float, float, float]
     eph_m: float
     epv_m: float
+    origin: GeoPoint
+
+    @cached_property
+    def position(self) -> GeoPoint:
+        """WGS-84 position of the solution (0, 0, 0 without a fix)."""
+        if self.fix_type < 3:
+            return GeoPoint(0.0, 0.0, 0.0)
+        n, o = self.position_ned_m, self.origin
+        lat, lon, alt = pymap3d.ned2geodetic(n[0], n[1], n[2], o.latitude_deg, o.longitude_deg,
+                                             o.altitude_amsl_m)
+        return GeoPoint(float(lat), float(lon), float(alt))
 
 
 GPS_SMOOTHING_S = 20.0  # lag of the second stage of the GPS error process
@@ -53,6 +69,14 @@ class _Normals:
         if not self._block:
             self._block = self._gen.standard_normal(4096).tolist()
         return mean + sigma * self._block.pop()
+
+    def six(self) -> list[float]:
+        """Six standard normals at once (one IMU sample's noise)."""
+        if len(self._block) < 6:
+            self._block = self._gen.standard_normal(4096).tolist()
+        out = self._block[-6:]
+        del self._block[-6:]
+        return out
 
 
 class Sensors:
@@ -80,13 +104,14 @@ class Sensors:
     def imu(self, gyro_true: tuple[float, ...], force_true: tuple[float, ...]) -> ImuSample:
         if not self.noise:
             return ImuSample(tuple(gyro_true), tuple(force_true))
-        g, sg, sa = self.rng.gauss, self.cfg.gyro_noise_rad_s, self.cfg.accel_noise_m_s2
+        n0, n1, n2, n3, n4, n5 = self.rng.six()
+        sg, sa = self.cfg.gyro_noise_rad_s, self.cfg.accel_noise_m_s2
         bg, ba = self.gyro_bias, self.accel_bias
         return ImuSample(
-            (gyro_true[0] + bg[0] + g(0.0, sg), gyro_true[1] + bg[1] + g(0.0, sg),
-             gyro_true[2] + bg[2] + g(0.0, sg)),
-            (force_true[0] + ba[0] + g(0.0, sa), force_true[1] + ba[1] + g(0.0, sa),
-             force_true[2] + ba[2] + g(0.0, sa)),
+            (gyro_true[0] + bg[0] + sg * n0, gyro_true[1] + bg[1] + sg * n1,
+             gyro_true[2] + bg[2] + sg * n2),
+            (force_true[0] + ba[0] + sa * n3, force_true[1] + ba[1] + sa * n4,
+             force_true[2] + ba[2] + sa * n5),
         )
 
     def heading(self, yaw_true_rad: float) -> float:
@@ -110,9 +135,11 @@ class Sensors:
             return None
         self._next_gps_s = time_s + self.gps_period_s
         if not self.gps_enabled:
-            return GpsFix(time_s, 0, 0, GeoPoint(0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
+            return GpsFix(time_s, 0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99,
+                          self.origin)
         if time_s < self.gps_first_fix_s:
-            return GpsFix(time_s, 1, 3, GeoPoint(0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
+            return GpsFix(time_s, 1, 3, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99,
+                          self.origin)
         err, drive, vel = self._gps_error, self._gps_drive, vel_ned
         if self.noise:
             s, g = self.cfg, self.rng.gauss
@@ -129,9 +156,5 @@ class Sensors:
             vel = (vel[0] + g(0.0, sv), vel[1] + g(0.0, sv), vel[2] + g(0.0, 2.0 * sv))
         else:
             n = ned_m
-        o = self.origin
-        lat, lon, alt = pymap3d.ned2geodetic(n[0], n[1], n[2], o.latitude_deg, o.longitude_deg,
-                                             o.altitude_amsl_m)
         eph = 0.9 if self.noise else 0.5
-        return GpsFix(time_s, 3, self.cfg.gps_satellites, GeoPoint(float(lat), float(lon),
-                      float(alt)), vel, eph, 1.5 * eph)
+        return GpsFix(time_s, 3, self.cfg.gps_satellites, n, vel, eph, 1.5 * eph, self.origin)
