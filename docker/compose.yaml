@@ -4,7 +4,8 @@ name: ecoswarm
 services:
   sitl:
     build: {context: .., dockerfile: docker/sitl.Dockerfile}
-    command: ["--instances", "2", "--tcp-host", "0.0.0.0", "--state-dir", "/data"]
+    command: ["--instances", "2", "--spacing", "5", "--tcp-host", "0.0.0.0",
+              "--state-dir", "/data"]
     volumes: ["sitl-state:/data"]
     ports: ["5760:5760", "5770:5770"]
   companion:

@@ -29,7 +29,7 @@ def parts(instances: int, speedup: float, gcs_port: int) -> list[Part]:
         autopilots += ["--autopilot", f"tcp:127.0.0.1:{5760 + 10 * i}"]
     return [
         Part("sitl", "firmware_sitl.cli",
-             ("--instances", str(instances), "--speedup", str(speedup))),
+             ("--instances", str(instances), "--speedup", str(speedup), "--spacing", "5")),
         Part("companion", "companion.cli",
              (*autopilots, "--gcs", "udp:127.0.0.1:14550", "--api", "127.0.0.1:8100")),
         Part("gcs", "gcs.cli", ("--host", "127.0.0.1", "--port", str(gcs_port),

@@ -17,6 +17,8 @@ import signal
 import sys
 from pathlib import Path
 
+import pymap3d
+
 from firmware_sitl.mavlink.endpoint import VehicleEndpoint
 from firmware_sitl.mavlink.server import SitlServer
 from firmware_sitl.mavlink.signing import SigningError, parse_key
@@ -42,6 +44,15 @@ def _home(text: str) -> GeoPoint:
     return GeoPoint(lat, lon, alt)
 
 
+def _east_of(home: GeoPoint, east_m: float) -> GeoPoint:
+    """The point ``east_m`` metres east of ``home`` (pymap3d), for spacing instances."""
+    if east_m == 0.0:
+        return home
+    lat, lon, alt = pymap3d.ned2geodetic(0.0, east_m, 0.0, home.latitude_deg,
+                                         home.longitude_deg, home.altitude_amsl_m)
+    return GeoPoint(float(lat), float(lon), float(alt))
+
+
 def _param(text: str) -> tuple[str, float]:
     name, sep, value = text.partition("=")
     try:
@@ -61,6 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="ecoswarm sitl", description=__doc__.split("\n")[0])
     p.add_argument("--instances", "-n", type=int, default=1, help="number of vehicles (1)")
     p.add_argument("--home", default=DEFAULT_HOME, help=f"LAT,LON,ALT_M ({DEFAULT_HOME})")
+    p.add_argument("--spacing", type=float, default=0.0, metavar="M",
+                   help="place instance i this many metres east of --home (0: all at home)")
     p.add_argument("--speedup", type=float, default=1.0,
                    help="simulation speed-up over the wall clock; 0 = as fast as possible")
     p.add_argument("--sysid-base", type=int, default=1, help="sysid of instance 0 (1)")
@@ -124,7 +137,8 @@ def _build(args: argparse.Namespace) -> list[VehicleEndpoint]:
         state = None if args.no_persist else args.state_dir
         params_path = state / f"params_sysid{sysid}.json" if state else None
         key_path = state / f"signing_sysid{sysid}.key" if state else None
-        vehicle = Vehicle(VehicleConfig(sysid=sysid, home=home, seed=args.seed + i,
+        vehicle = Vehicle(VehicleConfig(sysid=sysid, home=_east_of(home, i * args.spacing),
+                                        seed=args.seed + i,
                                         noise=not args.no_noise, params_path=params_path))
         for name, value in overrides:
             try:

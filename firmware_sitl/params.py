@@ -55,6 +55,9 @@ def _specs() -> list[ParamSpec]:
     s = ParamSpec
     return [
         s("SYSID_THISMAV", 1, 1, 255, "MAVLink system id of this vehicle", integer=True),
+        s("FRAME_CLASS", 1, 1, 1, "frame class: 1 quad (ArduCopter numbering; QGC reads it)",
+          integer=True),
+        s("FRAME_TYPE", 0, 0, 0, "frame type: 0 plus, thesis fig. 3.1", integer=True),
         s("ARMING_CHECK", 1, 0, 1, "1: refuse to arm unless GPS, battery, landed are ok",
           integer=True),
         # failsafes
@@ -113,6 +116,7 @@ class ParameterStore:
                 raise ParamError(f"parameter name {name!r} is longer than 16 characters")
         self._values: dict[str, float] = {sp.name: float(sp.default) for sp in specs}
         self._listeners: list[Callable[[str, float], None]] = []
+        self._persisted: dict[str, float] = {}  # what the file holds: persisted sets only
         self.path = path
         if path is not None and path.exists():
             self._load(path)
@@ -162,14 +166,16 @@ class ParameterStore:
         self._values[name] = value
         for listener in self._listeners:
             listener(name, value)
-        if persist and self.path is not None:
-            self.save(self.path)
+        if persist:
+            self._persisted[name] = value
+            if self.path is not None:
+                self.save(self.path)
         return value
 
     # -- persistence ----
     def save(self, path: Path) -> None:
-        """Write all values changed from their default, atomically (temp file + rename)."""
-        changed = {n: v for n, v in self._values.items() if v != self._specs[n].default}
+        """Write the persisted values (not ``persist=False`` overrides), atomically."""
+        changed = {n: v for n, v in self._persisted.items() if v != self._specs[n].default}
         path.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
         with os.fdopen(fd, "w") as f:
@@ -184,3 +190,4 @@ class ParameterStore:
         for name, value in stored.items():
             if name in self._specs:
                 self.set(name, value, persist=False)
+                self._persisted[name] = self._values[name]

@@ -29,6 +29,7 @@ from firmware_sitl.estimator import Estimator, NavEstimate
 from firmware_sitl.failsafe import FailsafeInputs, FailsafeLatch, check, horizontal_distance_m
 from firmware_sitl.fence import FenceGeometry
 from firmware_sitl.gains import GainSet, load_gains
+from firmware_sitl.geodesy import NedToGeodetic
 from firmware_sitl.modes import AltHoldSetpoint, FlightModes
 from firmware_sitl.navigation import DescendGoal, LineGoal, SpeedLimits
 from firmware_sitl.params import ParameterStore
@@ -81,6 +82,7 @@ class Vehicle(CommandsMixin):
         if self.params["SYSID_THISMAV"] != cfg.sysid:
             self.params.set("SYSID_THISMAV", cfg.sysid, persist=False)
         self.origin = cfg.home  # EKF origin: LOCAL_POSITION_NED is relative to it
+        self._to_geodetic = NedToGeodetic(cfg.home)
         self.home: GeoPoint | None = None
         self._home_ned = (0.0, 0.0, 0.0)
         self.sensors = Sensors(af, cfg.home, cfg.seed, cfg.noise)
@@ -291,10 +293,8 @@ class Vehicle(CommandsMixin):
         return float(n), float(e), float(d)
 
     def ned_to_geodetic(self, ned: tuple[float, float, float]) -> GeoPoint:
-        o = self.origin
-        lat, lon, alt = pymap3d.ned2geodetic(ned[0], ned[1], ned[2], o.latitude_deg,
-                                             o.longitude_deg, o.altitude_amsl_m)
-        return GeoPoint(float(lat), float(lon), float(alt))
+        """WGS-84 of a local NED point (pymap3d, re-anchored; see geodesy.py)."""
+        return self._to_geodetic(ned)
 
     def _set_home_point(self, point: GeoPoint) -> None:
         self.home = point

@@ -90,6 +90,9 @@ class Channel:
         except Exception as exc:  # a value out of a field's range: a bug, but keep flying
             log.warning("%s: cannot pack %s: %s", self.name, msg.get_type(), exc)
             return
+        # pack() reads the sequence number but only MAVLink.send() advances it: do it here,
+        # so that receivers can count lost frames
+        self._sender.seq = (self._sender.seq + 1) % 256
         self.sent += 1
         self._out.append(data)
 

@@ -37,3 +37,17 @@ def test_runs_for_a_duration_on_loopback(tmp_path: Path, capsys) -> None:
     assert entry["sysid"] == 1 and entry["uris"] == ["loop:cli-test"] and entry["tcp"] is None
     assert "ecoswarm-sitl ready instance=0 sysid=1" in capsys.readouterr().out
     assert not (tmp_path / "params_sysid1.json").exists()  # --param is not persisted
+
+
+def test_spacing_places_instances_east_of_home() -> None:
+    import pymap3d
+
+    args = cli.build_parser().parse_args(["--instances", "3", "--spacing", "5"])
+    assert args.spacing == 5.0
+    home = cli._home(args.home)
+    for i in range(3):
+        p = cli._east_of(home, 5.0 * i)
+        n, e, d = pymap3d.geodetic2ned(p.latitude_deg, p.longitude_deg, p.altitude_amsl_m,
+                                       home.latitude_deg, home.longitude_deg,
+                                       home.altitude_amsl_m)
+        assert (n, e, d) == pytest.approx((0.0, 5.0 * i, 0.0), abs=1e-6)

@@ -233,3 +233,12 @@ def test_long_statustext_is_chunked() -> None:
     assert [m.chunk_seq for m in msgs] == [0, 1]
     assert "".join(m.text for m in msgs) == text
     assert statustext(6, "short", 9)[0].id == 0
+
+
+
+def test_frames_carry_increasing_sequence_numbers(rig):
+    _, _, server, client = rig
+    run(server, client, 3.0)
+    seqs = [m.get_seq() for m in client.inbox]
+    assert len(seqs) > 50
+    assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))

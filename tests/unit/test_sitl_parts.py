@@ -92,7 +92,11 @@ def test_parameters_validate_and_persist(tmp_path: Path):
     with pytest.raises(ParamError, match="unknown"):
         p.set("NO_SUCH_PARAM", 1)
     p.set("FENCE_ALT_MAX", 80)
-    assert ParameterStore(path=path)["FENCE_ALT_MAX"] == 80
+    p.set("FENCE_RADIUS", 500, persist=False)  # a start-up override is not written back
+    p.set("ANGLE_MAX", 30)
+    again = ParameterStore(path=path)
+    assert again["FENCE_ALT_MAX"] == 80 and again["ANGLE_MAX"] == 30
+    assert again["FENCE_RADIUS"] == 300
     assert not list(tmp_path.glob("*.tmp"))  # atomic write leaves no temp file
 
 

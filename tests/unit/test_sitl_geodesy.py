@@ -1,0 +1,30 @@
+"""The re-anchored NED -> WGS-84 conversion agrees with pymap3d everywhere it is used."""
+
+from __future__ import annotations
+
+import numpy as np
+import pymap3d
+import pytest
+
+from firmware_sitl.geodesy import NedToGeodetic
+from firmware_sitl.types import GeoPoint
+
+pytestmark = pytest.mark.unit
+
+
+@pytest.mark.parametrize("origin", [GeoPoint(44.418163, 26.086555, 80.0),
+                                    GeoPoint(-35.362881, 149.165222, 582.0),
+                                    GeoPoint(69.0, -20.0, 0.0)])
+def test_matches_pymap3d_along_a_random_flight(origin):
+    conv = NedToGeodetic(origin)
+    rng = np.random.default_rng(0)
+    p = np.zeros(3)
+    for _ in range(3000):  # a 3 km random walk, up to 300 m high
+        p = p + rng.normal(0, 1.0, 3)
+        p[2] = min(0.0, max(-300.0, p[2]))
+        got = conv(tuple(p))
+        lat, lon, alt = pymap3d.ned2geodetic(*p, origin.latitude_deg, origin.longitude_deg,
+                                             origin.altitude_amsl_m)
+        n, e, d = pymap3d.geodetic2ned(got.latitude_deg, got.longitude_deg, got.altitude_amsl_m,
+                                       lat, lon, alt)
+        assert abs(n) < 1e-3 and abs(e) < 1e-3 and abs(d) < 1e-3
