@@ -7,17 +7,15 @@ reading is exact, GPS included. GPS error is a slowly varying second-order Gauss
 is smooth: atmosphere and multipath change the solution gradually) plus a little white noise:
 that is how a NEO-M8 wanders, ~2 m horizontal RMS but only decimetres from one minute to the
 next, without the step-to-step jumps a first-order process would add at 10 Hz. Geodesy goes
-through pymap3d.
+through pymap3d (in ``geodesy.py``).
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
 
 import numpy as np
-import pymap3d
 
 from firmware_sitl.airframe import Airframe
 from firmware_sitl.types import GeoPoint
@@ -29,11 +27,11 @@ class ImuSample:
     specific_force_m_s2: tuple[float, float, float]  # body FRD, what the accelerometer reads
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, slots=True)
 class GpsFix:
-    """A receiver solution. Its position is kept in the local NED frame of ``origin`` (where
-    the model makes it) and converted to WGS-84 by pymap3d only when someone asks (GPS_RAW_INT
-    at a few Hz), instead of a geodetic round trip at every 10 Hz fix."""
+    """A receiver solution, kept in the local NED frame of the origin where the model makes
+    it; telemetry converts it to WGS-84 when GPS_RAW_INT is due (``Vehicle.ned_to_geodetic``)
+    instead of a geodetic round trip at every 10 Hz fix."""
 
     time_s: float
     fix_type: int  # GPS_FIX_TYPE: 0 no GPS, 1 no fix, 3 3D fix
@@ -42,17 +40,6 @@ class GpsFix:
     velocity_ned_m_s: tuple[float, float, float]
     eph_m: float
     epv_m: float
-    origin: GeoPoint
-
-    @cached_property
-    def position(self) -> GeoPoint:
-        """WGS-84 position of the solution (0, 0, 0 without a fix)."""
-        if self.fix_type < 3:
-            return GeoPoint(0.0, 0.0, 0.0)
-        n, o = self.position_ned_m, self.origin
-        lat, lon, alt = pymap3d.ned2geodetic(n[0], n[1], n[2], o.latitude_deg, o.longitude_deg,
-                                             o.altitude_amsl_m)
-        return GeoPoint(float(lat), float(lon), float(alt))
 
 
 GPS_SMOOTHING_S = 20.0  # lag of the second stage of the GPS error process
@@ -135,11 +122,9 @@ class Sensors:
             return None
         self._next_gps_s = time_s + self.gps_period_s
         if not self.gps_enabled:
-            return GpsFix(time_s, 0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99,
-                          self.origin)
+            return GpsFix(time_s, 0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
         if time_s < self.gps_first_fix_s:
-            return GpsFix(time_s, 1, 3, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99,
-                          self.origin)
+            return GpsFix(time_s, 1, 3, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
         err, drive, vel = self._gps_error, self._gps_drive, vel_ned
         if self.noise:
             s, g = self.cfg, self.rng.gauss
@@ -157,4 +142,4 @@ class Sensors:
         else:
             n = ned_m
         eph = 0.9 if self.noise else 0.5
-        return GpsFix(time_s, 3, self.cfg.gps_satellites, n, vel, eph, 1.5 * eph, self.origin)
+        return GpsFix(time_s, 3, self.cfg.gps_satellites, n, vel, eph, 1.5 * eph)

@@ -40,7 +40,8 @@ def snapshot(v: Vehicle) -> Telemetry:
         home=home,
         gps_fix_type=fix.fix_type if fix else 0,
         gps_satellites=fix.satellites if fix else 0,
-        gps_position=fix.position if fix else no_fix,
+        gps_position=v.ned_to_geodetic(fix.position_ned_m) if fix and fix.fix_type >= 3
+        else no_fix,
         gps_eph_m=fix.eph_m if fix else 99.99,
         gps_epv_m=fix.epv_m if fix else 99.99,
         gps_ground_speed_m_s=math.hypot(*fix.velocity_ned_m_s[:2]) if fix else 0.0,
