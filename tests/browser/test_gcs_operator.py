@@ -6,15 +6,12 @@ pressing Arm)."""
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import httpx
 import pytest
+from shared_data import MISSIONS_DIR
 
 pytestmark = pytest.mark.browser
-MISSIONS = Path(__file__).resolve().parents[3] / "shared" / "testdata" / "missions"
-if not MISSIONS.is_dir():
-    MISSIONS = Path("/work/shared/testdata/missions")
+MISSIONS = MISSIONS_DIR
 
 
 @pytest.fixture

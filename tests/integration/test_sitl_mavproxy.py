@@ -21,12 +21,13 @@ from pathlib import Path
 
 import pytest
 from pymavlink import mavutil
+from shared_data import MISSIONS_DIR
 
 from firmware_sitl.types import GeoPoint
 
 pytestmark = pytest.mark.integration
 
-MISSION = Path("/work/shared/testdata/missions/ardupilot_autotest_copter_mission.waypoints")
+MISSION = MISSIONS_DIR / "ardupilot_autotest_copter_mission.waypoints"
 CMAC = GeoPoint(-35.362881, 149.165222, 582.0)  # the mission file's seq 0
 SPEEDUP = 20.0
 MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))

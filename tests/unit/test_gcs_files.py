@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pytest
 from fastapi.testclient import TestClient
+from shared_data import MISSIONS_DIR
 
 from gcs.app import create_app
 from gcs.core.config import Settings
@@ -15,9 +16,7 @@ from gcs.missions.plan_file import parse_plan
 from gcs.missions.waypoints_file import parse_waypoints
 
 pytestmark = pytest.mark.unit
-DATA = Path(__file__).resolve().parents[3] / "shared" / "testdata" / "missions"
-if not DATA.is_dir():
-    DATA = Path("/work/shared/testdata/missions")
+DATA = MISSIONS_DIR
 ARDU = (DATA / "ardupilot_autotest_copter_mission.waypoints").read_text()
 QGC = (DATA / "mavsdk_qgroundcontrol_sample.plan").read_text()
 FENCE = (DATA / "qgc_geofence_inclusion_exclusion.plan").read_text()
