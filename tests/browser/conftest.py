@@ -28,13 +28,15 @@ def free_port() -> int:
         return s.getsockname()[1]
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser():
     playwright_sync = pytest.importorskip("playwright.sync_api")
+    # CI installs both (tools/setup_browser.sh): there a missing one is a failure, not a skip
+    missing = pytest.fail if os.environ.get("CI") else pytest.skip
     if not Path(CHROMIUM).exists():
-        pytest.skip(f"{CHROMIUM} missing: run tools/setup_browser.sh")
+        missing(f"{CHROMIUM} missing: run tools/setup_browser.sh")
     if not (REPO / "web" / "node_modules" / "leaflet").is_dir():
-        pytest.skip("web/node_modules missing: run tools/setup_browser.sh (npm ci)")
+        missing("web/node_modules missing: run tools/setup_browser.sh (npm ci)")
     with playwright_sync.sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS, headless=True)
         yield b
