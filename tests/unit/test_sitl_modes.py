@@ -55,8 +55,7 @@ def test_rth_climbs_20_m_flies_home_lands_and_disarms_with_noise():
     said = " | ".join(texts(v))
     assert not v.armed and v.landed, said
     assert peak_up == pytest.approx(20.0, abs=1.5)  # take-off altitude + 20 m
-    assert "flying home" in said and "landing" in said and "Disarming" in said or \
-        "Landed: disarming" in said
+    assert "flying home" in said and "over home, landing" in said and "Landed: disarming" in said
     # within 2 m of home: truly (of the take-off point, the NED origin), and as reported (of
     # the home the vehicle recorded from GPS at arming)
     assert horizontal_m(v.true_position_ned_m, (0.0, 0.0)) < 2.0
