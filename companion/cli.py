@@ -88,6 +88,8 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: setattr(server, "should_exit", True))
     try:
         server.run()
+    except KeyboardInterrupt:  # Ctrl-C: stop as on SIGTERM, without a traceback
+        pass
     finally:
         service.stop()
     return 0

@@ -58,7 +58,8 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             continue
         cmd = [sys.executable, "-m", part.module, *part.args]
-        procs.append((part, subprocess.Popen(cmd)))
+        # own session: Ctrl-C reaches only the demo, which stops the parts in order
+        procs.append((part, subprocess.Popen(cmd, start_new_session=True)))
         time.sleep(1.0)  # let each part bind its ports before the next connects
     if not procs:
         return 2
