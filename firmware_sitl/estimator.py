@@ -25,7 +25,7 @@ from firmware_sitl.sensors import GpsFix, ImuSample
 from firmware_sitl.types import GeoPoint
 
 _TAU_XY_S = 3.0
-_TAU_Z_S = 1.5
+_TAU_Z_S = 3.0
 _KP_TILT = 0.5  # 1/s, GPS-matched accelerometer tilt correction
 _KI_GYRO = 0.02  # 1/s^2, gyro bias learning
 _KP_YAW = 0.5  # 1/s, magnetometer heading correction
