@@ -25,11 +25,14 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import queue
+import re
 import shutil
 import signal
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from dataclasses import dataclass
@@ -236,3 +239,53 @@ try:  # the pytest plugin part; importing this module without pytest still works
 
 except ImportError:  # pragma: no cover
     pass
+
+
+MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
+
+
+class MavProxy:
+    """mavproxy.py as a subprocess: send console commands, wait for lines it prints."""
+
+    def __init__(self, master: str, cwd: Path, extra_args: Sequence[str] = ()) -> None:
+        self.proc = subprocess.Popen(
+            [sys.executable, MAVPROXY, "--master", master, "--nowait", "--streamrate", "4",
+             *extra_args],
+            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+            cwd=cwd, text=True, bufsize=1)
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.transcript: list[str] = []
+        threading.Thread(target=self._read, daemon=True).start()
+
+    def _read(self) -> None:
+        assert self.proc.stdout is not None
+        for line in self.proc.stdout:
+            self.transcript.append(line)
+            self.lines.put(line)
+
+    def send(self, command: str) -> None:
+        assert self.proc.stdin is not None
+        self.proc.stdin.write(command + "\n")
+        self.proc.stdin.flush()
+
+    def expect(self, pattern: str, timeout_s: float = 20.0) -> re.Match[str]:
+        deadline = time.monotonic() + timeout_s
+        rx = re.compile(pattern)
+        while time.monotonic() < deadline:
+            try:
+                line = self.lines.get(timeout=0.2)
+            except queue.Empty:
+                continue
+            m = rx.search(line)
+            if m:
+                return m
+        tail = "".join(self.transcript[-30:])
+        raise AssertionError(f"MAVProxy never printed /{pattern}/; last lines:\n{tail}")
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.terminate()
+            try:
+                self.proc.wait(5)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()

@@ -4,23 +4,16 @@ parameter download, a mode change and an arm command pass through; its stream-ra
 
 from __future__ import annotations
 
-import queue
-import re
-import shutil
 import socket
-import subprocess
-import sys
-import threading
-import time
 from pathlib import Path
 
 import pytest
 
 from companion.testing import Companion, wait_for
+from firmware_sitl.testing import MavProxy
 
 pytestmark = pytest.mark.integration
 SPEEDUP = 2.0
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
 
 
 def _free_udp_port() -> int:
@@ -29,54 +22,10 @@ def _free_udp_port() -> int:
         return s.getsockname()[1]
 
 
-class MavProxy:
-    def __init__(self, master: str, cwd: Path) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, MAVPROXY, "--master", master, "--nowait", "--streamrate", "4",
-             "--source-system", "255"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, cwd=cwd,
-            text=True, bufsize=1)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.transcript: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.transcript.append(line)
-            self.lines.put(line)
-
-    def send(self, command: str) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(command + "\n")
-        self.proc.stdin.flush()
-
-    def expect(self, pattern: str, timeout_s: float = 20.0) -> re.Match[str]:
-        deadline = time.monotonic() + timeout_s
-        rx = re.compile(pattern)
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            if m := rx.search(line):
-                return m
-        raise AssertionError(f"MAVProxy never printed /{pattern}/:\n"
-                             + "".join(self.transcript[-30:]))
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-
-
 def test_mavproxy_through_the_companion(sitl_factory, tmp_path: Path) -> None:
     sitl = sitl_factory(instances=1, speedup=SPEEDUP, params={"FS_GCS_ENABLE": 0})
     port = _free_udp_port()
-    mp = MavProxy(f"udpin:127.0.0.1:{port}", tmp_path)
+    mp = MavProxy(f"udpin:127.0.0.1:{port}", tmp_path, ("--source-system", "255"))
     try:
         with Companion(autopilots=[sitl[0].pymavlink_url], gcs=[f"udp:127.0.0.1:{port}"],
                        speedup=SPEEDUP) as c:

@@ -10,12 +10,6 @@ home at CMAC, Canberra.
 
 from __future__ import annotations
 
-import queue
-import re
-import shutil
-import subprocess
-import sys
-import threading
 import time
 from pathlib import Path
 
@@ -23,6 +17,7 @@ import pytest
 from pymavlink import mavutil
 from shared_data import MISSIONS_DIR
 
+from firmware_sitl.testing import MavProxy
 from firmware_sitl.types import GeoPoint
 
 pytestmark = pytest.mark.integration
@@ -30,53 +25,6 @@ pytestmark = pytest.mark.integration
 MISSION = MISSIONS_DIR / "ardupilot_autotest_copter_mission.waypoints"
 CMAC = GeoPoint(-35.362881, 149.165222, 582.0)  # the mission file's seq 0
 SPEEDUP = 20.0
-MAVPROXY = shutil.which("mavproxy.py") or str(Path(sys.executable).with_name("mavproxy.py"))
-
-
-class MavProxy:
-    """mavproxy.py as a subprocess: send console commands, wait for lines it prints."""
-
-    def __init__(self, master: str, cwd: Path) -> None:
-        self.proc = subprocess.Popen(
-            [sys.executable, MAVPROXY, "--master", master, "--nowait", "--streamrate", "4"],
-            stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
-            cwd=cwd, text=True, bufsize=1)
-        self.lines: queue.Queue[str] = queue.Queue()
-        self.transcript: list[str] = []
-        threading.Thread(target=self._read, daemon=True).start()
-
-    def _read(self) -> None:
-        assert self.proc.stdout is not None
-        for line in self.proc.stdout:
-            self.transcript.append(line)
-            self.lines.put(line)
-
-    def send(self, command: str) -> None:
-        assert self.proc.stdin is not None
-        self.proc.stdin.write(command + "\n")
-        self.proc.stdin.flush()
-
-    def expect(self, pattern: str, timeout_s: float = 20.0) -> re.Match[str]:
-        deadline = time.monotonic() + timeout_s
-        rx = re.compile(pattern)
-        while time.monotonic() < deadline:
-            try:
-                line = self.lines.get(timeout=0.2)
-            except queue.Empty:
-                continue
-            m = rx.search(line)
-            if m:
-                return m
-        tail = "".join(self.transcript[-30:])
-        raise AssertionError(f"MAVProxy never printed /{pattern}/; last lines:\n{tail}")
-
-    def close(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(5)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
 
 
 def wait_heartbeat_mode(obs: mavutil.mavfile, mode: str, timeout_s: float = 15.0) -> None:
