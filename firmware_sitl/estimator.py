@@ -24,6 +24,7 @@ from firmware_sitl.airframe import GRAVITY_M_S2
 from firmware_sitl.sensors import GpsFix, ImuSample
 from firmware_sitl.types import GeoPoint
 
+GROUND_DOWN_M = 0.0  # flat ground at the origin's altitude (the SITL world)
 _TAU_XY_S = 3.0
 _TAU_Z_S = 3.0
 _KP_TILT = 0.5  # 1/s, GPS-matched accelerometer tilt correction
@@ -114,9 +115,8 @@ class Estimator:
             vel[i] += acc * dt_s
         if on_ground:  # resting on the ground: zero-velocity update, no drift while landed
             vel[0] = vel[1] = vel[2] = 0.0
-            pos[2] = min(pos[2], self._ground_down_m)
+            pos[2] = min(pos[2], GROUND_DOWN_M)
 
-    _ground_down_m = 0.0
 
     # -- corrections ----
     def correct_gps(self, fix: GpsFix) -> None:

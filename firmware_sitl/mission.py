@@ -67,6 +67,7 @@ class MissionRunner:
         self.speed_m_s: float | None = None
         self.yaw: float | None = None
         self.finished = False
+        self._land_after = False  # NAV_LAND with a position: fly there first, then descend
 
     def start(self, est: NavEstimate, t_s: float, seq: int | None = None) -> None:
         items = self.v.mission()
@@ -171,7 +172,6 @@ class MissionRunner:
         self.goal = LineGoal(start, point, self._limits(), t_s, self._yaw(est),
                              v.params["WPNAV_RADIUS"])
 
-    _land_after = False
 
     def _limits(self):
         lim = self.v.speed_limits()
