@@ -43,6 +43,15 @@ def browser():
         b.close()
 
 
+def stop_process(proc: subprocess.Popen) -> None:
+    """SIGTERM, then SIGKILL after 5 s."""
+    proc.terminate()
+    try:
+        proc.wait(5)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+
+
 def start_gcs(links: list[str], state_dir: Path) -> tuple[subprocess.Popen, str]:
     """`ecoswarm gcs` on a free port; ``links`` are link URIs or extra ``--option=value``s.
 
@@ -85,11 +94,7 @@ def gcs_factory(tmp_path: Path) -> Iterator:
 
     yield factory
     for proc in procs:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_process(proc)
 
 
 @pytest.fixture
@@ -99,11 +104,7 @@ def gcs_with_sitl(sitl_factory, tmp_path: Path) -> Iterator[dict]:
     try:
         yield {"url": url, "sitl": sitl, "state_dir": tmp_path}
     finally:
-        proc.terminate()
-        try:
-            proc.wait(5)
-        except subprocess.TimeoutExpired:
-            proc.kill()
+        stop_process(proc)
 
 
 @pytest.fixture
@@ -136,11 +137,7 @@ def gcs_with_companion(sitl_factory, gcs_factory, tmp_path: Path) -> Iterator[di
     try:
         yield {"url": url, "sitl": sitl, "state_dir": tmp_path}
     finally:
-        comp.terminate()
-        try:
-            comp.wait(5)
-        except subprocess.TimeoutExpired:
-            comp.kill()
+        stop_process(comp)
 
 
 def free_port_udp() -> int:
