@@ -10,6 +10,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "plan": ("companion.planning.bench", "planner solve times against the issue goals"),
     "gcs": ("gcs.bench", "telemetry latency and WebSocket fan-out"),
     "companion": ("companion.bench", "setpoint period error and routing latency"),
+    "reliability": ("ecoswarm.reliability.report",
+                    "signing, bad links, fuzzing, crash recovery, web security, soak (markdown)"),
 }
 
 
@@ -17,7 +19,7 @@ def main(argv: list[str]) -> int:
     if not argv or argv[0] in ("-h", "--help"):
         print("usage: ecoswarm bench <name> [options]\n\nbenchmarks:")
         for name, (_, text) in BENCHES.items():
-            print(f"  {name:<8} {text}")
+            print(f"  {name:<12} {text}")
         return 0
     name = argv[0]
     if name not in BENCHES:
