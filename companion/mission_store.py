@@ -10,6 +10,7 @@ fell back on their own failsafes: GUIDED stream stale → LOITER).
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
 import threading
@@ -17,6 +18,8 @@ import time
 import uuid
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+
+log = logging.getLogger(__name__)
 
 STATES = ("planned", "flying", "paused", "done", "aborted", "failed")
 ACTIVE = ("flying", "paused")
@@ -76,10 +79,13 @@ class MissionStore:
 
     def _load(self) -> None:
         assert self.directory is not None
+        for tmp in self.directory.glob("*.tmp"):  # a write cut short by a kill: never renamed
+            tmp.unlink(missing_ok=True)
         for path in sorted(self.directory.glob("*.json")):
             try:
                 rec = MissionRecord.from_json(json.loads(path.read_text()))
-            except (OSError, ValueError, TypeError):
+            except (OSError, ValueError, TypeError) as exc:
+                log.warning("mission record %s unreadable, skipped: %s", path, exc)
                 continue
             if rec.state in ACTIVE:
                 rec = replace(rec, previous_state=rec.state, state="failed",
@@ -92,10 +98,17 @@ class MissionStore:
     def _write(self, rec: MissionRecord) -> None:
         if self.directory is None:
             return
+        # written whole to a temporary file, then renamed over the record: a kill at any point
+        # leaves the old record or the new one, never half of one (no fsync: an OS crash or
+        # power cut may lose the last writes, a process kill does not)
         fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=rec.id, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(rec.to_json(), f, indent=1)
-        os.replace(tmp, self.directory / f"{rec.id}.json")
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(rec.to_json(), f, indent=1)
+            os.replace(tmp, self.directory / f"{rec.id}.json")
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
     def create(self, name: str, request: dict, vehicles: tuple[dict, ...]) -> MissionRecord:
         rec = MissionRecord(uuid.uuid4().hex[:12], name, request, vehicles=vehicles)

@@ -3,6 +3,11 @@ frame) repeated, as MAVProxy and QGroundControl write them.
 
 One log per flight and vehicle: it opens when the vehicle arms and closes when it disarms;
 frames in both directions are recorded. ``read_track`` turns a log into a replayable track.
+
+Crash safety: the recorder flushes to the OS at least every FLUSH_PERIOD_S (0.1 s) of frames,
+so a killed GCS loses at most that much of the log; the last record may then be torn (cut
+short), and the readers here ignore a torn last record. ``scan_tlog`` counts complete records
+without decoding them (start-up recovery closes a flight left open from that).
 """
 
 from __future__ import annotations
@@ -10,6 +15,8 @@ from __future__ import annotations
 import asyncio
 import struct
 import time
+from collections.abc import Iterator
+from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import BinaryIO
@@ -28,31 +35,71 @@ def write_frame(f: BinaryIO, raw: bytes, t_s: float | None = None) -> None:
     f.write(STAMP.pack(int((time.time() if t_s is None else t_s) * 1e6)) + raw)
 
 
-def iter_tlog(data: bytes):
-    """Yield (t_s, message) from .tlog bytes; frames that do not decode are skipped."""
-    mav = M.MAVLink(None)
-    mav.robust_parsing = True
-    i = 0
-    while i + 8 < len(data):
-        t_us = STAMP.unpack_from(data, i)[0]
-        i += 8
-        magic = data[i]
-        if magic == 0xFD and i + 10 <= len(data):
-            n = 12 + data[i + 1] + (13 if data[i + 2] & 0x01 else 0)
-        elif magic == 0xFE and i + 6 <= len(data):
-            n = 8 + data[i + 1]
+FLUSH_PERIOD_S = 0.1  # wall seconds of frames at most in the write buffer
+
+
+@dataclass(frozen=True, slots=True)
+class TlogExtent:
+    """What a .tlog holds: complete records, their first and last UNIX times (s), and the bytes
+    after the last complete record (a torn record left by a crash; 0 in a clean log)."""
+
+    frames: int
+    first_t_s: float | None
+    last_t_s: float | None
+    torn_bytes: int
+
+
+def iter_records(data: bytes) -> Iterator[tuple[int, bytes, int]]:
+    """(t_us, raw frame, offset after it) of each complete record; bytes that start no record
+    are skipped one at a time (resync); a record cut short at the end is ignored."""
+    i, end = 0, len(data)
+    while i + 9 < end:
+        magic = data[i + 8]
+        if magic == 0xFD:
+            if i + 10 >= end:
+                return  # torn header
+            n = 12 + data[i + 9] + (13 if data[i + 10] & 0x01 else 0)
+        elif magic == 0xFE:
+            n = 8 + data[i + 9]
         else:
             i += 1  # lost sync: try the next byte as a timestamp start
             continue
-        frame = data[i:i + n]
-        i += n
+        if i + 8 + n > end:
+            return  # torn last record
+        yield STAMP.unpack_from(data, i)[0], data[i + 8:i + 8 + n], i + 8 + n
+        i += 8 + n
+
+
+def scan_tlog(data: bytes) -> TlogExtent:
+    """Count the records of a .tlog without decoding them (~1 µs per record)."""
+    frames, first, last, used = 0, None, None, 0
+    for t_us, _, after in iter_records(data):
+        frames += 1
+        first = t_us if first is None else first
+        last, used = t_us, after
+    return TlogExtent(frames, first / 1e6 if first is not None else None,
+                      last / 1e6 if last is not None else None, len(data) - used)
+
+
+def iter_tlog(data: bytes) -> Iterator[tuple[float, M.MAVLink_message]]:
+    """Yield (t_s, message) from .tlog bytes; frames that do not decode are skipped, a torn
+    last record (a GCS killed while writing) is ignored."""
+    mav = _parser()
+    for t_us, frame, _ in iter_records(data):
         try:
             msgs = mav.parse_buffer(frame) or []
         except Exception:  # noqa: BLE001 - a corrupt frame is skipped, not fatal
+            mav = _parser()  # drop whatever it buffered
             continue
         for m in msgs:
             if m.get_type() != "BAD_DATA":
                 yield t_us / 1e6, m
+
+
+def _parser() -> M.MAVLink:
+    mav = M.MAVLink(None)
+    mav.robust_parsing = True
+    return mav
 
 
 def read_track(data: bytes, sysid: int | None = None, max_points: int = 5000) -> list[dict]:
@@ -87,6 +134,7 @@ class FlightRecorder:
         self.dir = directory
         self.sessions = sessions
         self.open: dict[int, tuple[int | None, BinaryIO, list[int]]] = {}
+        self._flushed_s: dict[int, float] = {}  # time.monotonic() of each log's last flush
         hub.frame_hooks.append(self.on_frame)
         hub.state_hooks.append(self.on_state)
 
@@ -95,6 +143,10 @@ class FlightRecorder:
         if entry is not None:
             write_frame(entry[1], raw)
             entry[2][0] += 1
+            now = time.monotonic()
+            if now - self._flushed_s.get(sysid, 0.0) >= FLUSH_PERIOD_S:
+                entry[1].flush()  # into the OS page cache: survives a kill of this process
+                self._flushed_s[sysid] = now
 
     def on_state(self, state: VehicleState, event: str) -> None:
         if event == "armed" and state.sysid not in self.open:
@@ -106,7 +158,7 @@ class FlightRecorder:
             self._in_thread(self._create, state.sysid, path)
         elif event == "disarmed" and state.sysid in self.open:
             _, f, frames = self.open.pop(state.sysid)
-            self._in_thread(self._finish, state.sysid, f, frames[0])
+            self._in_thread(self._finish, state.sysid, f, frames[0], "disarmed")
 
     def _in_thread(self, fn, *args) -> None:  # noqa: ANN001
         try:
@@ -123,7 +175,7 @@ class FlightRecorder:
             if entry is not None:
                 self.open[sysid] = (row.id, entry[1], entry[2])
 
-    def _finish(self, sysid: int, f: BinaryIO, frames: int) -> None:
+    def _finish(self, sysid: int, f: BinaryIO, frames: int, reason: str) -> None:
         path = f.name
         f.close()
         with self.sessions() as s:
@@ -131,9 +183,10 @@ class FlightRecorder:
             if row is not None:
                 row.ended_at = datetime.now(UTC)
                 row.frames = frames
+                row.end_reason = reason
                 s.commit()
 
     def close_all(self) -> None:
         for sysid in list(self.open):
             _, f, frames = self.open.pop(sysid)
-            self._finish(sysid, f, frames[0])
+            self._finish(sysid, f, frames[0], "gcs stopped")

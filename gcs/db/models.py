@@ -69,3 +69,6 @@ class Flight(Base):
     ended_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
     path: Mapped[str] = mapped_column(String(512))
     frames: Mapped[int] = mapped_column(Integer, default=0)
+    # why it ended: "disarmed", "gcs stopped", or "interrupted: …" (closed at the next start-up
+    # after the GCS died with it open); NULL while recording (and in rows from before 0.2)
+    end_reason: Mapped[str | None] = mapped_column(String(128), nullable=True)

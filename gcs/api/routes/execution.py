@@ -11,6 +11,7 @@ from gcs.api.deps import ExecutorDep, OperatorUser, SessionsDep, ViewerUser
 from gcs.api.routes.missions import MissionId, get_row
 from gcs.audit import record
 from gcs.core.errors import GcsError
+from gcs.db.models import AuditEntry
 from gcs.schemas.mission import ExecuteIn, ExecutionOut, MissionIn
 
 router = APIRouter(prefix="/missions", tags=["execution"])
@@ -22,10 +23,14 @@ def _load(sessions, mission_id: int) -> dict:  # noqa: ANN001
         return MissionIn.model_validate(row.body).model_dump(mode="json")
 
 
-def _set_state(sessions, mission_id: int, state: str) -> None:  # noqa: ANN001
+def _set_state(sessions, mission_id: int, state: str, username: str, action: str,  # noqa: ANN001
+               detail: dict | None = None, message: str = "") -> None:
+    """The mission's new state and its audit entry, in one transaction."""
     with sessions() as s:
         row = get_row(s, mission_id)
         row.state = state
+        s.add(AuditEntry(username=username, action=action, target=f"mission {mission_id}",
+                         detail=detail or {}, message=message[:2000]))
         s.commit()
 
 
@@ -47,9 +52,8 @@ async def start(mission_id: MissionId, user: OperatorUser, ex: ExecutorDep,
         await run_in_threadpool(record, sessions, user.username, "mission.start",
                                 f"mission {mission_id}", {"via": via}, exc.cause, exc.message)
         raise
-    await run_in_threadpool(_set_state, sessions, mission_id, run.state)
-    await run_in_threadpool(record, sessions, user.username, "mission.start",
-                            f"mission {mission_id}", {"via": run.via})
+    await run_in_threadpool(_set_state, sessions, mission_id, run.state, user.username,
+                            "mission.start", {"via": run.via})
     return _out(run)
 
 
@@ -64,9 +68,8 @@ async def act(mission_id: MissionId,
         await run_in_threadpool(record, sessions, user.username, f"mission.{action}",
                                 f"mission {mission_id}", {}, exc.cause, exc.message)
         raise
-    await run_in_threadpool(_set_state, sessions, mission_id, run.state)
-    await run_in_threadpool(record, sessions, user.username, f"mission.{action}",
-                            f"mission {mission_id}")
+    await run_in_threadpool(_set_state, sessions, mission_id, run.state, user.username,
+                            f"mission.{action}")
     return _out(run)
 
 
@@ -76,5 +79,8 @@ async def progress(mission_id: MissionId, _: ViewerUser, ex: ExecutorDep,
     before = ex.runs[mission_id].state if mission_id in ex.runs else None
     out = await ex.progress(mission_id)
     if before is not None and out["state"] != before:
-        await run_in_threadpool(_set_state, sessions, mission_id, out["state"])
+        # a change seen (companion or vehicles): audited as the GCS's own observation
+        await run_in_threadpool(_set_state, sessions, mission_id, out["state"], "gcs",
+                                "mission.state", {"from": before, "to": out["state"]},
+                                out.get("message") or "")
     return out

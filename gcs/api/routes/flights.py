@@ -26,6 +26,7 @@ class FlightOut(BaseModel):
     ended_at: str | None
     frames: int
     bytes: int
+    end_reason: str | None = None  # disarmed, gcs stopped, interrupted: … (gcs.db.recovery)
 
 
 def _row(session, flight_id: int, request: Request) -> Flight:  # noqa: ANN001
@@ -45,7 +46,8 @@ def list_flights(_: ViewerUser, session: SessionDep) -> list[FlightOut]:
         p = FsPath(f.path)
         out.append(FlightOut(id=f.id, sysid=f.sysid, started_at=f.started_at.isoformat(),
                              ended_at=f.ended_at.isoformat() if f.ended_at else None,
-                             frames=f.frames, bytes=p.stat().st_size if p.exists() else 0))
+                             frames=f.frames, bytes=p.stat().st_size if p.exists() else 0,
+                             end_reason=f.end_reason))
     return out
 
 
