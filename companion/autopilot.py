@@ -4,7 +4,8 @@ The proxy speaks as component MAV_COMP_ID_ONBOARD_COMPUTER (191) of the vehicle'
 id (the ArduPilot convention for a companion computer). Telemetry arrives from the link's
 reader thread (``on_message``); commands are sent from the caller's thread and wait for their
 COMMAND_ACK, resending with an incremented ``confirmation`` as GCSs do. Times are on the
-companion clock (vehicle seconds, see companion.clock).
+companion clock (vehicle seconds, see companion.clock). With a signing key for the vehicle's
+sysid, everything the proxy sends is signed with it (link id 0).
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.clock import Clock
 from companion.router import COMPANION_COMPID, Router
+from ecoswarm.signing import configure_outgoing, refresh_timestamp
 
 M = mavlink2
 # ignore YAW_RATE (2048) only: position, velocity, acceleration (FORCE bit clear) and yaw used
@@ -51,8 +53,10 @@ class PositionSample:
 
 class Autopilot:
     def __init__(self, link_name: str, router: Router, clock: Clock,
-                 link_timeout_s: float = 3.0) -> None:
+                 link_timeout_s: float = 3.0,
+                 signing_keys: dict[int, bytes] | None = None) -> None:
         self.link_name = link_name
+        self._signing_keys = signing_keys or {}
         self.router = router
         self.clock = clock
         self.link_timeout_s = link_timeout_s
@@ -63,6 +67,7 @@ class Autopilot:
         self.latest: dict[str, object] = {}
         self.latest_at_s: dict[str, float] = {}
         self.last_heartbeat_s: float | None = None
+        self.last_rx_s: float | None = None  # any message from the autopilot (companion time)
         self.texts: deque[tuple[float, int, str]] = deque(maxlen=50)
         self._acks: dict[int, tuple[int, float]] = {}
         self._params: dict[str, float] = {}
@@ -80,7 +85,9 @@ class Autopilot:
     # -- identity and state -----------------------------------------------------------------
     @property
     def connected(self) -> bool:
-        t = self.last_heartbeat_s
+        """Heard from the autopilot within link_timeout_s: any message, not only HEARTBEAT
+        (on a lossy radio three lost 1 Hz heartbeats are common while 25 Hz telemetry flows)."""
+        t = self.last_rx_s if self.last_rx_s is not None else self.last_heartbeat_s
         return t is not None and self.clock.now_s() - t < self.link_timeout_s
 
     @property
@@ -137,6 +144,8 @@ class Autopilot:
     def on_message(self, msg: object) -> None:
         kind = msg.get_type()  # type: ignore[attr-defined]
         now = self.clock.now_s()
+        if self.sysid is not None and msg.get_srcComponent() == 1:  # type: ignore[attr-defined]
+            self.last_rx_s = now
         boot_ms = getattr(msg, "time_boot_ms", None)
         if boot_ms is not None and kind in ("LOCAL_POSITION_NED", "GLOBAL_POSITION_INT",
                                             "ATTITUDE"):
@@ -145,12 +154,19 @@ class Autopilot:
                 if self._boot_s is not None and b < self._boot_s - 10.0:
                     self._vt_last = -math.inf  # the vehicle rebooted
                 self._boot_s, self._boot_recv_s = b, now
+        if kind == "LOCAL_POSITION_NED" and not all(map(math.isfinite, (
+                msg.x, msg.y, msg.z, msg.vx, msg.vy, msg.vz))):
+            return  # not a position: NaN would reach the executor and the API's JSON
         if kind == "HEARTBEAT":
-            if msg.get_srcComponent() != 1 or msg.autopilot == M.MAV_AUTOPILOT_INVALID:
+            if msg.get_srcComponent() != 1 or msg.autopilot == M.MAV_AUTOPILOT_INVALID \
+                    or msg.get_srcSystem() == 0:  # 0 is broadcast, never a vehicle's id
                 return
             if self.sysid is None:
                 self.sysid = msg.get_srcSystem()
                 mav = M.MAVLink(None, srcSystem=self.sysid, srcComponent=COMPANION_COMPID)
+                key = self._signing_keys.get(self.sysid)
+                if key is not None:
+                    configure_outgoing(mav, key, 0)
                 self._mav = mav
             self.last_heartbeat_s = now
         elif kind == "COMMAND_ACK":
@@ -218,6 +234,7 @@ class Autopilot:
         mav = self._mav
         assert mav is not None
         with self._send_lock:
+            refresh_timestamp(mav)
             raw = msg.pack(mav)  # type: ignore[attr-defined]
             mav.seq = (mav.seq + 1) % 256
         return raw
@@ -283,9 +300,19 @@ class Autopilot:
     def arm(self) -> None:
         self.command_ok(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, what="arm")
 
-    def takeoff(self, altitude_rel_m: float) -> None:
-        self.command_ok(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
-                        altitude_rel_m, what="takeoff")
+    def takeoff(self, altitude_rel_m: float, left_ground_s: float = 2.0) -> None:
+        """NAV_TAKEOFF from the ground. When its ACK is lost, our resend meets the climb the
+        first copy started and is refused ("already in progress"); a vehicle that leaves the
+        ground within ``left_ground_s`` (vehicle seconds) took the command."""
+        try:
+            self.command_ok(M.MAV_CMD_NAV_TAKEOFF, 0, 0, 0, math.nan, math.nan, math.nan,
+                            altitude_rel_m, what="takeoff")
+        except AutopilotError:
+            deadline = self.clock.now_s() + left_ground_s
+            while not (self.armed and self.landed is False):
+                if self.clock.now_s() > deadline:
+                    raise
+                self.clock.sleep(0.05)
 
     def set_message_interval(self, msg_id: int, rate_hz: float) -> None:
         self.command(M.MAV_CMD_SET_MESSAGE_INTERVAL, msg_id, 1e6 / rate_hz)

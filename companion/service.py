@@ -1,5 +1,8 @@
 """The companion service: links, router, autopilots, missions; what the API and CLI drive.
 
+With ``signing_keys`` (a key store directory) the router checks signatures per vehicle
+(companion.signing_gate) and each Autopilot signs with its vehicle's key.
+
 Threads: one reader per link (routing happens there), one housekeeping loop at 10 Hz of
 vehicle time (our heartbeats at 1 Hz, telemetry rates, GCS-link watch), one per flying mission.
 Every public method returns quickly; none is called from inside the event loop with blocking
@@ -23,6 +26,8 @@ from companion.mission_store import ACTIVE, MissionRecord, MissionStore
 from companion.planner import MissionPlan, MissionSpec, ObstacleSpec, mission_frame, plan_mission
 from companion.router import Router
 from companion.settings import CompanionSettings
+from companion.signing_gate import SigningGate
+from ecoswarm.keys import KeyStore
 
 log = logging.getLogger(__name__)
 M = mavlink2
@@ -42,7 +47,9 @@ class CompanionService:
     def __init__(self, settings: CompanionSettings) -> None:
         self.settings = settings
         self.clock = Clock(settings.speedup)
-        self.router = Router(on_local=self._on_local)
+        keys = KeyStore(settings.signing_keys).load_all() if settings.signing_keys else {}
+        self.signing_keys = keys
+        self.router = Router(on_local=self._on_local, gate=SigningGate(keys))
         self.links: list[Link] = []
         self.autopilots: list[Autopilot] = []
         self._ap_of_link: dict[Link, Autopilot] = {}
@@ -64,7 +71,8 @@ class CompanionService:
     def start(self) -> None:
         for i, uri in enumerate(self.settings.autopilots):
             link = Link(f"autopilot{i}", "autopilot", open_transport(uri), self.router.handle)
-            ap = Autopilot(uri, self.router, self.clock, self.settings.link_timeout_s)
+            ap = Autopilot(uri, self.router, self.clock, self.settings.link_timeout_s,
+                           self.signing_keys)
             self._ap_of_link[link] = ap
             self.autopilots.append(ap)
             self._add(link)

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pymap3d
 
+from ecoswarm.keys import KeyStore
 from firmware_sitl.mavlink.endpoint import VehicleEndpoint
 from firmware_sitl.mavlink.server import SitlServer
 from firmware_sitl.mavlink.signing import SigningError, parse_key
@@ -92,6 +93,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", default=None,
                    help="MAVLink 2 signing key for every vehicle: 64 hex digits or a "
                         "passphrase (default: a key stored per sysid by SETUP_SIGNING, if any)")
+    p.add_argument("--signing-keys", type=Path, default=None, metavar="DIR",
+                   help="key store shared with GCS and companion: instance sysid N signs "
+                        "and verifies with DIR/sysid<N>.key (`ecoswarm keys new`)")
     p.add_argument("--state-dir", type=Path, default=DEFAULT_STATE_DIR,
                    help=f"per-vehicle parameter files ({DEFAULT_STATE_DIR})")
     p.add_argument("--no-persist", action="store_true", help="do not read or write state")
@@ -123,12 +127,29 @@ def _ports(args: argparse.Namespace, i: int) -> list[Port]:
     return ports
 
 
+def _key_store(args: argparse.Namespace) -> KeyStore | None:
+    if args.signing_keys is None:
+        return None
+    if args.signing_key:
+        raise CliError("--signing-key and --signing-keys: give one of them")
+    return KeyStore(args.signing_keys)
+
+
+def _stored_key(store: KeyStore, sysid: int) -> bytes:
+    key = store.load(sysid)
+    if key is None:
+        raise CliError(f"--signing-keys {store.root}: no key for sysid {sysid} (make one with "
+                       f"`ecoswarm keys new --dir {store.root} --sysid {sysid}`)")
+    return key
+
+
 def _build(args: argparse.Namespace) -> list[VehicleEndpoint]:
     from firmware_sitl.vehicle import Vehicle, VehicleConfig
 
     home = _home(args.home)
     overrides = [_param(t) for t in args.param]
     shared_key = parse_key(args.signing_key) if args.signing_key else None
+    store = _key_store(args)
     endpoints = []
     for i in range(args.instances):
         sysid = args.sysid_base + i
@@ -145,8 +166,8 @@ def _build(args: argparse.Namespace) -> list[VehicleEndpoint]:
                 vehicle.params.set(name, value, persist=False)
             except ValueError as exc:
                 raise CliError(f"--param: {exc}") from None
-        key = shared_key
-        if key is None and key_path is not None and key_path.exists():
+        key = shared_key if store is None else _stored_key(store, sysid)
+        if key is None and store is None and key_path is not None and key_path.exists():
             key = bytes.fromhex(key_path.read_text().strip())
         if state is not None:
             state.mkdir(parents=True, exist_ok=True)

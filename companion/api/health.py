@@ -1,9 +1,10 @@
-"""GET /api/v1/health and the vehicles' latest telemetry."""
+"""GET /api/v1/health (public) and the vehicles' latest telemetry (token)."""
 
 from __future__ import annotations
 
 from fastapi import APIRouter, HTTPException
 
+from companion.api.auth import TokenRequired
 from companion.api.deps import ServiceDep
 from companion.api.schemas import HealthOut, VehicleOut
 
@@ -17,15 +18,16 @@ async def health(service: ServiceDep) -> HealthOut:
         vehicles=[{"sysid": ap.sysid, "link": ap.link_name, "connected": ap.connected}
                   for ap in service.autopilots],  # type: ignore[misc]
         gcs_link=service.gcs_state(),  # type: ignore[arg-type]
-        gcs_loss_action=service.settings.gcs_loss_action, speedup=service.settings.speedup)
+        gcs_loss_action=service.settings.gcs_loss_action, speedup=service.settings.speedup,
+        signing=service.router.gate.view())
 
 
-@router.get("/vehicles", response_model=list[VehicleOut])
+@router.get("/vehicles", response_model=list[VehicleOut], dependencies=[TokenRequired])
 async def vehicles(service: ServiceDep) -> list[dict]:
     return [ap.summary() for ap in service.autopilots]
 
 
-@router.get("/vehicles/{sysid}", response_model=VehicleOut)
+@router.get("/vehicles/{sysid}", response_model=VehicleOut, dependencies=[TokenRequired])
 async def vehicle(sysid: int, service: ServiceDep) -> dict:
     ap = service.autopilot(sysid)
     if ap is None:

@@ -171,6 +171,8 @@ class HealthOut(BaseModel):
     gcs_link: Literal["none", "waiting", "connected", "lost"]
     gcs_loss_action: Literal["rtl", "continue"]
     speedup: float
+    # per keyed sysid: {"fingerprint": "1a2b3c4d", "rejected": {"unsigned": 0, ...}}
+    signing: dict[str, dict] = {}
 
 
 class VehicleOut(BaseModel):

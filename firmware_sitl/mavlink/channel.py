@@ -11,7 +11,7 @@ import logging
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from firmware_sitl.mavlink.rates import RateTable
-from firmware_sitl.mavlink.signing import SignatureChecker, configure_outgoing
+from firmware_sitl.mavlink.signing import SignatureChecker, configure_outgoing, refresh_timestamp
 from firmware_sitl.transport import Link
 
 log = logging.getLogger(__name__)
@@ -85,6 +85,7 @@ class Channel:
 
     def send(self, msg: Message) -> None:
         """Pack (with this channel's sequence number and signature) and queue for flush()."""
+        refresh_timestamp(self._sender)
         try:
             data = msg.pack(self._sender)
         except Exception as exc:  # a value out of a field's range: a bug, but keep flying

@@ -44,6 +44,7 @@ Message = mavlink2.MAVLink_message
 log = logging.getLogger(__name__)
 STICK_TIMEOUT_S = 3.0  # wall seconds without RC override / MANUAL_CONTROL: sticks released
 REFUSAL_REPEAT_S = 1.0  # the same setpoint refusal is said at most once a second
+SIGNING_REPORT_S = 1.0  # new signing rejections are reported at most this often (wall s)
 
 
 class VehicleEndpoint:
@@ -58,6 +59,7 @@ class VehicleEndpoint:
         self._next_link_id = 0
         self._key_path = key_path
         self._checker = SignatureChecker(signing_key) if signing_key else None
+        self._rejected_said = (0, -1e9)  # (count reported, wall time)
         self._tel_time = -1.0
         self._tel_cache: Telemetry | None = None
         self._text_id = 0
@@ -155,6 +157,7 @@ class VehicleEndpoint:
                     self.errors += 1
                     log.exception("sysid %d: handling %s failed", self.sysid, msg.get_type())
         self.missions.tick(lambda ch, m: ch.send(m))  # type: ignore[attr-defined]
+        self._report_rejections()
         if self._sticks_wall is not None and time.monotonic() - self._sticks_wall > STICK_TIMEOUT_S:
             self._sticks_wall = None
             self.vehicle.set_sticks(None)
@@ -336,9 +339,23 @@ class VehicleEndpoint:
                 self._key_path.unlink()
         self._say(ch, "Signing " + ("enabled" if any(key) else "disabled"), Severity.INFO)
 
+    def _report_rejections(self) -> None:
+        """Say "Signing: rejected N frames (...)" when the count grew (NOTICE, rate-limited)."""
+        checker = self._checker
+        if checker is None or checker.rejected == self._rejected_said[0]:
+            return
+        now = time.monotonic()
+        if now - self._rejected_said[1] < SIGNING_REPORT_S:
+            return
+        self._rejected_said = (checker.rejected, now)
+        reasons = ", ".join(f"{k} {v}" for k, v in checker.reasons.items() if v)
+        self.broadcast_text(f"Signing: rejected {checker.rejected} ({reasons})",
+                            int(Severity.NOTICE))
+
     # -- helpers used by services ---------------------------------------------------------------
     def set_signing_key(self, key: bytes | None) -> None:
         self._checker = SignatureChecker(key) if key else None
+        self._rejected_said = (0, -1e9)
         for n, ch in enumerate(self._channels.values()):
             ch.set_signing(self._checker, n)
 

@@ -37,10 +37,14 @@ class VehicleOut(BaseModel):
     mission_seq: int | None
     mission_count: int | None
     landed_state: int | None
+    time_boot_ms: int | None = None  # vehicle clock of the last position (simulated in SITL)
     home: dict | None
     messages: list[str]
     alert_id: int = 0
     alert: str | None = None
+    # MAVLink signing: {"enabled": bool, "fingerprint": "1a2b3c4d" | None,
+    #                   "rejected": {"unsigned": n, "bad_signature": n, "replay": n}}
+    signing: dict | None = None
 
 
 class _Cmd(BaseModel):

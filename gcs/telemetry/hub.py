@@ -3,6 +3,9 @@
 Fan-out: a vehicle's snapshot is serialised once and put on every subscriber's bounded queue
 (oldest dropped when a client is slow), on HEARTBEAT, GLOBAL_POSITION_INT and status changes.
 Message waiters (``wait_for``) let the command layer await COMMAND_ACK and mission replies.
+Signing (``signing_keys``, one key per vehicle sysid): each link signs and verifies with them
+(gcs.telemetry.link, link id = the link's index); rejected frames are counted here per
+vehicle and reason (``signing_view``) and never reach the state cache or the waiters.
 """
 
 from __future__ import annotations
@@ -12,9 +15,12 @@ import contextlib
 import json
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
+from ecoswarm.keys import KeyStore
+from ecoswarm.signing import REASONS, fingerprint
 from gcs.telemetry.link import MavLink
 from gcs.telemetry.state import VehicleState
 
@@ -22,6 +28,11 @@ SUBSCRIBER_QUEUE = 64
 STREAMS_HZ = {M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 1.0,
               M.MAVLINK_MSG_ID_VFR_HUD: 0.5, M.MAVLINK_MSG_ID_SYS_STATUS: 0.2,
               M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.2, M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.2}
+
+
+def load_signing_keys(directory: Path | None) -> dict[int, bytes]:
+    """The key store's keys by sysid ({} when signing is off); KeyStoreError if unusable."""
+    return KeyStore(directory).load_all() if directory is not None else {}
 
 
 class Subscriber:
@@ -45,8 +56,12 @@ class Waiter:
 
 class TelemetryHub:
     def __init__(self, uris: list[str], sysid: int = 255, compid: int = 190,
-                 request_rate_hz: float = 10.0, heartbeat_hz: float = 1.0) -> None:
+                 request_rate_hz: float = 10.0, heartbeat_hz: float = 1.0,
+                 signing_keys: dict[int, bytes] | None = None) -> None:
         self.heartbeat_hz = heartbeat_hz
+        self.signing_keys = dict(signing_keys or {})
+        self.signing_rejected: dict[int, dict[str, int]] = {
+            s: dict.fromkeys(REASONS, 0) for s in self.signing_keys}
         self.uris = list(uris)
         self.sysid, self.compid = sysid, compid
         self.request_rate_hz = request_rate_hz
@@ -59,9 +74,9 @@ class TelemetryHub:
         self.state_hooks: list[Callable[[VehicleState, str], None]] = []
 
     async def start(self) -> None:
-        for uri in self.uris:
+        for i, uri in enumerate(self.uris):
             link = MavLink(uri, self.sysid, self.compid, self._on_message, self._on_frame,
-                           self.heartbeat_hz)
+                           self.heartbeat_hz, self.signing_keys, i, self._on_rejected)
             link.start()
             self.links.append(link)
 
@@ -75,6 +90,17 @@ class TelemetryHub:
         for hook in self.frame_hooks:
             hook(sysid, raw, incoming)
 
+    def _on_rejected(self, sysid: int, reason: str) -> None:
+        counts = self.signing_rejected.setdefault(sysid, dict.fromkeys(REASONS, 0))
+        counts[reason] = counts.get(reason, 0) + 1
+
+    def signing_view(self, sysid: int) -> dict:
+        """The vehicle view's ``signing`` part: on/off, key fingerprint, rejections."""
+        key = self.signing_keys.get(sysid)
+        return {"enabled": key is not None,
+                "fingerprint": fingerprint(key) if key is not None else None,
+                "rejected": dict(self.signing_rejected.get(sysid, {}))}
+
     def _on_message(self, link: MavLink, msg: M.MAVLink_message) -> None:
         sysid, compid = msg.get_srcSystem(), msg.get_srcComponent()
         kind = msg.get_type()
@@ -86,10 +112,12 @@ class TelemetryHub:
             return
         if kind == "HEARTBEAT" and msg.type in (M.MAV_TYPE_GCS, M.MAV_TYPE_ONBOARD_CONTROLLER):
             return
+        link.vehicles.add(sysid)
         now = time.monotonic()
         state = self.vehicles.get(sysid)
         if state is None:
-            state = self.vehicles[sysid] = VehicleState(sysid, link.uri)
+            state = self.vehicles[sysid] = VehicleState(sysid, link.uri,
+                                                        signing_view=self.signing_view)
             self.vehicle_link[sysid] = link
             self._request_streams(link, sysid)
         was_armed = state.armed

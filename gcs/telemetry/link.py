@@ -3,6 +3,14 @@ listener (``udpin:HOST:PORT``, replies to the last sender). No threads, no block
 
 Every frame received or sent goes to ``on_frame(sysid, raw_bytes, incoming)`` (for the tlogs);
 every decoded message to ``on_message(link, msg)``.
+
+Signing (``keys``: one 32-byte key per vehicle sysid): a message to vehicle N is signed with
+key N (``mav`` picks the encoder by the message's target_system; this link's ``link_id``).
+The GCS heartbeat goes once per keyed vehicle heard on this link (``vehicles``, kept by the
+hub), signed with its key, plus one unsigned copy when there are no keys or a vehicle without
+one is heard here (so no keyed vehicle sees the others' copies as forgeries). A frame from a
+keyed sysid that is unsigned, wrongly signed or replayed is dropped and reported to
+``on_rejected(sysid, reason)``. Sysids without a key pass as before.
 """
 
 from __future__ import annotations
@@ -13,6 +21,8 @@ import logging
 from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as M
+
+from ecoswarm.signing import FreshMAVLink, SignatureChecker, configure_outgoing, is_signed
 
 log = logging.getLogger(__name__)
 RECONNECT_S = 1.0
@@ -40,18 +50,48 @@ class _Writer:
         self.link._write(bytes(buf))
 
 
+class _Encoder(FreshMAVLink):
+    """The link's sender: a message to a keyed vehicle goes through that vehicle's signing
+    encoder (own key, own sequence numbers), anything else unsigned through this one."""
+
+    def __init__(self, link: MavLink, sysid: int, compid: int, keys: dict[int, bytes],
+                 link_id: int) -> None:
+        super().__init__(_Writer(link), srcSystem=sysid, srcComponent=compid)
+        self.robust_parsing = True
+        self._link = link
+        self.signed: dict[int, FreshMAVLink] = {}
+        for target, key in keys.items():
+            enc = FreshMAVLink(_Writer(link), srcSystem=sysid, srcComponent=compid)
+            configure_outgoing(enc, key, link_id)
+            self.signed[target] = enc
+
+    def send(self, mavmsg: M.MAVLink_message, force_mavlink1: bool = False) -> None:
+        target = getattr(mavmsg, "target_system", 0)
+        enc = self.signed.get(target)
+        if enc is None:
+            super().send(mavmsg, force_mavlink1=force_mavlink1)
+            return
+        self._link.target_sysid = target
+        enc.send(mavmsg, force_mavlink1=force_mavlink1)
+
+
 class MavLink:
     def __init__(self, uri: str, sysid: int, compid: int,
                  on_message: Callable[[MavLink, M.MAVLink_message], None],
                  on_frame: Callable[[int, bytes, bool], None] | None = None,
-                 heartbeat_hz: float = 1.0) -> None:
+                 heartbeat_hz: float = 1.0, keys: dict[int, bytes] | None = None,
+                 link_id: int = 0,
+                 on_rejected: Callable[[int, str], None] | None = None) -> None:
         self.heartbeat_period_s = 1.0 / heartbeat_hz
         self.uri = uri
         self.scheme, self.host, self.port = parse_uri(uri)
         self.on_message = on_message
         self.on_frame = on_frame
-        self.mav = M.MAVLink(_Writer(self), srcSystem=sysid, srcComponent=compid)
-        self.mav.robust_parsing = True
+        keys = keys or {}
+        self.mav = _Encoder(self, sysid, compid, keys, link_id)
+        self._checkers = {s: SignatureChecker(k) for s, k in keys.items()}
+        self.on_rejected = on_rejected
+        self.vehicles: set[int] = set()  # vehicle sysids heard on this link (the hub adds them)
         self._parser = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self._parser.robust_parsing = True
         self._transport: asyncio.BaseTransport | None = None
@@ -115,23 +155,50 @@ class MavLink:
     async def _heartbeats(self) -> None:
         while True:
             if self._transport is not None:
-                self.mav.heartbeat_send(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
-                                        M.MAV_STATE_ACTIVE)
+                self.send_heartbeats()
             await asyncio.sleep(self.heartbeat_period_s)
 
+    def send_heartbeats(self) -> None:
+        """The GCS HEARTBEAT: a signed copy per keyed vehicle heard here, unsigned if needed."""
+        msg = M.MAVLink_heartbeat_message(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0,
+                                          M.MAV_STATE_ACTIVE, 2)
+        signed = self.mav.signed
+        for sysid in sorted(self.vehicles & signed.keys()):
+            self.target_sysid = sysid
+            signed[sysid].send(msg)
+        if not signed or any(s not in signed for s in self.vehicles):
+            self.mav.send(msg)
+
     # -- data ----
-    def feed(self, data: bytes) -> None:
+    def feed(self, data: bytes) -> bool:
+        """Parse, verify and hand over; True if a message was accepted (with keys: a message
+        from a keyed sysid that verified)."""
         try:
             msgs = self._parser.parse_buffer(data) or []
         except Exception as exc:  # noqa: BLE001 - a corrupt frame must not kill the link
             log.debug("link %s: parse error %s", self.uri, exc)
-            return
+            return False
+        accepted = False
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 continue
+            if self._checkers and not self._verified(msg):
+                continue
+            accepted = accepted or not self._checkers or msg.get_srcSystem() in self._checkers
             if self.on_frame is not None:
                 self.on_frame(msg.get_srcSystem(), bytes(msg.get_msgbuf()), True)
             self.on_message(self, msg)
+        return accepted
+
+    def _verified(self, msg: M.MAVLink_message) -> bool:
+        checker = self._checkers.get(msg.get_srcSystem())
+        if checker is None:
+            return True
+        raw = bytes(msg.get_msgbuf())
+        reason = checker.check(raw, msg.get_msgId(), is_signed(raw))
+        if reason is not None and self.on_rejected is not None:
+            self.on_rejected(msg.get_srcSystem(), reason)
+        return reason is None
 
     def _write(self, buf: bytes) -> None:
         t = self._transport
@@ -156,5 +223,5 @@ class _UdpProtocol(asyncio.DatagramProtocol):
         self.link = link
 
     def datagram_received(self, data: bytes, addr: tuple) -> None:
-        self.link._peer = addr
-        self.link.feed(data)
+        if self.link.feed(data) or self.link._peer is None:
+            self.link._peer = addr  # with keys: a sender of verified frames is the peer

@@ -37,12 +37,13 @@ setInterval(() => {
 
 export function connectTelemetry() {
   const proto = location.protocol === 'https:' ? 'wss' : 'ws';
-  ws = new WebSocket(`${proto}://${location.host}/api/v1/ws/telemetry?token=${encodeURIComponent(auth.token)}`);
+  // the token rides in Sec-WebSocket-Protocol, never in the URL (URLs reach access logs)
+  ws = new WebSocket(`${proto}://${location.host}/api/v1/ws/telemetry`, ['ecoswarm.telemetry', `bearer.${auth.token}`]);
   const pill = $('link-status');
   ws.onopen = () => { pill.textContent = 'telemetry live'; pill.className = 'pill pill-on'; };
   ws.onclose = (e) => {
     pill.textContent = 'telemetry offline'; pill.className = 'pill pill-off';
-    if (e.code === 4401) { showError('Telemetry refused', 'log in again'); return; }
+    if (e.code === 4401 || e.code === 4403) { showError('Telemetry refused', e.reason || 'log in again'); return; }
     setTimeout(connectTelemetry, 1500);
   };
   ws.onmessage = (e) => {
@@ -103,6 +104,7 @@ function buildCard(sysid) {
       <div class="cell"><span>Energy used</span><b data-k="wh">–</b></div>
       <div class="cell" data-c="gps"><span>GPS</span><b data-k="gps">–</b></div>
       <div class="cell"><span>Power</span><b data-k="pw">–</b></div>
+      <div class="cell" data-c="sig" style="grid-column: span 2"><span>MAVLink signing</span><b data-k="sig">–</b></div>
     </div>
     <div class="bar" title="mission progress"><div data-k="prog" style="width:0%"></div></div>
     <div class="vbtns">
@@ -152,6 +154,10 @@ function renderCard(v) {
   el.querySelector('[data-c="bat"]').classList.toggle('bad', v.battery_pct != null && v.battery_pct < 25);
   el.querySelector('[data-c="gps"]').classList.toggle('bad', v.gps_fix < 3);
   el.querySelector('[data-c="gps"]').classList.toggle('good', v.gps_fix >= 3);
+  const sg = v.signing || {};
+  const rejected = Object.values(sg.rejected || {}).reduce((a, b) => a + b, 0);
+  set('sig', sg.enabled ? `signed <small>key ${sg.fingerprint}${rejected ? ` · ${rejected} foreign frames rejected` : ''}</small>` : 'unsigned');
+  el.querySelector('[data-c="sig"]').classList.toggle('good', !!sg.enabled);
   if (v.mission_count && v.mission_seq != null) {
     el.querySelector('[data-k="prog"]').style.width = `${Math.min(100, (100 * v.mission_seq) / Math.max(1, v.mission_count - 1))}%`;
   }
