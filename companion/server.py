@@ -10,6 +10,7 @@ import uvicorn
 
 from companion.api import create_app
 from companion.service import CompanionService
+from ecoswarm.log_redact import uvicorn_log_config
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -22,10 +23,13 @@ class ApiThread:
     """uvicorn in a daemon thread; ``stop()`` asks it to exit."""
 
     def __init__(self, service: CompanionService, host: str = "127.0.0.1",
-                 port: int | None = None) -> None:
+                 port: int | None = None, api_token: str | None = None) -> None:
         self.host, self.port = host, port or free_port(host)
-        config = uvicorn.Config(create_app(service), host=self.host, port=self.port,
-                                log_level="warning", lifespan="off")
+        app = create_app(service, api_token)
+        self.token: str = app.state.api_token  # the bearer token clients must send
+        config = uvicorn.Config(app, host=self.host, port=self.port,
+                                log_level="warning", lifespan="off",
+                                log_config=uvicorn_log_config())
         self.server = uvicorn.Server(config)
         self._thread = threading.Thread(target=self.server.run, name="api", daemon=True)
 

@@ -27,6 +27,10 @@ class CompanionSettings(BaseSettings):
     api_host: str = "127.0.0.1"
     api_port: int = Field(8100, ge=0, le=65535)
     state_dir: Path | None = DEFAULT_STATE_DIR
+    # HTTP API bearer token: this, else the first line of api_token_file, else
+    # <state_dir>/api_token (created 0600 on first start; see companion/api/auth.py)
+    api_token: str = Field("", repr=False)
+    api_token_file: Path | None = None
     speedup: float = Field(1.0, gt=0, le=100, description="SITL speed-up (vehicle/wall time)")
     setpoint_rate_hz: float = Field(25.0, ge=1, le=50,
                                     description="default stream rate (Algorithm 4: 25 Hz)")
@@ -38,3 +42,5 @@ class CompanionSettings(BaseSettings):
     max_replans: int = Field(5, ge=0)
     min_battery_pct: float = Field(30.0, ge=0, le=100)
     takeoff_timeout_s: float = Field(40.0, gt=0)
+    signing_keys: Path | None = Field(None, description="MAVLink 2 key store shared with GCS "
+                                      "and SITL (sysid<N>.key; `ecoswarm keys`); None: off")

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import httpx
 
+from companion.link import Transport
 from companion.server import ApiThread
 from companion.service import CompanionService
 from companion.settings import CompanionSettings
@@ -35,6 +36,24 @@ def wait_for(cond: Callable[[], object], timeout_s: float, what: str,
         time.sleep(poll_s)
 
 
+class LoopTransport(Transport):
+    """An in-memory transport (the guide's loopback): records what is written, reads nothing."""
+
+    def __init__(self, name: str) -> None:
+        self.uri = f"loop:{name}"
+        self.written: list[bytes] = []
+
+    def read(self, timeout_s: float) -> bytes:
+        time.sleep(timeout_s)
+        return b""
+
+    def write(self, data: bytes) -> None:
+        self.written.append(data)
+
+    def close(self) -> None:
+        pass
+
+
 class Companion:
     """A CompanionService plus its API on a free port and an httpx client."""
 
@@ -48,7 +67,8 @@ class Companion:
     def __enter__(self) -> Companion:
         self.service.start()
         self.api = ApiThread(self.service).start()
-        self.http = httpx.Client(base_url=self.api.url, timeout=60.0)
+        self.http = httpx.Client(base_url=self.api.url, timeout=60.0,
+                                 headers={"Authorization": f"Bearer {self.api.token}"})
         return self
 
     def __exit__(self, *exc: object) -> None:

@@ -9,11 +9,17 @@ from __future__ import annotations
 
 import argparse
 import importlib.util
+import os
+import secrets
 import signal
 import subprocess
 import sys
 import time
 from dataclasses import dataclass
+from pathlib import Path
+
+DEMO_KEYS = Path(os.environ.get("XDG_STATE_HOME", Path.home() / ".local/state")) / \
+    "ecoswarm" / "demo" / "keys"
 
 
 @dataclass(frozen=True)
@@ -23,10 +29,14 @@ class Part:
     args: tuple[str, ...]
 
 
-def parts(instances: int, speedup: float, gcs_port: int) -> list[Part]:
+def parts(instances: int, speedup: float, gcs_port: int,
+          signing_keys: Path | None = None) -> list[Part]:
     autopilots: list[str] = []
     for i in range(instances):
         autopilots += ["--autopilot", f"tcp:127.0.0.1:{5760 + 10 * i}"]
+    if signing_keys is not None:  # the same key store for all three
+        return [Part(p.name, p.module, (*p.args, "--signing-keys", str(signing_keys)))
+                for p in parts(instances, speedup, gcs_port)]
     return [
         Part("sitl", "firmware_sitl.cli",
              ("--instances", str(instances), "--speedup", str(speedup), "--spacing", "5")),
@@ -36,6 +46,16 @@ def parts(instances: int, speedup: float, gcs_port: int) -> list[Part]:
                                 "--link", "udpin:127.0.0.1:14550",
                                 "--companion", "http://127.0.0.1:8100")),
     ]
+
+
+def _signing_keys(instances: int) -> Path:
+    """The demo's key store, a key per vehicle generated on first run (fingerprints shown)."""
+    from ecoswarm.keys import ensure_keys
+
+    fingerprints = ensure_keys(DEMO_KEYS, list(range(1, instances + 1)))
+    print("signing keys in " + str(DEMO_KEYS) + ": "
+          + ", ".join(f"sysid {s} {fp}" for s, fp in fingerprints.items()), flush=True)
+    return DEMO_KEYS
 
 
 def _available(module: str) -> bool:
@@ -50,16 +70,24 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--instances", type=int, default=2, help="SITL vehicles (2)")
     ap.add_argument("--speedup", type=float, default=1.0, help="SITL speed-up (1 = real time)")
     ap.add_argument("--port", type=int, default=8000, help="GCS HTTP port (8000)")
+    ap.add_argument("--signing", action="store_true",
+                    help=f"MAVLink 2 signing: one key per vehicle in {DEMO_KEYS} (made on "
+                         "first run), shared by SITL, companion and GCS")
     args = ap.parse_args(argv)
     procs: list[tuple[Part, subprocess.Popen]] = []
-    for part in parts(args.instances, args.speedup, args.port):
+    # one fresh companion API token for this run, shared by companion and GCS through the
+    # environment (argv is readable by every local user, /proc/<pid>/environ is not)
+    token = secrets.token_urlsafe(32)
+    env = dict(os.environ, ECOSWARM_COMPANION_API_TOKEN=token, ECOSWARM_GCS_COMPANION_TOKEN=token)
+    keys = _signing_keys(args.instances) if args.signing else None
+    for part in parts(args.instances, args.speedup, args.port, keys):
         if not _available(part.module):
             print(f"ecoswarm demo: {part.name} is not built yet ({part.module}); skipping",
                   file=sys.stderr)
             continue
         cmd = [sys.executable, "-m", part.module, *part.args]
         # own session: Ctrl-C reaches only the demo, which stops the parts in order
-        procs.append((part, subprocess.Popen(cmd, start_new_session=True)))
+        procs.append((part, subprocess.Popen(cmd, start_new_session=True, env=env)))
         time.sleep(1.0)  # let each part bind its ports before the next connects
     if not procs:
         return 2

@@ -1,23 +1,29 @@
 """The GCS application: FastAPI with the API under /api/v1, the page at /, telemetry hub,
-flight recorder and executor started in the lifespan."""
+flight recorder and executor started in the lifespan; CORS (same origin unless configured),
+browser security headers (gcs.api.headers) and the log-in limiter (gcs.login_limit)."""
 
 from __future__ import annotations
 
+import asyncio
 import contextlib
 from collections.abc import AsyncIterator
 
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
+from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
 
+from gcs.api.headers import SecurityHeaders
 from gcs.api.main import api_router
 from gcs.core.config import Settings
 from gcs.core.errors import GcsError
+from gcs.db.recovery import recover
 from gcs.db.session import init_db, make_engine
 from gcs.execution import Executor
+from gcs.login_limit import LimitConfig, LoginLimiter
 from gcs.telemetry.commands import Commander
-from gcs.telemetry.hub import TelemetryHub
+from gcs.telemetry.hub import TelemetryHub, load_signing_keys
 from gcs.tlog import FlightRecorder
 
 API = "/api/v1"
@@ -25,17 +31,23 @@ API = "/api/v1"
 
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
+    companion_token = settings.resolved_companion_token()  # a bad token file fails here
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.state_dir.mkdir(parents=True, exist_ok=True)
         engine = make_engine(settings.resolved_database_url)
         app.state.sessions = init_db(engine, settings.first_admin_password)
+        # close what a GCS that died left open (flights, executing missions): gcs.db.recovery
+        app.state.recovery = await asyncio.to_thread(recover, app.state.sessions,
+                                                     settings.tlog_dir)
         hub = TelemetryHub(settings.links, settings.gcs_sysid, settings.gcs_compid,
-                           settings.request_rate_hz, settings.heartbeat_hz)
+                           settings.request_rate_hz, settings.heartbeat_hz,
+                           load_signing_keys(settings.signing_keys))
         app.state.hub = hub
         app.state.commander = Commander(hub, settings.command_timeout_s)
-        app.state.executor = Executor(hub, app.state.commander, settings.companion_url)
+        app.state.executor = Executor(hub, app.state.commander, settings.companion_url,
+                                      companion_token=companion_token)
         app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions)
         await hub.start()
         try:
@@ -51,10 +63,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Browser ground control station: vehicles, commands, missions, "
                               "plan preview, execution, files, flight logs.")
     app.state.settings = settings
+    app.state.login_limiter = LoginLimiter(LimitConfig(
+        settings.login_max_failures_per_user, settings.login_max_failures_per_address,
+        settings.login_window_s))
+    # same origin only unless configured; bearer tokens, no cookies: no credentials mode
+    app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
+                       allow_methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
+                       allow_headers=["Authorization", "Content-Type"], max_age=600)
+    app.add_middleware(SecurityHeaders, tile_url=settings.tile_url)
 
     @app.exception_handler(GcsError)
     async def _gcs_error(_: Request, exc: GcsError) -> JSONResponse:
-        return JSONResponse(exc.to_dict(), status_code=exc.status_code)
+        return JSONResponse(exc.to_dict(), status_code=exc.status_code,
+                            headers=getattr(exc, "headers", None))
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -2,11 +2,15 @@
 
 Roles: ``viewer`` may read; ``operator`` may also command and edit missions; ``admin`` may
 also manage users. A user with ``must_change_password`` may only change the password.
+
+Tokens expire ``token_ttl_s`` after log-in (absolute, no sliding renewal: see gcs/README.md,
+"Security"); log-out revokes the token, a password change revokes the user's other tokens.
 """
 
 from __future__ import annotations
 
 import base64
+import functools
 import hashlib
 import hmac
 import os
@@ -41,6 +45,12 @@ def verify_password(password: str, stored: str) -> bool:
     return hmac.compare_digest(dk, base64.b64decode(dk_b64))
 
 
+@functools.cache
+def _dummy_hash() -> str:
+    """A hash to verify against when the user does not exist: one scrypt either way."""
+    return hash_password(secrets.token_urlsafe(16))
+
+
 def _digest(token: str) -> str:
     return hashlib.sha256(token.encode()).hexdigest()
 
@@ -60,7 +70,7 @@ def user_for_token(session: Session, token: str) -> User | None:
     if row is None:
         return None
     expires = row.expires_at if row.expires_at.tzinfo else row.expires_at.replace(tzinfo=UTC)
-    if expires < datetime.now(UTC):
+    if expires <= datetime.now(UTC):
         return None
     return session.get(User, row.user_id)
 
@@ -70,9 +80,17 @@ def revoke_token(session: Session, token: str) -> None:
     session.commit()
 
 
+def revoke_other_tokens(session: Session, user_id: int, keep: str) -> int:
+    """Revoke every token of ``user_id`` but ``keep`` (the caller's); returns how many."""
+    result = session.execute(delete(Token).where(Token.user_id == user_id,
+                                                 Token.token_hash != _digest(keep)))
+    session.commit()
+    return int(result.rowcount or 0)  # type: ignore[attr-defined]
+
+
 def authenticate(session: Session, username: str, password: str) -> User | None:
     user = session.scalar(select(User).where(User.username == username))
     if user is None:
-        verify_password(password, hash_password("x"))  # same cost whether or not the user exists
+        verify_password(password, _dummy_hash())  # same cost whether or not the user exists
         return None
     return user if verify_password(password, user.password_hash) else None

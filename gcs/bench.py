@@ -71,7 +71,7 @@ class Gcs:
 
     @property
     def ws_url(self) -> str:
-        return f"ws://127.0.0.1:{self.port}/api/v1/ws/telemetry?token={self.token}"
+        return f"ws://127.0.0.1:{self.port}/api/v1/ws/telemetry"  # token: ws_subprotocols
 
     def cpu_s(self) -> float:
         fields = Path(f"/proc/{self.proc.pid}/stat").read_text().rsplit(")", 1)[1].split()
@@ -109,7 +109,7 @@ def latency(duration_s: float, browser: bool) -> dict:
         observer.start()
         try:
             time.sleep(2.0)  # streams requested, rates settled
-            got = asyncio.run(_ws_receive(gcs.ws_url, duration_s))
+            got = asyncio.run(_ws_receive(gcs.ws_url, gcs.token, duration_s))
             page = _browser_receive(gcs, duration_s) if browser else []
         finally:
             stop.set()
@@ -130,12 +130,14 @@ def _messages(text: str) -> list[dict]:
     return m["items"] if m["type"] == "batch" else [m]
 
 
-async def _ws_receive(url: str, duration_s: float) -> list[tuple[int, float]]:
+async def _ws_receive(url: str, token: str, duration_s: float) -> list[tuple[int, float]]:
     import websockets
+
+    from gcs.api.routes.ws import ws_subprotocols
 
     out: list[tuple[int, float]] = []
     seen: set[int] = set()
-    async with websockets.connect(url) as ws:
+    async with websockets.connect(url, subprotocols=ws_subprotocols(token)) as ws:
         end = time.monotonic() + duration_s
         while time.monotonic() < end:
             try:
@@ -217,6 +219,11 @@ def _sender(udp_port: int, vehicles: int, rate_hz: float, duration_s: float, t_r
 
 
 def _clients_main(url: str, clients: int, duration_s: float, t_ref: float, out: str) -> None:
+    """The token comes in ECOSWARM_BENCH_TOKEN (argv is readable by every local user)."""
+    from gcs.api.routes.ws import ws_subprotocols
+
+    protocols = ws_subprotocols(os.environ["ECOSWARM_BENCH_TOKEN"])
+
     async def one() -> tuple[int, list[float], list[float]]:
         import websockets
 
@@ -224,7 +231,7 @@ def _clients_main(url: str, clients: int, duration_s: float, t_ref: float, out: 
         ingest: list[float] = []  # send -> GCS publish (the snapshot's server_time)
         count = 0
         seen: dict[int, int] = {}
-        async with websockets.connect(url, max_queue=None) as ws:
+        async with websockets.connect(url, max_queue=None, subprotocols=protocols) as ws:
             end = time.monotonic() + duration_s
             while time.monotonic() < end:
                 try:
@@ -268,8 +275,9 @@ def fanout(vehicles: int, rate_hz: float, clients: int, duration_s: float,
                                    "m(sys.argv[1], int(sys.argv[2]), float(sys.argv[3]), "
                                    "float(sys.argv[4]), sys.argv[5])",
                                    gcs.ws_url, str(n), str(duration_s + 1.0), str(t_ref),
-                                   str(out)], cwd=REPO) for n, out in zip(share, outs,
-                                                                          strict=True)]
+                                   str(out)], cwd=REPO,
+                                  env=dict(os.environ, ECOSWARM_BENCH_TOKEN=gcs.token))
+                 for n, out in zip(share, outs, strict=True)]
         time.sleep(1.0)  # clients connected
         cpu0, w0 = gcs.cpu_s(), time.monotonic()
         sent = _sender(udp_port, vehicles, rate_hz, duration_s, t_ref, stop)

@@ -17,9 +17,14 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default udpin:127.0.0.1:14550)")
     p.add_argument("--companion", default=None, metavar="URL",
                    help="companion API, e.g. http://127.0.0.1:8100")
+    p.add_argument("--companion-token-file", default=None, metavar="FILE",
+                   help="the companion API's bearer token, e.g. its <state dir>/api_token "
+                        "(or ECOSWARM_GCS_COMPANION_TOKEN)")
     p.add_argument("--database-url", default=None, help="SQLAlchemy URL (SQLite in state dir)")
     p.add_argument("--state-dir", default=None, help="database and tlogs directory")
     p.add_argument("--tile-url", default=None, help="map tiles; '' for the offline grid only")
+    p.add_argument("--signing-keys", default=None, metavar="DIR",
+                   help="MAVLink 2 key store (sysid<N>.key), shared with companion and SITL")
     p.add_argument("--log-level", default="warning")
     return p
 
@@ -27,18 +32,39 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     overrides = {k: v for k, v in {"host": a.host, "port": a.port, "links": a.link,
-                                   "companion_url": a.companion, "database_url": a.database_url,
-                                   "state_dir": a.state_dir, "tile_url": a.tile_url}.items()
+                                   "companion_url": a.companion,
+                                   "companion_token_file": a.companion_token_file,
+                                   "database_url": a.database_url,
+                                   "state_dir": a.state_dir, "tile_url": a.tile_url,
+                                   "signing_keys": a.signing_keys}.items()
                  if v is not None}
     settings = Settings(**overrides)
-    import uvicorn
+    if settings.signing_keys is not None:
+        from ecoswarm.keys import KeyStore, KeyStoreError
 
+        try:
+            keys = KeyStore(settings.signing_keys).list()
+        except KeyStoreError as exc:
+            print(f"ecoswarm gcs: {exc}", file=sys.stderr)
+            return 2
+        print("signing keys: " + (", ".join(f"sysid {k.sysid} {k.fingerprint}" for k in keys)
+                                  or "none yet"))
+    import uvicorn
+    from sqlalchemy.engine import make_url
+
+    from ecoswarm.log_redact import uvicorn_log_config
     from gcs.app import create_app
 
     print(f"ecoswarm gcs on http://{settings.host}:{settings.port}/  links: "
-          f"{', '.join(settings.links)}  database: {settings.resolved_database_url}")
-    uvicorn.run(create_app(settings), host=settings.host, port=settings.port,
-                log_level=a.log_level)
+          f"{', '.join(settings.links)}  database: "
+          f"{make_url(settings.resolved_database_url).render_as_string(hide_password=True)}")
+    try:
+        app = create_app(settings)
+    except ValueError as exc:  # e.g. an unreadable companion token file
+        print(f"ecoswarm gcs: {exc}", file=sys.stderr)
+        return 2
+    uvicorn.run(app, host=settings.host, port=settings.port, log_level=a.log_level,
+                log_config=uvicorn_log_config())  # tokens out of DEBUG handshake lines
     return 0
 
 

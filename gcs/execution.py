@@ -4,6 +4,8 @@
 ``via="auto"`` picks the companion when ``companion_url`` is set and its health answers, else
 MAVLink. Pause = LOITER (hold in place), resume = AUTO (continues the current item), abort =
 LOITER and forget, return-home = RTL; through the companion these are its own endpoints.
+A companion that stops answering turns a running mission ``lost`` (its vehicles are on their
+own failsafes); when it answers again its own verdict (e.g. ``failed`` after a restart) wins.
 """
 
 from __future__ import annotations
@@ -19,6 +21,9 @@ from gcs.telemetry.commands import Commander
 from gcs.telemetry.hub import TelemetryHub
 
 ACTIONS = ("start", "pause", "resume", "abort", "return-home")
+# POST /missions plans before it answers: above the planners' 20 s solver wall
+# (companion.planning.scenario time_limit_s) plus corridor and energy estimates
+PLAN_TIMEOUT_S = 60.0
 
 
 @dataclass
@@ -40,10 +45,12 @@ class CompanionError(GcsError):
 
 class Executor:
     def __init__(self, hub: TelemetryHub, commander: Commander, companion_url: str = "",
-                 client: httpx.AsyncClient | None = None) -> None:
+                 client: httpx.AsyncClient | None = None, companion_token: str = "") -> None:
         self.hub, self.cmd = hub, commander
         self.companion_url = companion_url.rstrip("/")
         self.client = client or httpx.AsyncClient(timeout=5.0)
+        if companion_token:  # the companion API's bearer token (companion/api/auth.py)
+            self.client.headers["Authorization"] = f"Bearer {companion_token}"
         self.runs: dict[int, Run] = {}
 
     async def companion_available(self) -> bool:
@@ -97,15 +104,19 @@ class Executor:
 
     async def _start_companion(self, run: Run, body: dict) -> None:
         payload = {k: v for k, v in body.items() if k != "sensors"}
-        r = await self._post("/api/v1/missions", payload)
+        r = await self._post("/api/v1/missions", payload, timeout_s=PLAN_TIMEOUT_S)
         run.companion_id = str(r["id"])
-        await self._post(f"/api/v1/missions/{run.companion_id}/start", {})
+        await self._post(f"/api/v1/missions/{run.companion_id}/start", {},
+                         timeout_s=PLAN_TIMEOUT_S)  # plans again after a restart
 
-    async def _post(self, path: str, payload: dict) -> dict:
+    async def _post(self, path: str, payload: dict, timeout_s: float | None = None) -> dict:
         try:
-            r = await self.client.post(f"{self.companion_url}{path}", json=payload)
+            r = await self.client.post(f"{self.companion_url}{path}", json=payload,
+                                       timeout=timeout_s or self.client.timeout)
+        except httpx.TimeoutException:
+            raise CompanionError(f"companion did not answer {path} in time") from None
         except httpx.HTTPError as exc:
-            raise CompanionError(f"companion unreachable: {exc}") from None
+            raise CompanionError(f"companion unreachable: {type(exc).__name__} {exc}") from None
         if r.status_code >= 400:
             try:
                 detail = r.json()
@@ -149,11 +160,15 @@ class Executor:
             r = await self.client.get(
                 f"{self.companion_url}/api/v1/missions/{run.companion_id}", timeout=2.0)
             m = r.json() if r.status_code == 200 else {}
-        except (httpx.HTTPError, ValueError):
-            m = {}
+            why = f"companion answered {r.status_code}"
+        except (httpx.HTTPError, ValueError) as exc:
+            m, why = {}, f"companion not answering ({type(exc).__name__})"
         if m:
             run.state = {"flying": "running", "planned": "uploading"}.get(m["state"], m["state"])
             run.message = m.get("reason") or m.get("phase") or ""
+        elif run.state in ("uploading", "running", "paused", "returning"):
+            # the companion died or lost the record: the vehicles are on their own failsafes
+            run.state, run.message = "lost", why
         vs = []
         for s in run.sysids:
             st = self.hub.vehicles.get(s)
@@ -161,7 +176,7 @@ class Executor:
                        "fraction": m.get("progress"), "mode": st.mode if st else None,
                        "armed": st.armed if st else None})
         return {"mission_id": run.mission_id, "state": run.state, "via": run.via,
-                "message": run.message if m else "companion not answering", "vehicles": vs}
+                "message": run.message if m else why, "vehicles": vs}
 
     def _mavlink_progress(self, run: Run) -> dict:
         mission_id = run.mission_id

@@ -1,4 +1,5 @@
-"""The companion's HTTP/JSON API (FastAPI): one router per domain, OpenAPI at /openapi.json."""
+"""The companion's HTTP/JSON API (FastAPI): one router per domain, OpenAPI at /openapi.json;
+every route but the health check needs the bearer token (companion.api.auth)."""
 
 from __future__ import annotations
 
@@ -9,6 +10,7 @@ from fastapi.encoders import jsonable_encoder
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
+from companion.api.auth import TokenRequired, resolve_api_token
 from companion.api.health import router as health_router
 from companion.api.missions import missions, plans
 from companion.geo import GeoError
@@ -32,14 +34,16 @@ def _json_safe(x: object) -> object:
     return x
 
 
-def create_app(service: CompanionService) -> FastAPI:
+def create_app(service: CompanionService, api_token: str | None = None) -> FastAPI:
+    """``api_token`` None = resolved from the service's settings (companion.api.auth)."""
     app = FastAPI(title="ecoswarm companion",
                   description="Plans, flies and relays: the thesis's on-board RETPINC unit.",
                   version="1.0")
     app.state.service = service
-    app.include_router(health_router)
-    app.include_router(plans)
-    app.include_router(missions)
+    app.state.api_token = api_token or resolve_api_token(service.settings)
+    app.include_router(health_router)  # /health public, /vehicles need the token
+    app.include_router(plans, dependencies=[TokenRequired])
+    app.include_router(missions, dependencies=[TokenRequired])
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:

@@ -1,4 +1,5 @@
-"""FastAPI dependencies (``Annotated``): settings, DB session, current user by role, hub."""
+"""FastAPI dependencies (``Annotated``): settings, DB session, bearer token, current user by
+role, log-in limiter, hub."""
 
 from __future__ import annotations
 
@@ -14,10 +15,23 @@ from gcs.core.config import Settings
 from gcs.core.errors import Forbidden, Unauthorized
 from gcs.db.models import User
 from gcs.execution import Executor
+from gcs.login_limit import LoginLimiter
 from gcs.telemetry.commands import Commander
 from gcs.telemetry.hub import TelemetryHub
 
 bearer = HTTPBearer(auto_error=False, description="token from POST /api/v1/auth/login")
+
+# The whole public surface, (method, path): log-in, health, the page, its configuration and
+# the API docs. Every other route needs a live token (tests walk app.routes against this).
+PUBLIC_ROUTES = frozenset({
+    ("POST", "/api/v1/auth/login"), ("GET", "/api/v1/health"), ("GET", "/api/v1/config"),
+    ("GET", "/"), ("GET", "/openapi.json"), ("GET", "/docs"), ("GET", "/docs/oauth2-redirect"),
+    ("GET", "/redoc")})
+PUBLIC_MOUNTS = frozenset({"/static", "/vendor"})  # the files of web/
+# POSTs a viewer may make: about their own session, or computing without storing anything;
+# every other POST/PUT/PATCH/DELETE is for operators (or admins) only.
+VIEWER_POSTS = frozenset({"/api/v1/auth/logout", "/api/v1/auth/password",
+                          "/api/v1/files/parse", "/api/v1/plans"})
 
 
 def get_settings(request: Request) -> Settings:
@@ -38,14 +52,21 @@ SessionsDep = Annotated[sessionmaker[Session], Depends(get_sessions)]
 SessionDep = Annotated[Session, Depends(get_session)]
 
 
-def get_current_user(request: Request, cred: Annotated[HTTPAuthorizationCredentials | None,
-                                                       Depends(bearer)]) -> User:
+def get_token(cred: Annotated[HTTPAuthorizationCredentials | None, Depends(bearer)]) -> str:
+    """The caller's bearer token (the ``Authorization`` header; never a query parameter)."""
     if cred is None or not cred.credentials:
         raise Unauthorized("log in first: no bearer token")
+    return cred.credentials
+
+
+TokenDep = Annotated[str, Depends(get_token)]
+
+
+def get_current_user(request: Request, token: TokenDep) -> User:
     with request.app.state.sessions() as s:
-        user = user_for_token(s, cred.credentials)
+        user = user_for_token(s, token)
     if user is None:
-        raise Unauthorized("the token is unknown or has expired: log in again")
+        raise Unauthorized("the token is unknown, revoked or expired: log in again")
     return user
 
 
@@ -72,6 +93,13 @@ AnyUser = Annotated[User, Depends(get_current_user)]  # even one who must change
 ViewerUser = Annotated[User, Depends(_active_user)]
 OperatorUser = Annotated[User, Depends(_operator)]
 AdminUser = Annotated[User, Depends(_admin)]
+
+
+def get_login_limiter(request: Request) -> LoginLimiter:
+    return request.app.state.login_limiter
+
+
+LoginLimiterDep = Annotated[LoginLimiter, Depends(get_login_limiter)]
 
 
 def get_hub(request: Request) -> TelemetryHub:

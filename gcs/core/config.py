@@ -39,14 +39,29 @@ class Settings(BaseSettings):
     fence_ceiling_m: float = Field(100.0, gt=0)  # ArduCopter FENCE_ALT_MAX default
     fence_radius_m: float = Field(300.0, gt=0)  # ArduCopter FENCE_RADIUS default
     max_mission_extent_m: float = Field(20000.0, gt=0)  # every point within this of the first
-    token_ttl_s: float = Field(12 * 3600.0, gt=0)
-    first_admin_password: str = "admin"  # must be changed at first log-in
+    token_ttl_s: float = Field(12 * 3600.0, gt=0)  # absolute: a shift, no sliding renewal
+    ws_token_check_s: float = Field(5.0, gt=0)  # open WebSockets re-check their token this often
+    login_max_failures_per_user: int = Field(5, ge=1)  # within login_window_s, then 429
+    login_max_failures_per_address: int = Field(20, ge=1)  # within login_window_s, then 429
+    login_window_s: float = Field(60.0, gt=0)
+    # origins (scheme://host:port) other than the GCS's own allowed to call the API from a
+    # browser (CORS) and to open the WebSocket; empty = same origin only
+    cors_origins: list[str] = Field(default_factory=list)
+    # bearer token of the companion's API (or companion_token_file); never in a repr
+    companion_token: str = Field("", repr=False)
+    companion_token_file: Path | None = None  # e.g. the companion's <state_dir>/api_token
+    first_admin_password: str = Field("admin", repr=False)  # must be changed at first log-in
     ws_rate_hz: float = Field(10.0, gt=0, le=50)  # max snapshot rate per vehicle per client
     # GCS HEARTBEAT rate; raise it when vehicles/companion run faster than real time (their
     # 5 s GCS-loss timers run on simulated time)
     heartbeat_hz: float = Field(1.0, gt=0, le=50)
-    command_timeout_s: float = Field(1.5, gt=0)
+    # six sends 0.5 s apart: at 10 % loss each way 1.5 s (three sends) lost ~1 command in 20
+    # (ecoswarm bench reliability --only links)
+    command_timeout_s: float = Field(3.0, gt=0)
     request_rate_hz: float = Field(10.0, ge=0)  # position/attitude stream rate asked of vehicles
+    # MAVLink 2 signing key store (sysid<N>.key, `ecoswarm keys`), shared with companion and
+    # SITL; None = signing off
+    signing_keys: Path | None = None
 
     @property
     def resolved_database_url(self) -> str:
@@ -57,6 +72,19 @@ class Settings(BaseSettings):
     @property
     def tlog_dir(self) -> Path:
         return self.state_dir / "tlogs"
+
+    def resolved_companion_token(self) -> str:
+        """``companion_token``, else the first line of ``companion_token_file``, else ''."""
+        if self.companion_token or self.companion_token_file is None:
+            return self.companion_token
+        try:
+            token = self.companion_token_file.read_text().strip()
+        except OSError as exc:
+            raise ValueError(f"companion_token_file {self.companion_token_file}: "
+                             f"{exc.strerror}") from exc
+        if not token:
+            raise ValueError(f"companion_token_file {self.companion_token_file} is empty")
+        return token
 
 
 @lru_cache

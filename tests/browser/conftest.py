@@ -1,5 +1,9 @@
 """Browser-test fixtures: a SITL vehicle, the GCS as a real `ecoswarm gcs` process, and
-Debian's Chromium driven by Playwright (never a downloaded browser)."""
+Debian's Chromium driven by Playwright (never a downloaded browser).
+
+The page's Content-Security-Policy forbids eval: give ``page.wait_for_function`` an arrow
+function, ``"() => …"``, never a bare expression (Playwright re-evaluates a bare expression with
+eval on every poll, which the CSP blocks; a function is evaluated once and then called)."""
 
 from __future__ import annotations
 
@@ -133,7 +137,9 @@ def gcs_with_companion(sitl_factory, gcs_factory, tmp_path: Path) -> Iterator[di
             pytest.fail("companion did not start:\n"
                         + (tmp_path / "companion.log").read_text()[-3000:])
         time.sleep(0.1)
-    url = gcs_factory([f"udpin:127.0.0.1:{udp}", f"--companion={companion}"])
+    token_file = tmp_path / "companion" / "api_token"  # written by the companion at start
+    url = gcs_factory([f"udpin:127.0.0.1:{udp}", f"--companion={companion}",
+                       f"--companion-token-file={token_file}"])
     try:
         yield {"url": url, "sitl": sitl, "state_dir": tmp_path}
     finally:

@@ -12,6 +12,7 @@ import re
 import time
 
 import pytest
+from page_steps import first_log_in
 
 pytestmark = pytest.mark.browser
 
@@ -42,16 +43,10 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(env["url"] + "/")
 
-    page.fill("#login-user", "admin")
-    page.fill("#login-pass", "admin")
-    page.click("#login-form button[type=submit]")
-    page.wait_for_selector("#password-form:not([hidden])")
-    page.fill("#pw-new", "operator-pass-1")
-    page.click("#password-form button[type=submit]")
-    page.wait_for_selector("#login", state="hidden")
+    first_log_in(page)
     page.wait_for_selector(".vcard", timeout=20_000)
     page.wait_for_function(
-        "document.querySelector('.vcard [data-k=gps]')?.textContent.includes('3D')",
+        "() => document.querySelector('.vcard [data-k=gps]')?.textContent.includes('3D')",
         timeout=20_000)
     page.wait_for_selector(".veh-icon")
     assert page.locator("#map").get_attribute("data-base") == "grid"  # no internet here
@@ -76,7 +71,7 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
     started = page.locator(".toast.info:has-text('Mission started')").inner_text()
     assert ("MAVLink" in started) == (via == "mavlink"), started
     page.wait_for_function(
-        "parseFloat(document.querySelector('.vcard [data-k=alt]').textContent) > 6",
+        "() => parseFloat(document.querySelector('.vcard [data-k=alt]').textContent) > 6",
         timeout=60_000)
     x0, y0 = marker_xy(page)
     deadline, moved, fastest = time.monotonic() + 25, 0.0, 0.0
@@ -94,15 +89,16 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
     assert mode == ("AUTO" if via == "mavlink" else "GUIDED")
     assert page.locator(".vcard [data-k=armed]").inner_text() == "ARMED"
     page.wait_for_function(
-        "(document.querySelector('[data-k=run-state]')?.textContent || '') === 'running'")
+        "() => (document.querySelector('[data-k=run-state]')?.textContent || '') === 'running'")
     time.sleep(4)
     page.screenshot(path=str(artifacts / f"gcs_{via}_flight.png"))
 
     page.click("#btn-home" if via == "companion" else ".vcard button[data-mode=RTL]")
     page.wait_for_function(
-        "document.querySelector('.vcard [data-k=mode]').textContent === 'RTL'", timeout=10_000)
+        "() => document.querySelector('.vcard [data-k=mode]').textContent === 'RTL'",
+        timeout=10_000)
     page.wait_for_function(
-        "document.querySelector('.vcard [data-k=armed]').textContent === 'DISARMED'",
+        "() => document.querySelector('.vcard [data-k=armed]').textContent === 'DISARMED'",
         timeout=120_000)
     assert hud(page, "alt") < 1.5
     page.wait_for_selector("#flight-list [data-tlog]", timeout=15_000)

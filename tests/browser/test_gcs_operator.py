@@ -47,8 +47,9 @@ def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> 
     page.on("pageerror", lambda e: errors.append(str(e)))
     page.goto(two_vehicles + "/")
     login(page, "admin", "operator-pass-1")
-    page.wait_for_function("document.querySelectorAll('.vcard').length === 2", timeout=20_000)
-    page.wait_for_function("document.querySelectorAll('.veh-icon').length === 2",
+    page.wait_for_function("() => document.querySelectorAll('.vcard').length === 2",
+                           timeout=20_000)
+    page.wait_for_function("() => document.querySelectorAll('.veh-icon').length === 2",
                            timeout=20_000)
 
     box = page.locator("#map").bounding_box()
@@ -118,7 +119,8 @@ def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> 
     page.click("#logout")
     page.wait_for_selector("#login:not([hidden])")
     login(page, "watcher", "viewer-pass")
-    page.wait_for_function("document.querySelectorAll('.vcard').length === 2", timeout=20_000)
+    page.wait_for_function("() => document.querySelectorAll('.vcard').length === 2",
+                           timeout=20_000)
     page.locator(".vcard").nth(1).locator("button[data-cmd=arm]").click()
     assert "viewer" in error_toast(page, "Arm failed")
     page.screenshot(path=str(artifacts / "gcs_viewer.png"))

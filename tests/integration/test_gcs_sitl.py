@@ -73,12 +73,14 @@ def command(c: httpx.Client, body: dict) -> dict:
 def test_commands_telemetry_and_tlog(gcs: httpx.Client) -> None:
     import websockets
 
+    from gcs.api.routes.ws import ws_subprotocols
+
     v = wait_vehicle(gcs, lambda v: v["gps_fix"] >= 3 and v["battery_v"])
     assert v["mode"] == "STABILIZE" and not v["armed"] and v["connected"]
 
     async def ws_messages(n: int) -> list[dict]:
         out: list[dict] = []
-        async with websockets.connect(f"{gcs.ws_url}?token={gcs.token}") as ws:
+        async with websockets.connect(gcs.ws_url, subprotocols=ws_subprotocols(gcs.token)) as ws:
             while len(out) < n:
                 m = json.loads(await ws.recv())
                 out += m["items"] if m["type"] == "batch" else [m]
@@ -87,7 +89,7 @@ def test_commands_telemetry_and_tlog(gcs: httpx.Client) -> None:
     assert all(m["type"] == "vehicle" and m["vehicle"]["sysid"] == 1 for m in msgs)
 
     async def refused() -> int:
-        async with websockets.connect(f"{gcs.ws_url}?token=wrong") as ws:
+        async with websockets.connect(gcs.ws_url, subprotocols=ws_subprotocols("wrong")) as ws:
             try:
                 await ws.recv()
             except websockets.ConnectionClosed as exc:

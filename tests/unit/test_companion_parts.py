@@ -15,13 +15,13 @@ from pymavlink.dialects.v20 import ardupilotmega as m
 from companion.api.schemas import MissionIn
 from companion.clock import Clock, Periodic
 from companion.geo import MissionFrame, VehicleFrame
-from companion.link import Frame, FrameSplitter, Link, Transport
+from companion.link import Frame, FrameSplitter, Link
 from companion.mission_store import MissionStore
 from companion.planner import plan_mission
 from companion.planning.errors import InvalidInput
 from companion.reference import HeldReference
 from companion.router import Router
-from companion.testing import wp4_waypoints
+from companion.testing import LoopTransport, wp4_waypoints
 from companion.timewarp import TimeWarp
 
 pytestmark = pytest.mark.unit
@@ -58,22 +58,6 @@ def test_splitter_keeps_frames_byte_for_byte_through_garbage_and_splits() -> Non
     assert frames[2].src_system == 9 and s.bad_crc >= 1
 
 
-class LoopTransport(Transport):
-    """An in-memory transport (the guide's loopback): records what is written."""
-
-    def __init__(self, name: str) -> None:
-        self.uri = f"loop:{name}"
-        self.written: list[bytes] = []
-
-    def read(self, timeout_s: float) -> bytes:
-        time.sleep(timeout_s)
-        return b""
-
-    def write(self, data: bytes) -> None:
-        self.written.append(data)
-
-    def close(self) -> None:
-        pass
 
 
 def test_router_rules() -> None:

@@ -5,8 +5,23 @@ from __future__ import annotations
 from fastapi import APIRouter, Query, Request
 from sqlalchemy import select
 
-from gcs.api.deps import AdminUser, AnyUser, SessionDep, SettingsDep, ViewerUser
-from gcs.auth import authenticate, hash_password, issue_token, revoke_token, verify_password
+from gcs.api.deps import (
+    AdminUser,
+    AnyUser,
+    LoginLimiterDep,
+    SessionDep,
+    SettingsDep,
+    TokenDep,
+    ViewerUser,
+)
+from gcs.auth import (
+    authenticate,
+    hash_password,
+    issue_token,
+    revoke_other_tokens,
+    revoke_token,
+    verify_password,
+)
 from gcs.core.errors import Conflict, InvalidField, Unauthorized
 from gcs.db.models import AuditEntry, User
 from gcs.schemas.auth import AuditOut, LoginIn, PasswordIn, TokenOut, UserIn, UserOut
@@ -15,18 +30,35 @@ router = APIRouter(tags=["auth"])
 
 
 @router.post("/auth/login", response_model=TokenOut)
-def login(body: LoginIn, session: SessionDep, settings: SettingsDep) -> TokenOut:
+def login(body: LoginIn, request: Request, session: SessionDep, settings: SettingsDep,
+          limiter: LoginLimiterDep) -> TokenOut:
+    """429 with Retry-After once a user name or an address has too many recent failures."""
+    address = request.client.host if request.client else "unknown"
+    limiter.check(body.username, address)  # before the password is even looked at
     user = authenticate(session, body.username, body.password)
     if user is None:
+        locked = limiter.fail(body.username, address)
+        if locked:  # an unknown name may be a password typed in the wrong box: not recorded
+            known = session.scalar(select(User.id).where(User.username == body.username))
+            who = body.username if known is not None else "(unknown user)"
+            for key in locked:
+                target = "user name" if key.startswith("user:") else f"address {address}"
+                session.add(AuditEntry(username=who, action="auth.lockout", target=target[:64],
+                                       outcome="locked",
+                                       message=f"log-in locked for up to "
+                                               f"{settings.login_window_s:g} s after repeated "
+                                               f"failures from {address}"))
+            session.commit()
         raise Unauthorized("wrong user name or password", field="password")
+    limiter.succeed(body.username)
     token = issue_token(session, user, settings.token_ttl_s)
     return TokenOut(access_token=token, username=user.username, role=user.role,
                     must_change_password=user.must_change_password)
 
 
 @router.post("/auth/logout", status_code=204)
-def logout(request: Request, user: AnyUser, session: SessionDep) -> None:
-    token = request.headers.get("authorization", "").removeprefix("Bearer ").strip()
+def logout(user: AnyUser, token: TokenDep, session: SessionDep) -> None:
+    """Revoke this token (the user's other sessions stay)."""
     revoke_token(session, token)
 
 
@@ -37,7 +69,9 @@ def me(user: AnyUser) -> UserOut:
 
 
 @router.post("/auth/password", response_model=UserOut)
-def change_password(body: PasswordIn, user: AnyUser, session: SessionDep) -> UserOut:
+def change_password(body: PasswordIn, user: AnyUser, token: TokenDep,
+                    session: SessionDep) -> UserOut:
+    """Also revokes every other token of the user (this one stays valid)."""
     row = session.get(User, user.id)
     if row is None or not verify_password(body.old_password, row.password_hash):
         raise InvalidField("the current password is wrong", field="old_password")
@@ -48,6 +82,7 @@ def change_password(body: PasswordIn, user: AnyUser, session: SessionDep) -> Use
     row.must_change_password = False
     session.add(AuditEntry(username=row.username, action="user.password", target=row.username))
     session.commit()
+    revoke_other_tokens(session, row.id, keep=token)
     return UserOut(username=row.username, role=row.role, must_change_password=False)
 
 

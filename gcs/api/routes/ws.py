@@ -1,4 +1,12 @@
-"""WebSocket telemetry: ``/api/v1/ws/telemetry?token=…`` streams vehicle snapshots as JSON.
+"""WebSocket telemetry: ``/api/v1/ws/telemetry`` streams vehicle snapshots as JSON.
+
+The token never travels in the URL (URLs end up in access logs): a browser offers it as a
+subprotocol, ``new WebSocket(url, ["ecoswarm.telemetry", "bearer." + token])`` (the server
+answers ``ecoswarm.telemetry``, never echoing the token); other clients may send
+``Authorization: Bearer <token>`` instead. A foreign ``Origin`` is refused at the handshake
+(403); a missing, unknown or expired token is accepted then closed with 4401, a user who must
+change the first-run password with 4403; the token is re-checked every ``ws_token_check_s``,
+so log-out, a password change elsewhere or expiry closes an open socket with 4401.
 
 Each frame is one message ``{"type": "vehicle", "vehicle": {...}}``, or, when several are
 waiting for a slow client, ``{"type": "batch", "items": [message, ...]}`` in order: one frame
@@ -13,10 +21,26 @@ import contextlib
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
 
+from gcs.api.headers import origin_allowed
 from gcs.auth import user_for_token
 
 router = APIRouter(tags=["telemetry"])
 MAX_BATCH = 64
+SUBPROTOCOL = "ecoswarm.telemetry"
+TOKEN_PREFIX = "bearer."
+
+
+def ws_subprotocols(token: str) -> list[str]:
+    """What a client offers as ``Sec-WebSocket-Protocol`` to authenticate with ``token``."""
+    return [SUBPROTOCOL, TOKEN_PREFIX + token]
+
+
+def _token(ws: WebSocket) -> str:
+    for p in ws.scope.get("subprotocols", []):
+        if p.startswith(TOKEN_PREFIX):
+            return p.removeprefix(TOKEN_PREFIX)
+    scheme, _, cred = ws.headers.get("authorization", "").partition(" ")
+    return cred.strip() if scheme.lower() == "bearer" else ""
 
 
 def _user(sessions, token: str):  # noqa: ANN001, ANN202
@@ -25,11 +49,22 @@ def _user(sessions, token: str):  # noqa: ANN001, ANN202
 
 
 @router.websocket("/ws/telemetry")
-async def telemetry(ws: WebSocket, token: str = "") -> None:
+async def telemetry(ws: WebSocket) -> None:
+    settings = ws.app.state.settings
+    if not origin_allowed(ws.headers.get("origin"), ws.headers.get("host"),
+                          settings.cors_origins):
+        await ws.close(code=1008)  # before accept: the handshake answers 403
+        return
+    token = _token(ws)
     user = await run_in_threadpool(_user, ws.app.state.sessions, token) if token else None
-    await ws.accept()  # then close with an application code the page can tell apart
+    offered = SUBPROTOCOL in ws.scope.get("subprotocols", [])
+    # accept, then close with an application code the page can tell apart
+    await ws.accept(subprotocol=SUBPROTOCOL if offered else None)
     if user is None:
         await ws.close(code=4401, reason="log in first")
+        return
+    if user.must_change_password:
+        await ws.close(code=4403, reason="change the first-run password first")
         return
     hub = ws.app.state.hub
     sub = hub.subscribe()
@@ -50,7 +85,15 @@ async def telemetry(ws: WebSocket, token: str = "") -> None:
                 items.append(sub.queue.get_nowait())
             await ws.send_text('{"type":"batch","items":[' + ",".join(items) + "]}")
 
-    tasks = {asyncio.create_task(drain()), asyncio.create_task(send())}
+    async def watch() -> None:
+        while True:
+            await asyncio.sleep(settings.ws_token_check_s)
+            if await run_in_threadpool(_user, ws.app.state.sessions, token) is None:
+                await ws.close(code=4401, reason="the token expired or was revoked")
+                return
+
+    tasks = {asyncio.create_task(drain()), asyncio.create_task(send()),
+             asyncio.create_task(watch())}
     try:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
     finally:
