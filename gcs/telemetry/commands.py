@@ -20,6 +20,7 @@ from gcs.telemetry.hub import TelemetryHub
 RESEND_S = 0.5
 MISSION_TIMEOUT_S = 1.5
 MISSION_RETRIES = 5
+LEFT_GROUND_S = 2.0  # wall seconds a refused take-off resend waits for the climb to show
 RESULTS = {k: v.name.removeprefix("MAV_RESULT_") for k, v in M.enums["MAV_RESULT"].items()}
 MISSION_RESULTS = {k: v.name.removeprefix("MAV_MISSION_")
                    for k, v in M.enums["MAV_MISSION_RESULT"].items()}
@@ -95,14 +96,34 @@ class Commander:
                                   name="arm" if arm else "disarm")
 
     async def takeoff(self, sysid: int, alt_m: float) -> str:
+        """GUIDED, arm, NAV_TAKEOFF. When the take-off's ACK is lost, our resend meets the
+        climb the first copy started and is refused ("already in progress"); a vehicle that
+        was on the ground and leaves it within LEFT_GROUND_S took the command."""
         self._link(sysid)  # raises VehicleUnavailable for an unknown or silent vehicle
         state = self.hub.vehicles[sysid]
         if state.mode != "GUIDED":
             await self.set_mode(sysid, "GUIDED")
         if not state.armed:
             await self.arm(sysid, True)
-        return await self.command(sysid, M.MAV_CMD_NAV_TAKEOFF, (0, 0, 0, math.nan, 0, 0, alt_m),
-                                  name="takeoff")
+        on_ground = state.landed_state == M.MAV_LANDED_STATE_ON_GROUND
+        try:
+            return await self.command(sysid, M.MAV_CMD_NAV_TAKEOFF,
+                                      (0, 0, 0, math.nan, 0, 0, alt_m), name="takeoff")
+        except (CommandRejected, VehicleTimeout):
+            if on_ground and await self._left_ground(sysid):
+                return RESULTS[M.MAV_RESULT_ACCEPTED]
+            raise
+
+    async def _left_ground(self, sysid: int) -> bool:
+        state = self.hub.vehicles[sysid]
+        loop = asyncio.get_running_loop()
+        deadline = loop.time() + LEFT_GROUND_S
+        while loop.time() < deadline:
+            if state.armed and state.landed_state in (M.MAV_LANDED_STATE_TAKEOFF,
+                                                      M.MAV_LANDED_STATE_IN_AIR):
+                return True
+            await asyncio.sleep(0.05)
+        return False
 
     async def goto(self, sysid: int, lat: float, lon: float, alt_m: float) -> str:
         return await self.command(sysid, M.MAV_CMD_DO_REPOSITION,
@@ -110,7 +131,10 @@ class Commander:
                                    lat, lon, alt_m), as_int=True, name="go to")
 
     async def upload_mission(self, sysid: int, items: list[MissionItem]) -> None:
-        """Upload a mission (items[0] = home); raises on NAK or timeout. One upload at a time."""
+        """Upload a mission (items[0] = home); raises on NAK or timeout. One upload at a time.
+
+        Each step (COUNT, then each item) is resent every MISSION_TIMEOUT_S, at most
+        MISSION_RETRIES times without progress (a lossy link loses some of every long upload)."""
         lock = self._locks.setdefault(sysid, asyncio.Lock())
         async with lock:
             await self._upload(sysid, items)
@@ -129,8 +153,10 @@ class Commander:
                 if not done:
                     retries += 1
                     if retries > MISSION_RETRIES:
-                        raise VehicleTimeout(f"vehicle {sysid}: mission upload timed out",
-                                             field="sysid")
+                        step = "MISSION_COUNT" if last is None else f"item {last}"
+                        raise VehicleTimeout(f"vehicle {sysid}: mission upload timed out "
+                                             f"({step} unanswered after {MISSION_RETRIES} "
+                                             "resends)", field="sysid")
                     if last is None:
                         link.mav.mission_count_send(sysid, 1, len(items),
                                                     M.MAV_MISSION_TYPE_MISSION)
@@ -147,6 +173,8 @@ class Commander:
                                           f"{MISSION_RESULTS.get(msg.type, msg.type)}",
                                           field="vehicles")
                 if 0 <= msg.seq < len(items):
+                    if last is None or msg.seq > last:
+                        retries = 0  # progress: the retry budget is per item, not per upload
                     last = msg.seq
                     self._send_item(link, sysid, msg.seq, items[msg.seq])
         finally:
