@@ -92,11 +92,19 @@ class Scenario:
         return replace(self, planner=planner)
 
 
+def _finite(x: float) -> bool:
+    """Finite as a float: a JSON integer of 400 digits is not (float() overflows)."""
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
 def _num(d: dict, key: str, path: str, *, positive: bool = True, allow_zero: bool = False) -> float:
     if key not in d:
         raise InvalidInput(f"missing required field {key!r}", field=f"{path}{key}")
     x = d[key]
-    if isinstance(x, bool) or not isinstance(x, int | float) or not math.isfinite(x):
+    if isinstance(x, bool) or not isinstance(x, int | float) or not _finite(x):
         raise InvalidInput(f"{key} must be a finite number, got {x!r}", field=f"{path}{key}")
     if positive and (x < 0 or (x == 0 and not allow_zero)):
         raise InvalidInput(f"{key} must be > 0, got {x}", field=f"{path}{key}")
@@ -105,7 +113,7 @@ def _num(d: dict, key: str, path: str, *, positive: bool = True, allow_zero: boo
 
 def _vec(x: Any, field: str, dims: tuple[int, ...] = (2, 3)) -> np.ndarray:
     ok = isinstance(x, list) and len(x) in dims and all(
-        isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) for c in x)
+        isinstance(c, int | float) and not isinstance(c, bool) and _finite(c) for c in x)
     if not ok:
         raise InvalidInput(f"expected {dims} finite coordinates (m), got {x!r}", field=field)
     return np.asarray(x, dtype=float)
@@ -205,13 +213,15 @@ def scenario_from_dict(d: Any) -> Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario JSON file."""
     try:
-        text = Path(path).read_text()
-    except OSError as exc:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
         raise InvalidInput(f"cannot read scenario: {exc}", field=None) from exc
     try:
         d = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InvalidInput(f"not valid JSON: {exc}", field=None) from exc
+    except RecursionError:
+        raise InvalidInput("not valid JSON: nested too deeply", field=None) from None
     return scenario_from_dict(d)
 
 
@@ -267,7 +277,7 @@ def validate(sc: Scenario) -> None:
             raise InvalidInput(f"{type(o).__name__.lower()} obstacle does not fit a {dim}D scene",
                                field=f"obstacles[{j}]")
     n = sc.horizon_s / sc.dt_s
-    if abs(n - round(n)) > 1e-6 or round(n) < 2:
+    if not math.isfinite(n) or abs(n - round(n)) > 1e-6 or round(n) < 2:
         raise InvalidInput("horizon_s must be a multiple (≥ 2) of dt_s", field="dt_s")
     if sc.planner in DISCRETE_PLANNERS and round(n) > 2000:
         raise InvalidInput("more than 2000 steps: choose a larger dt_s", field="dt_s")

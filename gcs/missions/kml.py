@@ -4,9 +4,17 @@ their radio range, and the previewed path when given."""
 from __future__ import annotations
 
 import math
+import re
 import xml.etree.ElementTree as ET
 
 KML_NS = "http://www.opengis.net/kml/2.2"
+# characters XML 1.0 cannot carry at all (ElementTree writes them and the file is then broken)
+NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def _xml_text(text: str) -> str:
+    """User text (mission and sensor names) as XML can hold it: control characters dropped."""
+    return NOT_XML.sub("", text)
 
 
 def _circle(lat: float, lon: float, r_m: float, n: int = 48) -> list[tuple[float, float]]:
@@ -18,7 +26,7 @@ def _circle(lat: float, lon: float, r_m: float, n: int = 48) -> list[tuple[float
 
 def _placemark(doc: ET.Element, name: str, style: str) -> ET.Element:
     pm = ET.SubElement(doc, "Placemark")
-    ET.SubElement(pm, "name").text = name
+    ET.SubElement(pm, "name").text = _xml_text(name)
     ET.SubElement(pm, "styleUrl").text = f"#{style}"
     return pm
 
@@ -33,9 +41,9 @@ def _polygon(pm: ET.Element, ring: list[tuple[float, float]]) -> None:
 def export_kml(body: dict, paths: dict[int, list[dict]] | None = None, note: str = "") -> str:
     root = ET.Element("kml", xmlns=KML_NS)
     doc = ET.SubElement(root, "Document")
-    ET.SubElement(doc, "name").text = body["name"]
+    ET.SubElement(doc, "name").text = _xml_text(body["name"])
     if note:
-        ET.SubElement(doc, "description").text = note
+        ET.SubElement(doc, "description").text = _xml_text(note)
     for sid, colour in (("route", "ff2f7fff"), ("obstacle", "7f3030e0"), ("sensor", "4000a000"),
                         ("path", "ff00c8ff")):
         st = ET.SubElement(doc, "Style", id=sid)

@@ -23,9 +23,27 @@ def _num(x: object) -> float:
     return float(x)
 
 
+def _finite(x: object) -> bool:
+    """A JSON number that is a finite float (a 400-digit integer is not: float() overflows)."""
+    if isinstance(x, bool) or not isinstance(x, int | float):
+        return False
+    try:
+        return math.isfinite(x)
+    except OverflowError:
+        return False
+
+
+def _list(x: object, where: str) -> list:
+    """An optional JSON list (null or missing: empty)."""
+    if x is None:
+        return []
+    if not isinstance(x, list):
+        raise InvalidField(f"{where} must be a list", field=where)
+    return x
+
+
 def _latlon(p: object, where: str) -> dict:
-    ok = isinstance(p, list) and len(p) >= 2 and all(
-        isinstance(c, int | float) and not isinstance(c, bool) and math.isfinite(c) for c in p[:2])
+    ok = isinstance(p, list) and len(p) >= 2 and all(_finite(c) for c in p[:2])
     if not ok or not (-90 <= p[0] <= 90 and -180 <= p[1] <= 180):  # type: ignore[index]
         raise InvalidField(f"{where}: expected [latitude, longitude] in range, got {p!r}",
                            field=where)
@@ -38,7 +56,7 @@ def _fence(fence: object, warnings: list[str]) -> list[dict]:
     if not isinstance(fence, dict):
         raise InvalidField("geoFence must be an object", field="geoFence")
     obstacles = []
-    for i, poly in enumerate(fence.get("polygons", []) or []):
+    for i, poly in enumerate(_list(fence.get("polygons"), "geoFence.polygons")):
         where = f"geoFence.polygons[{i}]"
         if not isinstance(poly, dict) or not isinstance(poly.get("polygon"), list):
             raise InvalidField(f"{where}: expected an object with 'polygon'", field=where)
@@ -49,14 +67,14 @@ def _fence(fence: object, warnings: list[str]) -> list[dict]:
             raise InvalidField(f"{where}: a polygon needs 3 vertices", field=where)
         else:
             obstacles.append({"kind": "polygon", "vertices": vertices})
-    for i, c in enumerate(fence.get("circles", []) or []):
+    for i, c in enumerate(_list(fence.get("circles"), "geoFence.circles")):
         where = f"geoFence.circles[{i}]"
         circle = c.get("circle") if isinstance(c, dict) else None
         if not isinstance(circle, dict):
             raise InvalidField(f"{where}: expected an object with 'circle'", field=where)
         centre = _latlon(circle.get("center"), f"{where}.circle.center")
         radius = circle.get("radius")
-        if not isinstance(radius, int | float) or not 0 < radius <= 5000:
+        if not _finite(radius) or not 0 < radius <= 5000:
             raise InvalidField(f"{where}: radius must be in (0, 5000] m", field=f"{where}.radius")
         if c.get("inclusion", True):
             warnings.append(f"{where}: inclusion zone not imported (the vehicle's fence)")
@@ -70,6 +88,8 @@ def parse_plan(text: str, drop_unsupported: bool = False) -> dict:
         doc = json.loads(text)
     except json.JSONDecodeError as exc:
         raise InvalidField(f"not valid JSON: {exc}", field="content") from None
+    except RecursionError:
+        raise InvalidField("not valid JSON: nested too deeply", field="content") from None
     if not isinstance(doc, dict) or doc.get("fileType") != "Plan":
         raise InvalidField("not a QGC plan: fileType must be 'Plan'", field="fileType")
     mission = doc.get("mission")
@@ -79,7 +99,10 @@ def parse_plan(text: str, drop_unsupported: bool = False) -> dict:
     php = mission.get("plannedHomePosition")
     if php is not None:
         ll = _latlon(php, "mission.plannedHomePosition")
-        alt = php[2] if len(php) > 2 and isinstance(php[2], int | float) else 0.0
+        alt = php[2] if len(php) > 2 and php[2] is not None else 0.0
+        if not _finite(alt):
+            raise InvalidField(f"mission.plannedHomePosition: altitude {alt!r} is not a finite "
+                               "number", field="mission.plannedHomePosition")
         home = (ll["lat"], ll["lon"], float(alt))
     warnings: list[str] = []
     rows: list[RawItem] = []
@@ -95,18 +118,21 @@ def parse_plan(text: str, drop_unsupported: bool = False) -> dict:
             if not isinstance(params, list) or len(params) != 7:
                 raise TypeError
             vals = [_num(p) for p in params]
-        except (KeyError, TypeError, ValueError):
+        except (KeyError, TypeError, ValueError, OverflowError):
             raise InvalidField(f"{where}: needs 'command' and 7 'params'",
                                field=f"{where}.params") from None
         lat, lon, alt = (0.0 if math.isnan(v) else v for v in vals[4:7])
-        if cmd == NAV_TAKEOFF and isinstance(it.get("Altitude"), int | float):
+        if cmd == NAV_TAKEOFF and _finite(it.get("Altitude")):
             alt = float(it["Altitude"])
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             raise InvalidField(f"{where}: latitude {lat} / longitude {lon} out of range",
                                field=f"{where}.params")
         rows.append(RawItem(where, cmd, frame, vals[:4], lat, lon, alt))
     obstacles = _fence(doc.get("geoFence"), warnings)
-    rally = (doc.get("rallyPoints") or {}).get("points") or []
+    rally_doc = doc.get("rallyPoints") or {}
+    if not isinstance(rally_doc, dict):
+        raise InvalidField("rallyPoints must be an object", field="rallyPoints")
+    rally = _list(rally_doc.get("points"), "rallyPoints.points")
     if rally:
         warnings.append(f"rallyPoints: {len(rally)} rally points not imported")
     imported = items_to_waypoints(rows, home, drop_unsupported)

@@ -6,10 +6,10 @@ GLOBAL_RELATIVE_ALT frame). NaN and infinities are refused everywhere.
 
 from __future__ import annotations
 
-from datetime import datetime
+from datetime import UTC, datetime
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 from companion.planning.scenario import PLANNERS
 
@@ -88,6 +88,12 @@ class MissionOut(BaseModel):
     created_at: datetime
     updated_at: datetime
     body: MissionIn
+
+    @field_validator("created_at", "updated_at")
+    @classmethod
+    def _utc(cls, t: datetime) -> datetime:
+        """SQLite drops the zone of the (UTC) times it stores; RFC 3339 and browsers need it."""
+        return t if t.tzinfo is not None else t.replace(tzinfo=UTC)
 
 
 class PathPoint(BaseModel):

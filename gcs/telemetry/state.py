@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import time
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from pymavlink import mavutil
@@ -53,6 +54,8 @@ class VehicleState:
     alert_id: int = 0  # increments on each STATUSTEXT of severity WARNING or worse
     alert: str | None = None
     _last_power_t: float | None = None
+    # sysid -> {"enabled", "fingerprint", "rejected": {reason: count}} (the hub's signing view)
+    signing_view: Callable[[int], dict] | None = field(default=None, repr=False)
 
     @property
     def power_w(self) -> float | None:
@@ -88,6 +91,8 @@ class VehicleState:
             "mission_count": self.mission_count, "landed_state": self.landed_state,
             "time_boot_ms": self.time_boot_ms, "home": self.home,
             "messages": list(self.messages), "alert_id": self.alert_id, "alert": self.alert,
+            "signing": self.signing_view(self.sysid) if self.signing_view else
+            {"enabled": False, "fingerprint": None, "rejected": {}},
         }
 
 
@@ -111,13 +116,15 @@ def _global_position(s: VehicleState, m, now: float) -> bool:
 
 
 def _vfr_hud(s: VehicleState, m, now: float) -> bool:
+    if not (math.isfinite(m.groundspeed) and math.isfinite(m.climb)):
+        return False  # NaN would reach the WebSocket JSON (which browsers refuse)
     s.ground_speed_m_s, s.climb_m_s = float(m.groundspeed), float(m.climb)
     s.heading_deg = float(m.heading)
     return False
 
 
 def _attitude(s: VehicleState, m, now: float) -> bool:
-    if s.heading_deg is None:
+    if s.heading_deg is None and math.isfinite(m.yaw):
         s.heading_deg = math.degrees(m.yaw) % 360.0
     return False
 
