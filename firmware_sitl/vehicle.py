@@ -118,6 +118,7 @@ class Vehicle(CommandsMixin):
     def _apply_params(self) -> None:
         p, af = self.params, self.airframe
         self.sensors.gps_enabled = not p["SIM_GPS_DISABLE"]
+        self.battery.capacity_mah = float(p["BATT_CAPACITY"])  # mAh, as ArduPilot's
         self.gains = GainSet(
             p["POS_X_KP"], p["POS_X_KD"], p["POS_Y_KP"], p["POS_Y_KD"], p["POS_Z_KP"],
             p["POS_Z_KD"], p["ATT_RLL_KP"], p["ATT_RLL_KD"], p["ATT_PIT_KP"], p["ATT_PIT_KD"],
