@@ -125,15 +125,10 @@ def latency(duration_s: float, browser: bool) -> dict:
     return out
 
 
-def _messages(text: str) -> list[dict]:
-    m = json.loads(text)
-    return m["items"] if m["type"] == "batch" else [m]
-
-
 async def _ws_receive(url: str, token: str, duration_s: float) -> list[tuple[int, float]]:
     import websockets
 
-    from gcs.api.routes.ws import ws_subprotocols
+    from gcs.api.routes.ws import unbatch, ws_subprotocols
 
     out: list[tuple[int, float]] = []
     seen: set[int] = set()
@@ -145,7 +140,7 @@ async def _ws_receive(url: str, token: str, duration_s: float) -> list[tuple[int
             except TimeoutError:
                 continue
             now = time.time()
-            for m in _messages(text):
+            for m in unbatch(text):
                 tb = m["vehicle"].get("time_boot_ms")
                 if tb is not None and tb not in seen:
                     seen.add(tb)
@@ -220,7 +215,7 @@ def _sender(udp_port: int, vehicles: int, rate_hz: float, duration_s: float, t_r
 
 def _clients_main(url: str, clients: int, duration_s: float, t_ref: float, out: str) -> None:
     """The token comes in ECOSWARM_BENCH_TOKEN (argv is readable by every local user)."""
-    from gcs.api.routes.ws import ws_subprotocols
+    from gcs.api.routes.ws import unbatch, ws_subprotocols
 
     protocols = ws_subprotocols(os.environ["ECOSWARM_BENCH_TOKEN"])
 
@@ -239,7 +234,7 @@ def _clients_main(url: str, clients: int, duration_s: float, t_ref: float, out: 
                 except TimeoutError:
                     continue
                 now = time.time()
-                for m in _messages(text):
+                for m in unbatch(text):
                     v = m["vehicle"]
                     tb = v.get("time_boot_ms")
                     if tb is None or seen.get(v["sysid"]) == tb:

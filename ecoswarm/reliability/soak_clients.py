@@ -4,7 +4,7 @@
 telemetry WebSockets to the GCS (the token from ``ECOSWARM_SOAK_TOKEN``, never on the command
 line, offered as the GCS's subprotocol) and keeps them until SIGTERM, then writes one JSON list
 (one entry per client, see :func:`_summary`) to OUT atomically. Frames are split into vehicle
-snapshots by ``gcs.bench._messages``.
+snapshots by ``gcs.api.routes.ws.unbatch``.
 
 Per client and per window of simulated time (window = (time_boot_ms - T0_MS) // WINDOW_MS,
 the vehicle's own clock; snapshots from before T0_MS are not counted):
@@ -30,8 +30,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.api.routes.ws import ws_subprotocols
-from gcs.bench import _messages
+from gcs.api.routes.ws import unbatch, ws_subprotocols
 
 EARTH_RADIUS_M = 6_371_000.0
 BIN_RATIO = 1.05  # histogram bin width: upper edge / lower edge
@@ -143,7 +142,7 @@ async def client(url: str, stats: ClientStats, stop: asyncio.Event, t0_ms: int,
                     except TimeoutError:
                         continue
                     now = time.time()
-                    for m in _messages(text):
+                    for m in unbatch(text):
                         if m.get("type") == "vehicle":
                             record(stats, m["vehicle"], now, t0_ms, window_ms, pos_ms, track)
                 return

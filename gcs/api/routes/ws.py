@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import asyncio
 import contextlib
+import json
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
@@ -33,6 +34,12 @@ TOKEN_PREFIX = "bearer."
 def ws_subprotocols(token: str) -> list[str]:
     """What a client offers as ``Sec-WebSocket-Protocol`` to authenticate with ``token``."""
     return [SUBPROTOCOL, TOKEN_PREFIX + token]
+
+
+def unbatch(text: str) -> list[dict]:
+    """A client's view of one WebSocket frame: its messages in order (a batch unpacked)."""
+    m = json.loads(text)
+    return m["items"] if m["type"] == "batch" else [m]
 
 
 def _token(ws: WebSocket) -> str:
