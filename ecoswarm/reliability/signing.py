@@ -74,7 +74,8 @@ def render(result: ScenarioResult, cost: dict[str, list[float]]) -> tuple[str, b
     lines = ["Two SITL vehicles (sysid 1 flying in GUIDED at 5 m, sysid 2 disarmed), companion "
              "and GCS, one key per vehicle from one key store. A foreign pymavlink process "
              "(sysid 250, or claiming sysid 1) sends each frame to one hop; replays are "
-             "genuine signed frames captured by a UDP tap between GCS and companion.", "",
+             "genuine signed frames captured on the wire between companion and GCS (the tap "
+             "of a fault-free FaultProxy).", "",
              "| legit command (GCS REST API) | result |", "|---|---|"]
     lines += [f"| {k} | {'ok' if v else '**FAILED**'} |" for k, v in result.legit.items()]
     lines += ["", "Legit frames rejected before the attacks (goal 0): " + ", ".join(
