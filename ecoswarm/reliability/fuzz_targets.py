@@ -514,30 +514,29 @@ def _imported_ok(out: dict, what: str) -> None:
     strict_json(out, what)
 
 
-def check_plan_text(case: tuple[str, bool]) -> None:
+def _check_import(parse, case: tuple[str, bool], what: str) -> None:  # noqa: ANN001
+    """A mission-file importer: a valid import or InvalidField naming the cause."""
     from gcs.core.errors import InvalidField
-    from gcs.missions.plan_file import parse_plan
 
     text, drop = case
     try:
-        out = parse_plan(text, drop_unsupported=drop)
+        out = parse(text, drop_unsupported=drop)
     except InvalidField as exc:
         _named(exc.message)
         return
-    _imported_ok(out, "parse_plan")
+    _imported_ok(out, what)
+
+
+def check_plan_text(case: tuple[str, bool]) -> None:
+    from gcs.missions.plan_file import parse_plan
+
+    _check_import(parse_plan, case, "parse_plan")
 
 
 def check_waypoints_text(case: tuple[str, bool]) -> None:
-    from gcs.core.errors import InvalidField
     from gcs.missions.waypoints_file import parse_waypoints
 
-    text, drop = case
-    try:
-        out = parse_waypoints(text, drop_unsupported=drop)
-    except InvalidField as exc:
-        _named(exc.message)
-        return
-    _imported_ok(out, "parse_waypoints")
+    _check_import(parse_waypoints, case, "parse_waypoints")
 
 
 HOSTILE_CELLS = ("nan", "inf", "-inf", "1e999", "-0", "99999999999999999999999", "", "0x10",
