@@ -128,23 +128,17 @@ def latency(duration_s: float, browser: bool) -> dict:
 async def _ws_receive(url: str, token: str, duration_s: float) -> list[tuple[int, float]]:
     import websockets
 
-    from gcs.api.routes.ws import unbatch, ws_subprotocols
+    from gcs.api.routes.ws import vehicle_snapshots, ws_subprotocols
 
     out: list[tuple[int, float]] = []
     seen: set[int] = set()
     async with websockets.connect(url, subprotocols=ws_subprotocols(token)) as ws:
         end = time.monotonic() + duration_s
-        while time.monotonic() < end:
-            try:
-                text = await asyncio.wait_for(ws.recv(), 1.0)
-            except TimeoutError:
-                continue
-            now = time.time()
-            for m in unbatch(text):
-                tb = m["vehicle"].get("time_boot_ms")
-                if tb is not None and tb not in seen:
-                    seen.add(tb)
-                    out.append((tb, now))
+        async for now, v in vehicle_snapshots(ws, lambda: time.monotonic() < end):
+            tb = v.get("time_boot_ms")
+            if tb is not None and tb not in seen:
+                seen.add(tb)
+                out.append((tb, now))
     return out
 
 
@@ -215,7 +209,7 @@ def _sender(udp_port: int, vehicles: int, rate_hz: float, duration_s: float, t_r
 
 def _clients_main(url: str, clients: int, duration_s: float, t_ref: float, out: str) -> None:
     """The token comes in ECOSWARM_BENCH_TOKEN (argv is readable by every local user)."""
-    from gcs.api.routes.ws import unbatch, ws_subprotocols
+    from gcs.api.routes.ws import vehicle_snapshots, ws_subprotocols
 
     protocols = ws_subprotocols(os.environ["ECOSWARM_BENCH_TOKEN"])
 
@@ -228,21 +222,14 @@ def _clients_main(url: str, clients: int, duration_s: float, t_ref: float, out: 
         seen: dict[int, int] = {}
         async with websockets.connect(url, max_queue=None, subprotocols=protocols) as ws:
             end = time.monotonic() + duration_s
-            while time.monotonic() < end:
-                try:
-                    text = await asyncio.wait_for(ws.recv(), 1.0)
-                except TimeoutError:
+            async for now, v in vehicle_snapshots(ws, lambda: time.monotonic() < end):
+                tb = v.get("time_boot_ms")
+                if tb is None or seen.get(v["sysid"]) == tb:
                     continue
-                now = time.time()
-                for m in unbatch(text):
-                    v = m["vehicle"]
-                    tb = v.get("time_boot_ms")
-                    if tb is None or seen.get(v["sysid"]) == tb:
-                        continue
-                    seen[v["sysid"]] = tb
-                    count += 1
-                    lat.append(1000 * (now - t_ref) - tb)
-                    ingest.append(1000 * (v["server_time"] - t_ref) - tb)
+                seen[v["sysid"]] = tb
+                count += 1
+                lat.append(1000 * (now - t_ref) - tb)
+                ingest.append(1000 * (v["server_time"] - t_ref) - tb)
         return count, lat, ingest
 
     async def run() -> list:

@@ -4,7 +4,7 @@
 telemetry WebSockets to the GCS (the token from ``ECOSWARM_SOAK_TOKEN``, never on the command
 line, offered as the GCS's subprotocol) and keeps them until SIGTERM, then writes one JSON list
 (one entry per client, see :func:`_summary`) to OUT atomically. Frames are split into vehicle
-snapshots by ``gcs.api.routes.ws.unbatch``.
+snapshots by ``gcs.api.routes.ws.vehicle_snapshots``.
 
 Per client and per window of simulated time (window = (time_boot_ms - T0_MS) // WINDOW_MS,
 the vehicle's own clock; snapshots from before T0_MS are not counted):
@@ -30,7 +30,7 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gcs.api.routes.ws import unbatch, ws_subprotocols
+from gcs.api.routes.ws import vehicle_snapshots, ws_subprotocols
 
 EARTH_RADIUS_M = 6_371_000.0
 BIN_RATIO = 1.05  # histogram bin width: upper edge / lower edge
@@ -136,15 +136,8 @@ async def client(url: str, stats: ClientStats, stop: asyncio.Event, t0_ms: int,
         try:
             async with websockets.connect(url, max_queue=None, open_timeout=30,
                                           subprotocols=protocols) as ws:
-                while not stop.is_set():
-                    try:
-                        text = await asyncio.wait_for(ws.recv(), 1.0)
-                    except TimeoutError:
-                        continue
-                    now = time.time()
-                    for m in unbatch(text):
-                        if m.get("type") == "vehicle":
-                            record(stats, m["vehicle"], now, t0_ms, window_ms, pos_ms, track)
+                async for now, v in vehicle_snapshots(ws, lambda: not stop.is_set()):
+                    record(stats, v, now, t0_ms, window_ms, pos_ms, track)
                 return
         except (OSError, websockets.exceptions.WebSocketException) as exc:
             if stop.is_set():

@@ -18,6 +18,8 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import time
+from collections.abc import AsyncIterator, Callable
 
 from fastapi import APIRouter, WebSocket, WebSocketDisconnect
 from fastapi.concurrency import run_in_threadpool
@@ -40,6 +42,21 @@ def unbatch(text: str) -> list[dict]:
     """A client's view of one WebSocket frame: its messages in order (a batch unpacked)."""
     m = json.loads(text)
     return m["items"] if m["type"] == "batch" else [m]
+
+
+async def vehicle_snapshots(ws, keep_going: Callable[[], bool]  # noqa: ANN001
+                            ) -> AsyncIterator[tuple[float, dict]]:
+    """A client's loop on an open telemetry socket: (receive UNIX time s, vehicle snapshot)
+    while ``keep_going()`` (checked at least once a second)."""
+    while keep_going():
+        try:
+            text = await asyncio.wait_for(ws.recv(), 1.0)
+        except TimeoutError:
+            continue
+        now = time.time()
+        for m in unbatch(text):
+            if m.get("type") == "vehicle":
+                yield now, m["vehicle"]
 
 
 def _token(ws: WebSocket) -> str:
