@@ -68,6 +68,16 @@ class Power:
 
 
 @dataclass(frozen=True, slots=True)
+class Aero:
+    """Forward-flight aerodynamics (firmware_sitl.aero): induced-power factor and body drag."""
+
+    induced_power_factor: float  # kappa, induced power over the ideal momentum-theory value
+    drag_area_front_m2: float  # C_d A seen along body x
+    drag_area_side_m2: float  # along body y
+    drag_area_top_m2: float  # along body z
+
+
+@dataclass(frozen=True, slots=True)
 class Battery:
     cells: int
     capacity_mah: float
@@ -105,6 +115,7 @@ class Airframe:
     frame: Frame
     rotor: Rotor
     power: Power
+    aero: Aero
     battery: Battery
     sensors: Sensors
 
@@ -157,6 +168,12 @@ def _validate(af: Airframe) -> None:
         raise AirframeError("rotor.max_total_thrust_n must exceed the weight: it cannot fly")
     if not 0 < af.power.figure_of_merit <= 1 or not 0 < af.power.motor_esc_efficiency <= 1:
         raise AirframeError("power.figure_of_merit and motor_esc_efficiency must be in (0, 1]")
+    a = af.aero
+    if not 1.0 <= a.induced_power_factor < 1.0 / af.power.figure_of_merit:
+        raise AirframeError("aero.induced_power_factor must be in [1, 1/figure_of_merit): the "
+                            "hover profile power P_0 = P_ideal (1/FM - kappa) must be > 0")
+    if min(a.drag_area_front_m2, a.drag_area_side_m2, a.drag_area_top_m2) <= 0:
+        raise AirframeError("aero.drag_area_*_m2 must be > 0")
     soc, ocv = af.battery.ocv_soc, af.battery.ocv_cell_v
     if len(soc) != len(ocv) or len(soc) < 2 or soc[0] != 0.0 or soc[-1] != 1.0:
         raise AirframeError("battery.ocv_soc must run from 0 to 1 and match ocv_cell_v")
@@ -173,7 +190,7 @@ def load_airframe(name: str = "f450", directory: Path = AIRFRAME_DIR) -> Airfram
     path = directory / f"{name}.toml"
     with path.open("rb") as f:
         raw = tomllib.load(f)
-    expected = {"frame", "rotor", "power", "battery", "sensors"}
+    expected = {"frame", "rotor", "power", "aero", "battery", "sensors"}
     if raw.keys() != expected:
         raise AirframeError(f"{path}: sections must be exactly {sorted(expected)}")
     af = Airframe(
@@ -181,6 +198,7 @@ def load_airframe(name: str = "f450", directory: Path = AIRFRAME_DIR) -> Airfram
         frame=_section(Frame, raw["frame"], "frame"),
         rotor=_section(Rotor, raw["rotor"], "rotor"),
         power=_section(Power, raw["power"], "power"),
+        aero=_section(Aero, raw["aero"], "aero"),
         battery=_section(Battery, raw["battery"], "battery"),
         sensors=_section(Sensors, raw["sensors"], "sensors"),
     )
