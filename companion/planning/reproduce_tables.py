@@ -3,8 +3,9 @@
 The thesis (6.4) plans each mission with Algorithm 3 (segment times 2·sqrt(d / a_max)) for the
 four Euler-Lagrange objectives (eq. 6.1-6.2: min velocity, acceleration, jerk, snap), flies it
 in simulation at 4 ms and integrates the rotor power. We do the same with
-``plan_min_derivative(..., allocation="uniform")`` (Algorithm 3 times, stretched only if |a|
-exceeds a_max) and ``companion.planning.energy`` (fast and faithful).
+``plan_min_derivative(..., allocation="thesis")`` (Algorithm 3 times exactly, not stretched to
+honour a_max: the thesis does not stretch) and ``companion.planning.energy`` (fast and
+faithful). Only the cells the thesis fills are planned and compared; its "–" cells are left out.
 
 Table 6.1's unit reads "Wh", but its 195-222 are the magnitude of the F450's mean electrical
 power in W (hover ≈ 193 W; a 3S 3000 mAh pack holds ~33 Wh): we print both our energy (Wh)
@@ -129,10 +130,12 @@ class Table61Row:
 
 
 def table_cases(quick: bool) -> list[tuple[str, str, float]]:
-    """(mission, objective, a_max) of the table; ``quick``: WP3 at 0.5 and 2 m/s² only."""
+    """(mission, objective, a_max) of the cells the thesis fills; ``quick``: WP3 at 0.1 and
+    2 m/s² only (0.1 is the only limit with a minimum-velocity cell)."""
     missions = ("WP3",) if quick else MISSION_IDS
-    limits = (0.5, 2.0) if quick else A_MAX_M_S2
-    return [(m, o, a) for a in limits for o in OBJECTIVES for m in missions]
+    limits = (0.1, 2.0) if quick else A_MAX_M_S2
+    return [(m, o, a) for a in limits for o in OBJECTIVES for m in missions
+            if THESIS_TABLE_6_1[(a, o)][MISSION_IDS.index(m)] is not None]
 
 
 def run_table_6_1(mset: MissionSet, cases: list[tuple[str, str, float]], faithful: bool,
@@ -150,7 +153,7 @@ def run_table_6_1(mset: MissionSet, cases: list[tuple[str, str, float]], faithfu
             continue
         try:
             poly = plan_min_derivative(mission.waypoints_enu_m, PLANNER_ORDERS[objective],
-                                       mset.v_max_m_s, a_max, allocation="uniform")
+                                       mset.v_max_m_s, a_max, allocation="thesis")
         except PlanningError as exc:
             rows.append(Table61Row(mission_id, objective, a_max, thesis,
                                    note=f"planner failed: {exc.cause}: {exc.message}"))
@@ -206,6 +209,58 @@ def table_6_1_pivot(rows: list[Table61Row]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _power(r: Table61Row) -> float | None:
+    est = r.faithful or r.fast
+    return None if est is None else est.mean_power_w
+
+
+def table_6_1_trends(rows: list[Table61Row]) -> list[str]:
+    """The table's two trends, ours against the thesis's, in words computed from the rows:
+    mean power against a_max per mission and objective, and which objective draws least."""
+    lines = []
+    for mid in MISSION_IDS:
+        sel = [r for r in rows if r.mission == mid and _power(r) is not None]
+        if not sel:
+            continue
+        rising = same = compared = 0
+        for objective in OBJECTIVES:
+            pts = sorted((r.a_max_m_s2, _power(r), r.thesis_w) for r in sel
+                         if r.objective == objective)
+            if len(pts) < 2:
+                continue
+            compared += 1
+            ours_up = pts[-1][1] > pts[0][1]
+            rising += ours_up
+            same += ours_up == (pts[-1][2] > pts[0][2])
+        lowest = []
+        for a_max in A_MAX_M_S2:
+            cell = [r for r in sel if r.a_max_m_s2 == a_max]
+            if len(cell) >= 2:
+                ours = min(cell, key=lambda r: _power(r))
+                theirs = min(cell, key=lambda r: r.thesis_w)
+                lowest.append((a_max, ours.objective, theirs.objective))
+        agree = sum(o == t for _, o, t in lowest)
+        lines.append(
+            f"- **{mid}**: mean power rises from the lowest to the highest a_max for {rising} of "
+            f"{compared} objectives (the thesis's direction in {same} of {compared}); the "
+            f"objective drawing least is the thesis's in {agree} of {len(lowest)} a_max rows ("
+            + ", ".join(f"{a:g}: ours {PLOT_LABELS[o]}, thesis {PLOT_LABELS[t]}"
+                        for a, o, t in lowest) + ").")
+    return lines + [
+        "",
+        "Why: Algorithm 3 gives every leg T = 2·sqrt(d / a_max), so a larger a_max flies the "
+        "same path faster, with larger accelerations and tilts: more thrust during the "
+        "accelerations (power grows as T^1.5), but, with forward-flight aerodynamics, less "
+        "induced power while cruising faster (translational lift, minimum near 8 m/s). Where "
+        "the legs are short, the accelerations dominate and mean power rises with a_max, as "
+        "in the thesis; on long legs at moderate speed the cruise saving can win. A higher "
+        "derivative order spreads the acceleration more evenly over each leg (lower peaks, "
+        "same mean), which is why min snap draws least at small a_max in the thesis; the "
+        "thesis's model has no forward-flight power, so its differences between objectives "
+        "(< 1 %) come from the accelerations alone.",
+    ]
+
+
 def table_6_1_markdown(rows: list[Table61Row], mset: MissionSet) -> str:
     """Markdown: the thesis-layout pivot, then one line per case with fast and SITL values."""
     lines = [
@@ -214,13 +269,18 @@ def table_6_1_markdown(rows: list[Table61Row], mset: MissionSet) -> str:
         "Missions: **our own**, defined in `examples/thesis_table6_1_missions.json` near the "
         "thesis's GPS-hold point (44.418163, 26.086555); the thesis prints no coordinates for "
         "its WP3 / WP4 / WP6 flights (figs. 5.12, 5.6, 5.10). Planned with Algorithm 3 times "
-        f"(uniform allocation, stretched only to honour a_max; v_max = {mset.v_max_m_s:g} m/s).",
+        "exactly (T = 2·sqrt(d / a_max) per leg, not stretched: the thesis does not stretch, "
+        "so peaks can exceed a_max); only the cells the thesis fills are flown.",
         "",
         "The thesis's column unit says Wh, but its 195–222 are mean electrical power in W "
         "(our hover power is 193.9 W; a 3S 3000 mAh pack holds ~33 Wh). Its numbers are "
         "therefore compared with our **mean power**; energy per flight (Wh) is ours alone.",
         "",
         table_6_1_pivot(rows),
+        "Trends, ours against the thesis's:",
+        "",
+        *table_6_1_trends(rows),
+        "",
         "All cases, fast estimate and SITL flight side by side:",
         "",
         "| a_max (m/s²) | objective | mission | duration (s) | E fast (Wh) | E SITL (Wh) "

@@ -33,7 +33,8 @@ _MAX_RESCALES = 8
 _RATIO_TOLERANCE = 1e-9  # rounding slack when a rescaled peak lands exactly on its target
 _PER_SEGMENT_ITERATIONS = 12
 
-Allocation = Literal["uniform", "per_segment"]
+Allocation = Literal["thesis", "uniform", "per_segment"]
+ALLOCATIONS: tuple[str, ...] = ("thesis", "uniform", "per_segment")
 
 
 def _positive(value: object, field: str) -> float:
@@ -175,6 +176,9 @@ def plan_min_derivative(
     |a| on a grid (spacing ≤ check_dt_s, ≥ 64 points per segment) and a uniform time stretch until
     both hold; a stretched trajectory peaks at 99 % of the binding limit on that grid.
 
+    allocation="thesis" is Algorithm 3 exactly, as the thesis flies it (table 6.1): its times are
+    not stretched, so |v| and |a| are not enforced (a_max only sets the times; the Algorithm-3
+    trajectory of a long leg can exceed a_max and v_max, as the thesis's own can).
     allocation="uniform" keeps Algorithm 3's relative times and only ever slows down: when the
     Algorithm-3 trajectory already peaks below 99 % of both limits it is returned unchanged (the
     thesis trajectory). allocation="per_segment" redistributes time between segments and also speeds
@@ -198,14 +202,17 @@ def plan_min_derivative(
     v_max = _positive(v_max_m_s, "v_max_m_s")
     a_max = _positive(a_max_m_s2, "a_max_m_s2")
     check_dt = _positive(check_dt_s, "check_dt_s")
-    if allocation not in ("uniform", "per_segment"):
-        raise InvalidInput(f"unknown allocation {allocation!r}", field="allocation")
+    if allocation not in ALLOCATIONS:
+        raise InvalidInput(f"unknown allocation {allocation!r}; one of {ALLOCATIONS}",
+                           field="allocation")
     times = allocate_times_algorithm3(positions, a_max)
     columns = positions
     if yaw_rad is not None:
         columns = np.column_stack((positions, _validated_yaw(yaw_rad, positions.shape[0])))
     limits = _Limits(positions.shape[1], v_max, a_max if order > 1 else None, check_dt)
     trajectory = min_derivative_trajectory(columns, times, order)
+    if allocation == "thesis":
+        return trajectory
     if allocation == "uniform":
         return _fit_uniformly(trajectory, limits, allow_speedup=False)[0]
     return _refine_per_segment(columns, order, limits, trajectory)

@@ -31,6 +31,7 @@ def test_quick_run_writes_report_results_and_figures(quick_run):
     assert "/" in proc.stderr and "[" in proc.stderr  # the progress bar went to stderr
     report = (out / "report.md").read_text()
     assert "Table 6.1" in report and "Chapter 7" in report
+    assert "Trends, ours against the thesis" in report and "Algorithm 3" in report
     assert "our own" in report  # the missions are ours, and the report says so
     assert "examples/thesis_table6_1_missions.json" in report
 
@@ -46,7 +47,8 @@ def test_quick_table_6_1_numbers_are_sane(quick_run):
         assert r["fast"] is not None, r["note"]
         assert r["faithful"] is not None, r["note"]
         for est in (r["fast"], r["faithful"]):
-            assert hover * 0.99 < est["mean_power_w"] < hover * 1.3
+            # forward flight draws less than hover (down to ~0.83 hover near 8 m/s)
+            assert hover * 0.8 < est["mean_power_w"] < hover * 1.3
             # Wh = mean W × duration; a flight of tens of seconds is about 1-3 Wh, far from
             # the thesis's "195 Wh" (a 3S 3000 mAh pack holds ~33 Wh)
             assert est["energy_wh"] == pytest.approx(
@@ -56,6 +58,7 @@ def test_quick_table_6_1_numbers_are_sane(quick_run):
             assert r["fast"]["mean_power_w"] == pytest.approx(r["faithful"]["mean_power_w"],
                                                               rel=0.03)
             assert r["faithful"]["rms_error_m"] < 0.5
+        assert r["thesis_w"] is not None  # only the cells the thesis fills are flown
         if r["thesis_w"] is not None:
             assert abs(r["faithful"]["mean_power_w"] - r["thesis_w"]) < 40.0
     by = {(r["objective"], r["a_max_m_s2"]): r for r in rows}
