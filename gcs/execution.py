@@ -103,8 +103,9 @@ class Executor:
         await self.cmd.set_mode(sysid, "AUTO")
 
     async def _start_companion(self, run: Run, body: dict) -> None:
-        payload = {k: v for k, v in body.items() if k != "sensors"}
-        r = await self._post("/api/v1/missions", payload, timeout_s=PLAN_TIMEOUT_S)
+        # the stored body as the shared schema dumps it: every field (allocation,
+        # separation_m, dt_s, sensors, ...), the companion validates it with the same model
+        r = await self._post("/api/v1/missions", body, timeout_s=PLAN_TIMEOUT_S)
         run.companion_id = str(r["id"])
         await self._post(f"/api/v1/missions/{run.companion_id}/start", {},
                          timeout_s=PLAN_TIMEOUT_S)  # plans again after a restart

@@ -18,9 +18,10 @@ from companion.planning.errors import PlanningError
 from companion.service import CompanionService, ServiceError
 
 
-def _loc(field: str | None) -> list[str]:
-    return ["body"] + ([p for p in field.replace("[", ".").replace("]", "").split(".") if p]
-                       if field else [])
+def _loc(field: str | None) -> list[str | int]:
+    """``vehicles[0].waypoints`` as pydantic's (and the GCS's) ["body", "vehicles", 0, ...]."""
+    parts = field.replace("[", ".").replace("]", "").split(".") if field else []
+    return ["body", *(int(p) if p.isdigit() else p for p in parts if p)]
 
 
 def _json_safe(x: object) -> object:

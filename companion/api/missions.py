@@ -7,13 +7,8 @@ import time
 from fastapi import APIRouter, HTTPException, status
 
 from companion.api.deps import ServiceDep
-from companion.api.schemas import (
-    MissionIn,
-    MissionOut,
-    ObstacleIn,
-    PlanOut,
-    VehiclePlanOut,
-)
+from companion.api.schemas import MissionIn, MissionOut, ObstacleIn, PlanOut
+from companion.mission.plan import TimedPlan, plan_out, vehicle_figures
 from companion.mission_store import MissionNotFound, MissionRecord
 from companion.planner import MissionPlan
 from companion.service import CompanionService
@@ -23,10 +18,7 @@ missions = APIRouter(prefix="/api/v1/missions", tags=["missions"])
 
 
 def figures(plan: MissionPlan, with_path: bool = True) -> tuple[dict, ...]:
-    return tuple(VehiclePlanOut(
-        sysid=v.sysid, duration_s=v.reference.duration_s, length_m=v.length_m,
-        energy_wh=v.energy_wh, mean_power_w=v.mean_power_w,
-        path=plan.path(v.sysid) if with_path else []).model_dump() for v in plan.vehicles)
+    return tuple(v.model_dump() for v in vehicle_figures(plan, with_path))
 
 
 def _out(rec: MissionRecord) -> MissionOut:
@@ -42,11 +34,12 @@ def _get(service: CompanionService, mission_id: str) -> MissionRecord:
 
 @plans.post("", response_model=PlanOut)
 def preview(body: MissionIn, service: ServiceDep) -> PlanOut:
-    """Plan without flying: durations, lengths, estimated energy and the GPS path."""
-    plan = service.plan(body.to_spec(service.settings.setpoint_rate_hz))
-    return PlanOut(duration_s=plan.duration_s, min_separation_m=plan.min_separation_m,
-                   min_clearance_m=plan.min_clearance_m,
-                   vehicles=[VehiclePlanOut(**f) for f in figures(plan)])
+    """Plan without flying: durations, lengths, estimated energy, separation, clearance and
+    the GPS path (the GCS preview gives the same plan: companion.mission.plan)."""
+    spec = body.to_spec(service.settings.setpoint_rate_hz)
+    t0 = time.perf_counter()
+    plan = service.plan(spec)
+    return plan_out(spec, TimedPlan(plan, time.perf_counter() - t0))
 
 
 @missions.post("", response_model=MissionOut, status_code=status.HTTP_201_CREATED)

@@ -1,139 +1,38 @@
-"""HTTP input and output schemas (pydantic), separate on purpose; units in the field names.
+"""HTTP schemas of the companion API (pydantic); units in the field names.
 
-Altitudes ``alt_m`` are above each vehicle's home (take-off point). NaN and infinities are
-refused everywhere (422 naming the field), as are coordinates out of range.
+The mission contract (``MissionIn``, obstacles, ``PlanOut``) is ``companion.mission.schema``,
+shared with the GCS; this module adds the companion's own outputs (mission record, health,
+vehicles). NaN and infinities are refused everywhere (422 naming the field).
 """
 
 from __future__ import annotations
 
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, Field
 
-from companion.planner import (
-    PLANNERS,
-    MissionSpec,
-    ObstacleSpec,
-    VehicleMissionSpec,
-    WaypointSpec,
+from companion.mission.schema import (
+    BoxObstacle,
+    CircleObstacle,
+    LatLon,
+    LimitsIn,
+    MissionIn,
+    Obstacle,
+    PathPoint,
+    PlanOut,
+    PolygonObstacle,
+    VehiclePlanIn,
+    VehiclePlanOut,
+    WaypointIn,
 )
 
-Planner = Literal[PLANNERS]  # type: ignore[valid-type]
-STRICT = ConfigDict(allow_inf_nan=False, extra="forbid")
-
-
-class LatLonIn(BaseModel):
-    model_config = STRICT
-    lat: float = Field(ge=-90, le=90, description="latitude, degrees WGS-84")
-    lon: float = Field(ge=-180, le=180, description="longitude, degrees WGS-84")
-
-
-class WaypointIn(LatLonIn):
-    alt_m: float | None = Field(None, ge=0.5, le=120,
-                                description="above home (m); default: the mission's altitude_m")
-
-
-class ObstacleIn(BaseModel):
-    model_config = STRICT
-    kind: Literal["circle", "polygon", "box"]
-    lat: float | None = Field(None, ge=-90, le=90)
-    lon: float | None = Field(None, ge=-180, le=180)
-    radius_m: float | None = Field(None, gt=0, le=10_000)
-    vertices: list[LatLonIn] = Field(default_factory=list)
-
-    @model_validator(mode="after")
-    def _shape(self) -> ObstacleIn:
-        if self.kind == "circle":
-            if self.lat is None or self.lon is None or self.radius_m is None:
-                raise ValueError("a circle needs lat, lon and radius_m")
-        elif len(self.vertices) < (3 if self.kind == "polygon" else 2):
-            raise ValueError(f"a {self.kind} needs at least "
-                             f"{3 if self.kind == 'polygon' else 2} vertices")
-        return self
-
-    def to_spec(self) -> ObstacleSpec:
-        if self.kind == "circle":
-            return ObstacleSpec("circle", float(self.lat), float(self.lon),  # type: ignore
-                                float(self.radius_m))  # type: ignore[arg-type]
-        return ObstacleSpec(self.kind, vertices=tuple((v.lat, v.lon) for v in self.vertices))
-
-
-class LimitsIn(BaseModel):
-    model_config = STRICT
-    v_max_m_s: float = Field(gt=0, le=20)
-    a_max_m_s2: float = Field(gt=0, le=10)
-
-
-class VehicleIn(BaseModel):
-    model_config = STRICT
-    sysid: int = Field(ge=1, le=254)
-    waypoints: list[WaypointIn] = Field(min_length=1)
-
-
-class MissionIn(BaseModel):
-    """A mission: vehicles with GPS waypoints, obstacles, planner, limits, finish action."""
-
-    model_config = STRICT
-    name: str = Field("mission", max_length=100)
-    planner: Planner = "minsnap"  # type: ignore[valid-type]
-    limits: LimitsIn
-    safety_distance_m: float = Field(1.0, ge=0, le=100,
-                                     description="clearance from obstacles and, unless "
-                                                 "separation_m is given, between vehicles")
-    separation_m: float | None = Field(None, ge=0, le=100)
-    altitude_m: float = Field(3.0, ge=0.5, le=120, description="take-off/flight altitude")
-    finish: Literal["hold", "land", "rtl"] = "hold"
-    setpoint_rate_hz: float | None = Field(
-        None, ge=1, le=50, description="setpoint stream rate; default: the companion's "
-                                       "setting (25 Hz, Algorithm 4)")
-    allocation: Literal["uniform", "per_segment"] = "per_segment"
-    dt_s: float = Field(0.5, ge=0.05, le=2.0, description="OPT*/IRRTOPT* time step")
-    vehicles: list[VehicleIn] = Field(min_length=1)
-    obstacles: list[ObstacleIn] = Field(default_factory=list)
-
-    @model_validator(mode="after")
-    def _unique(self) -> MissionIn:
-        ids = [v.sysid for v in self.vehicles]
-        if len(set(ids)) != len(ids):
-            raise ValueError("vehicles: each sysid at most once")
-        return self
-
-    def to_spec(self, default_rate_hz: float = 25.0) -> MissionSpec:
-        vehicles = tuple(VehicleMissionSpec(v.sysid, tuple(
-            WaypointSpec(w.lat, w.lon, w.alt_m if w.alt_m is not None else self.altitude_m)
-            for w in v.waypoints)) for v in self.vehicles)
-        return MissionSpec(self.name, self.planner, self.limits.v_max_m_s,
-                           self.limits.a_max_m_s2, self.safety_distance_m, self.altitude_m,
-                           self.finish, self.setpoint_rate_hz or default_rate_hz, vehicles,
-                           tuple(o.to_spec() for o in self.obstacles), self.separation_m,
-                           self.allocation, self.dt_s)
+ObstacleIn = Obstacle  # an obstacle added in flight: the mission's obstacle union
+__all__ = ["BoxObstacle", "CircleObstacle", "LatLon", "LimitsIn", "MissionIn", "Obstacle",
+           "ObstacleIn", "PathPoint", "PlanOut", "PolygonObstacle", "VehiclePlanIn",
+           "VehiclePlanOut", "WaypointIn"]
 
 
 # -- outputs -------------------------------------------------------------------------------------
-class PathPointOut(BaseModel):
-    t_s: float
-    lat: float
-    lon: float
-    alt_m: float
-    speed_m_s: float
-
-
-class VehiclePlanOut(BaseModel):
-    sysid: int
-    duration_s: float
-    length_m: float
-    energy_wh: float = Field(description="estimated electrical energy (digital twin), Wh")
-    mean_power_w: float
-    path: list[PathPointOut] = Field(default_factory=list)
-
-
-class PlanOut(BaseModel):
-    duration_s: float
-    min_separation_m: float | None
-    min_clearance_m: float | None
-    vehicles: list[VehiclePlanOut]
-
-
 class MissionOut(BaseModel):
     id: str
     name: str

@@ -1,6 +1,11 @@
 """A mission as MAVLink mission items (ArduPilot layout: seq 0 = home), shared by the
 .waypoints/.plan exporters and the plain-MAVLink execution path; and the common import step
-from items back to waypoints.
+from items back to waypoints, speed and finish.
+
+Round trip: what ``vehicle_items`` writes, ``items_to_waypoints`` reads back as the same
+mission — the speed (DO_CHANGE_SPEED, ground speed = ``limits.v_max_m_s``), the take-off
+altitude, each waypoint's altitude, and the finish (RTL; LAND at the last waypoint is
+``finish="land"``, not one more waypoint).
 """
 
 from __future__ import annotations
@@ -15,6 +20,8 @@ from gcs.telemetry.commands import MissionItem
 
 NAV_WAYPOINT, NAV_TAKEOFF, NAV_RTL, NAV_LAND = 16, 22, 20, 21
 DO_JUMP, DO_CHANGE_SPEED = 177, 178
+SPEED_AIR, SPEED_GROUND = 0, 1  # DO_CHANGE_SPEED param1; 2/3 are climb/descent speeds
+SAME_PLACE_DEG = 1e-7  # ~1 cm: a LAND this close to the last waypoint lands there
 REL, ABS, TERRAIN = (M.MAV_FRAME_GLOBAL_RELATIVE_ALT, M.MAV_FRAME_GLOBAL,
                      M.MAV_FRAME_GLOBAL_TERRAIN_ALT)
 REL_FRAMES = {REL, M.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
@@ -37,13 +44,17 @@ def vehicle_items(body: dict, sysid: int, home: tuple[float, float, float]) -> l
              MissionItem(NAV_TAKEOFF, 0.0, 0.0, float(body["altitude_m"])),
              MissionItem(DO_CHANGE_SPEED, params=(1.0, float(body["limits"]["v_max_m_s"]), -1, 0),
                          frame=M.MAV_FRAME_MISSION)]
-    items += [MissionItem(NAV_WAYPOINT, w["lat"], w["lon"], w["alt_m"])
+    items += [MissionItem(NAV_WAYPOINT, w["lat"], w["lon"], _alt(body, w))
               for w in vehicle["waypoints"]]
     if body["finish"] == "rtl":
         items.append(MissionItem(NAV_RTL))  # relative frame: some autopilots refuse frame 2
     elif body["finish"] == "land":
         items.append(MissionItem(NAV_LAND, *_last(vehicle), 0.0))
     return items
+
+
+def _alt(body: dict, w: dict) -> float:
+    return float(w["alt_m"] if w.get("alt_m") is not None else body["altitude_m"])
 
 
 def _last(vehicle: dict) -> tuple[float, float]:
@@ -68,6 +79,7 @@ class RawItem:
 class Imported:
     waypoints: list[dict] = field(default_factory=list)
     altitude_m: float | None = None
+    speed_m_s: float | None = None  # the first DO_CHANGE_SPEED (horizontal)
     finish: str = "hold"
     warnings: list[str] = field(default_factory=list)
 
@@ -111,7 +123,10 @@ def items_to_waypoints(items: list[RawItem], home: tuple[float, float, float] | 
                 continue
             if it.command == NAV_LAND:
                 out.finish = "land"
-                if (it.lat, it.lon) != (0.0, 0.0):
+                last = out.waypoints[-1] if out.waypoints else None
+                if (it.lat, it.lon) != (0.0, 0.0) and not (
+                        last and abs(last["lat"] - it.lat) < SAME_PLACE_DEG
+                        and abs(last["lon"] - it.lon) < SAME_PLACE_DEG):
                     out.waypoints.append({"lat": it.lat, "lon": it.lon,
                                           "alt_m": here[2] if here else alt})
                 break
@@ -131,6 +146,7 @@ def items_to_waypoints(items: list[RawItem], home: tuple[float, float, float] | 
             here = (here_ll[0], here_ll[1], alt)
             continue
         if it.command == DO_CHANGE_SPEED:
+            _speed(it, out)
             continue
         text = f"{it.where}: {command_name(it.command)} ({it.command}) cannot be flown by an " \
                "ecoswarm mission"
@@ -139,6 +155,20 @@ def items_to_waypoints(items: list[RawItem], home: tuple[float, float, float] | 
                                field=f"{it.where}.command")
         out.warnings.append(text + ": left out")
     return out
+
+
+def _speed(it: RawItem, out: Imported) -> None:
+    """DO_CHANGE_SPEED: param1 speed type, param2 speed (m/s, -1 = no change)."""
+    kind, speed = it.params[0], it.params[1]
+    if not _finite(speed) or speed <= 0:
+        return
+    if _finite(kind) and int(kind) not in (SPEED_AIR, SPEED_GROUND):
+        out.warnings.append(f"{it.where}: climb/descent speed {speed:g} m/s not kept")
+    elif out.speed_m_s is None:
+        out.speed_m_s = float(speed)
+    elif speed != out.speed_m_s:
+        out.warnings.append(f"{it.where}: speed change to {speed:g} m/s not kept (the mission "
+                            f"flies at one speed limit, {out.speed_m_s:g} m/s)")
 
 
 def _unroll_jumps(items: list[RawItem], out: Imported, limit: int = 2000) -> list[RawItem]:

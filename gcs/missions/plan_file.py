@@ -2,7 +2,9 @@
 plannedHomePosition [lat, lon, alt AMSL]).
 
 Exclusion polygons and circles of the geofence become obstacles; inclusion zones and rally
-points are not part of an ecoswarm mission and are reported in the warnings.
+points are not part of an ecoswarm mission and are reported in the warnings. Our own export
+adds an ``ecoswarm`` object (planner, limits, safety, separation, ...: what mission items
+cannot say) that other tools ignore and our import reads back, so export → import is lossless.
 """
 
 from __future__ import annotations
@@ -12,6 +14,11 @@ import math
 
 from gcs.core.errors import InvalidField
 from gcs.missions.items import NAV_TAKEOFF, RawItem, items_to_waypoints, vehicle_items
+
+# the mission's fields mission items cannot carry, kept in a key QGC and MAVSDK ignore
+OPTIONS_KEY = "ecoswarm"
+OPTION_FIELDS = ("name", "planner", "limits", "safety_distance_m", "separation_m",
+                 "setpoint_rate_hz", "allocation", "dt_s", "sensors")
 
 
 def _num(x: object) -> float:
@@ -137,8 +144,16 @@ def parse_plan(text: str, drop_unsupported: bool = False) -> dict:
         warnings.append(f"rallyPoints: {len(rally)} rally points not imported")
     imported = items_to_waypoints(rows, home, drop_unsupported)
     return {"waypoints": imported.waypoints, "altitude_m": imported.altitude_m,
-            "finish": imported.finish, "warnings": warnings + imported.warnings, "home": home,
-            "obstacles": obstacles}
+            "speed_m_s": imported.speed_m_s, "finish": imported.finish,
+            "warnings": warnings + imported.warnings, "home": home, "obstacles": obstacles,
+            "options": _options(doc.get(OPTIONS_KEY))}
+
+
+def _options(block: object) -> dict:
+    """The ecoswarm options an exported file carries (what mission items cannot say)."""
+    if not isinstance(block, dict) or not isinstance(block.get("mission"), dict):
+        return {}
+    return {k: v for k, v in block["mission"].items() if k in OPTION_FIELDS}
 
 
 def export_plan(body: dict, sysid: int, home: tuple[float, float, float]) -> str:
@@ -153,9 +168,9 @@ def export_plan(body: dict, sysid: int, home: tuple[float, float, float]) -> str
                                  for p in params]})
     polygons, circles = [], []
     for o in body.get("obstacles", []):
-        if o["kind"] == "polygon":
+        if o["kind"] in ("polygon", "box"):
             polygons.append({"inclusion": False, "version": 1,
-                             "polygon": [[v["lat"], v["lon"]] for v in o["vertices"]]})
+                             "polygon": _ring(o)})
         else:
             circles.append({"inclusion": False, "version": 1,
                             "circle": {"center": [o["lat"], o["lon"]], "radius": o["radius_m"]}})
@@ -166,4 +181,17 @@ def export_plan(body: dict, sysid: int, home: tuple[float, float, float]) -> str
                        "cruiseSpeed": 15, "hoverSpeed": body["limits"]["v_max_m_s"],
                        "globalPlanAltitudeMode": 1, "items": items,
                        "plannedHomePosition": list(home)}}
+    doc[OPTIONS_KEY] = {"version": 1, "mission": {
+        k: body[k] for k in OPTION_FIELDS if k in body}}
     return json.dumps(doc, indent=4)
+
+
+def _ring(o: dict) -> list[list[float]]:
+    """A polygon's vertices; a box's as the rectangle it stands for (the planners keep out of
+    the axis-aligned box around a polygon too, so the keep-out is the same)."""
+    pts = [[v["lat"], v["lon"]] for v in o["vertices"]]
+    if o["kind"] == "polygon":
+        return pts
+    lats, lons = [p[0] for p in pts], [p[1] for p in pts]
+    s, n, w, e = min(lats), max(lats), min(lons), max(lons)
+    return [[s, w], [s, e], [n, e], [n, w]]

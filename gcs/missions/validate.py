@@ -1,4 +1,8 @@
-"""Checks a schema cannot express: the fence ceiling (a setting) and per-vehicle uniqueness."""
+"""Checks a schema cannot express: the fence ceiling and the mission extent (GCS settings).
+
+The rest (bounds, one sysid per vehicle) is the shared mission schema's
+(``companion.mission.schema``).
+"""
 
 from __future__ import annotations
 
@@ -28,15 +32,11 @@ def check_mission(m: MissionIn, settings: Settings) -> None:
         if any(far(p.lat, p.lon) for p in pts):
             raise InvalidField(f"obstacle more than {extent:g} m from the first waypoint",
                                field=f"obstacles[{i}]")
-    seen: set[int] = set()
     for i, v in enumerate(m.vehicles):
-        if v.sysid in seen:
-            raise InvalidField(f"sysid {v.sysid} appears twice", field=f"vehicles[{i}].sysid")
-        seen.add(v.sysid)
         for j, w in enumerate(v.waypoints):
             if far(w.lat, w.lon):
                 raise InvalidField(f"waypoint more than {extent:g} m from the first waypoint",
                                    field=f"vehicles[{i}].waypoints[{j}]")
-            if w.alt_m > ceiling:
+            if w.alt_m is not None and w.alt_m > ceiling:
                 raise InvalidField(f"altitude {w.alt_m:g} m is above the fence ceiling "
                                    f"{ceiling:g} m", field=f"vehicles[{i}].waypoints[{j}].alt_m")

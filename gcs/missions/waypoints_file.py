@@ -1,6 +1,8 @@
 """QGC WPL 110 ``.waypoints`` files (tab separated; seq 0 = home, AMSL).
 
 Columns: seq, current, frame, command, p1, p2, p3, p4, lat, lon, alt, autocontinue.
+The format has no place for obstacles (a fence is a separate upload) nor for the planner's
+options: export the .plan for those.
 """
 
 from __future__ import annotations
@@ -51,8 +53,8 @@ def parse_waypoints(text: str, drop_unsupported: bool = False) -> dict:
     if not imported.waypoints:
         raise InvalidField("the file has no waypoint to fly", field="content")
     return {"waypoints": imported.waypoints, "altitude_m": imported.altitude_m,
-            "finish": imported.finish, "warnings": imported.warnings, "home": home,
-            "obstacles": []}
+            "speed_m_s": imported.speed_m_s, "finish": imported.finish,
+            "warnings": imported.warnings, "home": home, "obstacles": [], "options": {}}
 
 
 def export_waypoints(body: dict, sysid: int, home: tuple[float, float, float]) -> str:

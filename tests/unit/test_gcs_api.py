@@ -122,7 +122,9 @@ def _bad(path: list, value) -> dict:  # noqa: ANN001
 @pytest.mark.parametrize(("body", "field"), [
     (_bad(["vehicles", 0, "waypoints", 1, "lat"], 91.0), "vehicles.0.waypoints.1.lat"),
     (_bad(["vehicles", 0, "waypoints", 0, "lon"], -180.5), "vehicles.0.waypoints.0.lon"),
-    (_bad(["vehicles", 0, "waypoints", 2, "alt_m"], 150.0), "vehicles[0].waypoints[2].alt_m"),
+    (_bad(["vehicles", 0, "waypoints", 2, "alt_m"], 110.0), "vehicles[0].waypoints[2].alt_m"),
+    (_bad(["vehicles", 0, "waypoints", 2, "alt_m"], 150.0), "vehicles.0.waypoints.2.alt_m"),
+    (mission(vehicles=mission()["vehicles"] * 2), "vehicles"),  # one sysid twice
     (_bad(["altitude_m"], 120.0), "altitude_m"),
     (_bad(["vehicles", 0, "waypoints"], []), "vehicles.0.waypoints"),
     (_bad(["vehicles"], []), "vehicles"),

@@ -10,6 +10,7 @@ import json
 import httpx
 import pytest
 
+from companion.mission.schema import MissionIn as CompanionMissionIn
 from gcs.core.errors import Conflict, GcsError
 from gcs.execution import Executor
 from gcs.telemetry.commands import Commander
@@ -57,7 +58,9 @@ def test_start_and_pause_through_the_companion() -> None:
     paths = [p for _, p, _ in calls]
     assert paths == ["/api/v1/health", "/api/v1/missions", "/api/v1/missions/c-7/start",
                      "/api/v1/missions/c-7/pause", "/api/v1/missions/c-7"]
-    assert "sensors" not in calls[1][2] and calls[1][2]["vehicles"][0]["sysid"] == 1
+    # every field is forwarded, and the companion's own model takes it as it is
+    sent = calls[1][2]
+    assert sent == BODY and CompanionMissionIn.model_validate(sent).sensors[0].name == "s"
 
 
 def test_companion_refusal_is_reported() -> None:

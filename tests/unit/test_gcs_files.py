@@ -86,7 +86,8 @@ def client(tmp_path: Path):
     ("x.waypoints", ARDU.replace("149.165222\t20.000000", "149.165222\tnan", 1), True,
      "finite"),
     ("x.waypoints", ARDU.replace("\t1\n", "\n", 2), True, "12 columns"),
-    ("x.waypoints", ARDU.replace("20.000000\t1", "500.000000\t1", 1), True, "fence ceiling"),
+    ("x.waypoints", ARDU.replace("20.000000\t1", "110.000000\t1", 1), True, "fence ceiling"),
+    ("x.waypoints", ARDU.replace("20.000000\t1", "500.000000\t1", 1), True, "less than or"),
     ("x.waypoints", ARDU.replace("\n2\t0\t3\t16", "\n7\t0\t3\t16", 1), True, "out of order"),
 ])
 def test_malformed_files_are_422_and_nothing_is_written(client: TestClient, filename: str,

@@ -194,6 +194,7 @@ export function mergeParsed(parsed) {
   state.waypoints.push(...parsed.waypoints);
   state.obstacles.push(...parsed.obstacles);
   if (parsed.altitude_m) $('m-alt').value = parsed.altitude_m;
+  if (parsed.speed_m_s) $('m-vmax').value = parsed.speed_m_s;
   if (parsed.waypoints.length) $('m-finish').value = parsed.finish;
   redraw();
   const pts = parsed.waypoints.map((w) => [w.lat, w.lon]).concat(parsed.obstacles.flatMap((o) => (o.vertices || [o]).map((p) => [p.lat, p.lon])));

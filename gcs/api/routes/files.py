@@ -10,16 +10,17 @@ from __future__ import annotations
 from typing import Literal
 
 from fastapi import APIRouter
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field
 
 from gcs.api.deps import OperatorUser, SessionDep, SettingsDep, ViewerUser
 from gcs.api.routes.missions import to_out
 from gcs.core.errors import InvalidField
 from gcs.db.models import AuditEntry, Mission
+from gcs.missions.imported import mission_from_file
 from gcs.missions.plan_file import parse_plan
 from gcs.missions.validate import check_mission
 from gcs.missions.waypoints_file import parse_waypoints
-from gcs.schemas.mission import MissionIn, MissionOut
+from gcs.schemas.mission import MissionOut
 
 router = APIRouter(tags=["files"])
 
@@ -30,7 +31,7 @@ class FileIn(BaseModel):
     format: Literal["plan", "waypoints"] | None = None  # default: from the filename/content
     content: str = Field(max_length=4_000_000)
     drop_unsupported: bool = False  # leave out items that cannot be flown (listed in warnings)
-    sysid: int = Field(1, ge=1, le=255)
+    sysid: int = Field(1, ge=1, le=254)
     name: str | None = Field(None, min_length=1, max_length=128)
 
 
@@ -39,6 +40,7 @@ class ParsedOut(BaseModel):
     waypoints: list[dict]
     obstacles: list[dict]
     altitude_m: float | None
+    speed_m_s: float | None = None
     finish: str
     home: list[float] | None
     warnings: list[str]
@@ -60,7 +62,8 @@ def _parse(f: FileIn) -> tuple[str, dict]:
 def parse_file(f: FileIn, _: ViewerUser) -> ParsedOut:
     fmt, p = _parse(f)
     return ParsedOut(format=fmt, waypoints=p["waypoints"], obstacles=p["obstacles"],
-                     altitude_m=p["altitude_m"], finish=p["finish"],
+                     altitude_m=p["altitude_m"], speed_m_s=p["speed_m_s"],
+                     finish=p["finish"],
                      home=list(p["home"]) if p["home"] else None, warnings=p["warnings"])
 
 
@@ -71,17 +74,8 @@ def import_mission(f: FileIn, user: OperatorUser, session: SessionDep,
     if not p["waypoints"]:
         raise InvalidField("the file has no waypoint to fly (only a fence or rally points?)",
                            field="content")
-    name = f.name or (f.filename.rsplit(".", 1)[0] if f.filename else "imported")[:128] or "m"
-    raw = {"name": name, "vehicles": [{"sysid": f.sysid, "waypoints": p["waypoints"]}],
-           "obstacles": p["obstacles"], "finish": p["finish"]}
-    if p["altitude_m"] is not None:
-        raw["altitude_m"] = p["altitude_m"]
-    try:
-        body = MissionIn.model_validate(raw)
-    except ValidationError as exc:
-        err = exc.errors()[0]
-        field = ".".join(str(x) for x in err["loc"])
-        raise InvalidField(f"{field}: {err['msg']}", field=field) from None
+    stem = (f.filename.rsplit(".", 1)[0] if f.filename else "imported")[:128] or "m"
+    body = mission_from_file(p, f.name or p["options"].get("name") or stem, f.sysid)
     check_mission(body, settings)
     row = Mission(name=body.name, body=body.model_dump(mode="json"), created_by=user.username)
     session.add(row)

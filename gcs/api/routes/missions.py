@@ -85,7 +85,7 @@ def delete_mission(mission_id: MissionId, user: OperatorUser, session: SessionDe
                                          "application/vnd.google-earth.kml+xml": {}}}})
 def export_mission(mission_id: MissionId, _: ViewerUser, session: SessionDep, hub: HubDep,
                    format: Annotated[Literal["plan", "waypoints", "kml"], Query()] = "plan",
-                   sysid: Annotated[int | None, Query(ge=1, le=255)] = None,
+                   sysid: Annotated[int | None, Query(ge=1, le=254)] = None,
                    with_path: Annotated[bool, Query(description="KML: add the planned path "
                                                     "(runs the planner)")] = False,
                    ) -> Response:
@@ -106,7 +106,8 @@ def export_mission(mission_id: MissionId, _: ViewerUser, session: SessionDep, hu
         paths, note = None, ""
         if with_path:  # a sync route runs in the thread pool: planning here blocks no loop
             try:
-                paths = {v["sysid"]: v["path"] for v in preview(body)["vehicles"]}
+                plan = preview(MissionIn.model_validate(body))
+                paths = {v.sysid: [p.model_dump() for p in v.path] for v in plan.vehicles}
             except PlanFailed as exc:  # the route and obstacles are still worth exporting
                 note = f"no planned path: {exc.message}"
         text, media = export_kml(body, paths, note), "application/vnd.google-earth.kml+xml"

@@ -1,0 +1,81 @@
+"""The one planning entry for an operator mission: ``companion.planner.plan_mission`` (its
+dimension, horizon retry, separation and clearance margins), timed, and its figures as
+``PlanOut``. The companion's /plans and /missions and the GCS preview call this.
+
+Starts: the companion measures each vehicle's position in the mission frame from its own
+links; the GCS knows GPS fixes (``Fix``) and turns them into the same starts with
+``starts_from_fixes``. A vehicle on the ground starts at its first waypoint's altitude (it
+takes off there first); one in the air where it is.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Mapping
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.geo import MissionFrame
+from companion.mission.schema import MissionIn, PathPoint, PlanOut, VehiclePlanOut
+from companion.planner import MissionPlan, MissionSpec, mission_frame, plan_mission
+
+
+@dataclass(frozen=True)
+class Fix:
+    """A vehicle's position as telemetry reports it."""
+
+    lat_deg: float
+    lon_deg: float
+    alt_rel_m: float | None = None  # above home
+    flying: bool = False
+
+
+@dataclass(frozen=True)
+class TimedPlan:
+    plan: MissionPlan
+    solve_time_s: float  # wall time of the planning call
+
+
+def starts_from_fixes(spec: MissionSpec, frame: MissionFrame,
+                      fixes: Mapping[int, Fix]) -> dict[int, np.ndarray]:
+    out = {}
+    for v in spec.vehicles:
+        fix = fixes.get(v.sysid)
+        if fix is None:
+            continue
+        x, y = frame.to_local(fix.lat_deg, fix.lon_deg)
+        z = fix.alt_rel_m if fix.flying and fix.alt_rel_m is not None else v.waypoints[0].alt_m
+        out[v.sysid] = np.array([x, y, z])
+    return out
+
+
+def plan_spec(spec: MissionSpec, frame: MissionFrame | None = None,
+              starts: Mapping[int, np.ndarray] | None = None) -> TimedPlan:
+    """Blocking (seconds for OPT*): call it in a worker thread. Raises PlanningError."""
+    t0 = time.perf_counter()
+    plan = plan_mission(spec, frame or mission_frame(spec), dict(starts) if starts else None)
+    return TimedPlan(plan, time.perf_counter() - t0)
+
+
+def vehicle_figures(plan: MissionPlan, with_path: bool = True) -> list[VehiclePlanOut]:
+    return [VehiclePlanOut(sysid=v.sysid, duration_s=v.reference.duration_s,
+                           length_m=v.length_m, energy_wh=v.energy_wh,
+                           mean_power_w=v.mean_power_w,
+                           path=[PathPoint(**p) for p in plan.path(v.sysid)] if with_path
+                           else []) for v in plan.vehicles]
+
+
+def plan_out(spec: MissionSpec, timed: TimedPlan) -> PlanOut:
+    plan = timed.plan
+    return PlanOut(planner=spec.planner, status=str(plan.info.get("status", "optimal")),
+                   solve_time_s=timed.solve_time_s, duration_s=plan.duration_s,
+                   min_separation_m=plan.min_separation_m,
+                   min_clearance_m=plan.min_clearance_m, vehicles=vehicle_figures(plan))
+
+
+def preview(mission: MissionIn, fixes: Mapping[int, Fix] | None = None) -> PlanOut:
+    """Plan ``mission`` from ``fixes`` (else from each first waypoint), nothing stored."""
+    spec = mission.to_spec()
+    frame = mission_frame(spec)
+    return plan_out(spec, plan_spec(spec, frame, starts_from_fixes(spec, frame, fixes or {})))
