@@ -3,6 +3,11 @@
 Names follow ArduCopter where ArduCopter has the same thing (so MAVProxy and QGC users find
 them), are at most 16 characters (the MAVLink PARAM_VALUE limit), and carry their unit in the
 description. Values are persisted per vehicle (one JSON file per sysid) with an atomic write.
+
+Units are SI throughout (m, m/s, m/s^2, m/s^3, s) where ArduPilot sometimes uses centimetres:
+ArduPilot itself stores WPNAV_SPEED, WPNAV_ACCEL, WPNAV_ACCEL_C and WPNAV_RADIUS in cm/s,
+cm/s^2 and cm (WPNAV_SPEED 1000 there is WPNAV_SPEED 10 here); WPNAV_JERK is m/s^3 in both.
+The WPNAV_* defaults are ArduCopter 4.5's.
 """
 
 from __future__ import annotations
@@ -84,11 +89,17 @@ def _specs() -> list[ParamSpec]:
         # navigation
         s("RTL_ALT_ADD", 20.0, 0.0, 300.0, "RTL climb above take-off altitude (m), thesis 5.3.2"),
         s("RTL_LOIT_TIME", 0.0, 0.0, 60.0, "hover over home before descending (s)"),
-        s("WPNAV_SPEED", 5.0, 0.5, 20.0, "horizontal waypoint speed (m/s)"),
+        s("WPNAV_SPEED", 10.0, 0.5, 20.0, "horizontal waypoint speed (m/s; ArduPilot: cm/s)"),
         s("WPNAV_SPEED_UP", 2.5, 0.2, 10.0, "climb speed in navigation (m/s)"),
         s("WPNAV_SPEED_DN", 1.5, 0.2, 10.0, "descent speed in navigation (m/s)"),
-        s("WPNAV_ACCEL", 2.5, 0.5, 10.0, "navigation acceleration (m/s^2)"),
-        s("WPNAV_RADIUS", 1.0, 0.1, 10.0, "waypoint acceptance radius (m)"),
+        s("WPNAV_ACCEL", 2.5, 0.5, 10.0, "navigation acceleration (m/s^2; ArduPilot: cm/s^2)"),
+        s("WPNAV_ACCEL_C", 0.0, 0.0, 20.0, "cornering acceleration (m/s^2); 0: 2 x WPNAV_ACCEL"),
+        s("WPNAV_JERK", 1.0, 1.0, 20.0, "navigation jerk (m/s^3), the S-curve's limit"),
+        s("WPNAV_RADIUS", 2.0, 0.05, 10.0, "waypoint radius (m; ArduPilot: cm): corners are "
+          "cut within it, a stop counts within it"),
+        s("WP_STOP", 0, 0, 1, "1: stop at every waypoint on straight rest-to-rest legs (the "
+          "thesis's AUTO); 0: ArduCopter S-curves that cut corners", integer=True),
+        s("CIRCLE_RATE", 20.0, 1.0, 90.0, "NAV_LOITER_TURNS angular rate (deg/s)"),
         s("LAND_SPEED", 0.5, 0.2, 3.0, "final descent speed (m/s)"),
         s("LAND_SPEED_HIGH", 1.5, 0.2, 5.0, "descent speed above 10 m (m/s)"),
         s("PILOT_SPEED_UP", 2.5, 0.5, 10.0, "ALT_HOLD/LOITER full-stick climb rate (m/s)"),
