@@ -1,12 +1,13 @@
 """AUTO mode: runs the mission items one after another, as ArduCopter 4.5 does.
 
 Navigation items: NAV_WAYPOINT (16, param1 hold s), NAV_LOITER_UNLIM (17: hold at the point
-until the mode or the current item changes), NAV_LOITER_TURNS (18: param1 turns, param3 radius
-m, negative counter-clockwise, 0 = 10 m as ArduCopter's CIRCLE_RADIUS; circles at CIRCLE_RATE
-from the nearest point of the circle, then continues from where it ends), NAV_LOITER_TIME (19,
-param1 s), NAV_RETURN_TO_LAUNCH (20), NAV_LAND (21), NAV_TAKEOFF (22), NAV_SPLINE_WAYPOINT (82,
-param1 hold s: a Catmull-Rom curve through the point, as AC_WPNav's SplineCurve) and NAV_DELAY
-(93, param1 s; the time-of-day form, param1 -1, is refused). Other items: CONDITION_YAW (115),
+until the mode or the current item changes; never reached, as in ArduCopter), NAV_LOITER_TURNS
+(18: param1 turns, param3 radius m, negative counter-clockwise, 0 or NaN = 10 m as ArduCopter's
+CIRCLE_RADIUS; flies to the nearest point of the circle, circles at CIRCLE_RATE, continues from
+where it ends), NAV_LOITER_TIME (19, param1 s), NAV_RETURN_TO_LAUNCH (20), NAV_LAND (21),
+NAV_TAKEOFF (22), NAV_SPLINE_WAYPOINT (82, param1 hold s: a Catmull-Rom curve through the
+point, as AC_WPNav's SplineCurve) and NAV_DELAY (93, param1 s, then reached; the time-of-day
+form, param1 -1, is refused as unsupported). Other items: CONDITION_YAW (115),
 DO_JUMP (177), DO_CHANGE_SPEED (178); any other DO_/CONDITION_ item is skipped with a notice.
 Latitude and longitude 0 mean "here", altitude 0 on a waypoint means "keep the altitude", as in
 ArduPilot. Seq 0 is home and is never flown.
@@ -90,7 +91,7 @@ def validate_items(items: list[MissionItem]) -> str | None:
                 turns, radius = it.params[0], it.params[2]
                 if not (math.isfinite(turns) and 0 <= turns <= 255):
                     return f"mission item {i}: LOITER_TURNS of {turns} turns (0..255)"
-                if not (math.isfinite(radius) and abs(radius) <= MAX_CIRCLE_RADIUS_M):
+                if math.isfinite(radius) and abs(radius) > MAX_CIRCLE_RADIUS_M:
                     return f"mission item {i}: LOITER_TURNS radius {radius} m out of range"
         elif it.command < 100:
             return f"mission item {i}: navigation command {it.command} not supported"
@@ -348,10 +349,11 @@ class MissionRunner:
     def _circle_entry(self, it: MissionItem, centre: Vec3, start: Vec3,
                       est: NavEstimate) -> Vec3:
         """Plan the LOITER_TURNS circle; the point of the circle to fly to first."""
-        radius = abs(it.params[2]) or DEFAULT_CIRCLE_RADIUS_M
+        given = it.params[2] if math.isfinite(it.params[2]) else 0.0  # QGC's null: NaN
+        radius = abs(given) or DEFAULT_CIRCLE_RADIUS_M
         dn, de = start[0] - centre[0], start[1] - centre[1]
         bearing = math.atan2(de, dn) if math.hypot(dn, de) > 0.1 else self._yaw(est)
-        sweep = math.tau * it.params[0] * (-1.0 if it.params[2] < 0 else 1.0)
+        sweep = math.tau * it.params[0] * (-1.0 if given < 0 else 1.0)
         self._circle = CirclePath(centre, radius, bearing, sweep)
         return self._circle.start
 

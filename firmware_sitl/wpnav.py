@@ -366,6 +366,7 @@ def blend_overlap(current: Leg, nxt_path: Path, nxt_profile: SCurve, lim: NavLim
     top = min(max_overlap_s, 0.5 * p1.duration_s, 0.5 * p2.duration_s,
               p1.accel_time_s + p2.accel_time_s)
     speed_cap = max(p1.cruise_m_s, p2.cruise_m_s) * 1.001 + 1e-6
+    accel_cap = 0.99 * lim.accel_corner_m_s2  # a margin for what falls between the samples
     t_end = current.end_s
     nxt = Leg(nxt_path, nxt_profile, 0.0)
 
@@ -374,11 +375,11 @@ def blend_overlap(current: Leg, nxt_path: Path, nxt_profile: SCurve, lim: NavLim
         mid, *_ = current.remaining(t_end - overlap / 2)
         if _norm(_add(mid, nxt.state(overlap / 2)[0])) > lim.radius_m:
             return False
-        for k in range(17):
-            tau = overlap * k / 16
+        for k in range(25):
+            tau = overlap * k / 24
             _, v1, a1, _ = current.remaining(start + tau)
             _, v2, a2, _ = nxt.state(tau)
-            if _norm(_add(v1, v2)) > speed_cap or _norm(_add(a1, a2)) > lim.accel_corner_m_s2:
+            if _norm(_add(v1, v2)) > speed_cap or _norm(_add(a1, a2)) > accel_cap:
                 return False
         return True
 
