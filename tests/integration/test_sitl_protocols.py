@@ -3,8 +3,10 @@
 Covers: several TCP clients with their own stream rates, SET_MESSAGE_INTERVAL and legacy
 REQUEST_DATA_STREAM, REQUEST_MESSAGE (AUTOPILOT_VERSION capabilities, HOME_POSITION),
 COMMAND_ACK results (UNSUPPORTED, TEMPORARILY_REJECTED for a resent take-off in progress,
-DENIED for NaN), DO_REPOSITION as COMMAND_INT, fence upload/download, parameters (list with
-index and count, refusal with a reason, persistence across a restart), MAVFTP NAK.
+DENIED for NaN), DO_REPOSITION as COMMAND_INT, fence upload/download, a mission with the
+navigation items ArduCopter flies (spline waypoint, loiter turns/unlimited, delay) accepted and
+a time-of-day delay refused as unsupported, parameters (list with index and count, refusal
+with a reason, persistence across a restart), MAVFTP NAK.
 """
 
 from __future__ import annotations
@@ -167,6 +169,31 @@ def test_fence_upload_download_and_clear(sitl_factory) -> None:
     ack = conn.recv_match(type="MISSION_ACK", blocking=True, timeout=3)
     assert ack.type == M.MAV_MISSION_ACCEPTED
     assert _download(conn, M.MAV_MISSION_TYPE_FENCE) == []
+    conn.close()
+
+
+def test_mission_upload_with_arducopter_navigation_items(sitl_factory) -> None:
+    """QGC/MAVProxy missions with NAV_SPLINE_WAYPOINT, LOITER_TURNS, LOITER_UNLIM and DELAY
+    are accepted and read back; NAV_DELAY until a time of day is MAV_MISSION_UNSUPPORTED."""
+    sitl = sitl_factory(instances=1, speedup=2.0, params={"FS_GCS_ENABLE": 0})
+    conn = connect(sitl[0].pymavlink_url)
+    lat0, lon0 = 44.418163, 26.086555
+
+    def item(seq: int, cmd: int, p: tuple, north_m: float = 0.0, frame: int = 6):
+        lat = 0 if frame == 2 else round((lat0 + north_m / 111_320) * 1e7)
+        lon = 0 if frame == 2 else round(lon0 * 1e7)
+        return M.MAVLink_mission_item_int_message(1, 1, seq, frame, cmd, 0, 1, *p, lat, lon,
+                                                  0 if frame == 2 else 15.0, 0)
+
+    items = [item(0, 16, (0, 0, 0, 0), frame=0), item(1, 22, (0, 0, 0, 0)),
+             item(2, 82, (0, 0, 0, 0), 40.0), item(3, 18, (2, 0, -12.0, 0), 80.0),
+             item(4, 93, (3, -1, -1, -1), frame=2), item(5, 17, (0, 0, 0, 0), 20.0)]
+    assert _upload(conn, items, M.MAV_MISSION_TYPE_MISSION) == M.MAV_MISSION_ACCEPTED
+    back = _download(conn, M.MAV_MISSION_TYPE_MISSION)
+    assert [(it.command, it.param1, it.param3) for it in back] == \
+        [(it.command, it.param1, it.param3) for it in items]
+    bad = items[:2] + [item(2, 93, (-1, 12, 30, 0), frame=2)]
+    assert _upload(conn, bad, M.MAV_MISSION_TYPE_MISSION) == M.MAV_MISSION_UNSUPPORTED
     conn.close()
 
 

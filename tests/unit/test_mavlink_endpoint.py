@@ -242,3 +242,34 @@ def test_frames_carry_increasing_sequence_numbers(rig):
     seqs = [m.get_seq() for m in client.inbox]
     assert len(seqs) > 50
     assert all((b - a) % 256 == 1 for a, b in zip(seqs, seqs[1:], strict=False))
+
+
+def test_uploaded_spline_and_loiter_turns_mission_is_flown_in_auto(rig) -> None:
+    """A mission with NAV_SPLINE_WAYPOINT and NAV_LOITER_TURNS, uploaded over MAVLink, is
+    accepted and flown in AUTO: MISSION_ITEM_REACHED for the spline, the circle and the end."""
+    vehicle, _, server, client = rig
+    run(server, client, 6.0)
+    home = vehicle.home
+
+    def item(seq: int, cmd: int, p: tuple, north_m: float, alt_m: float = 10.0):
+        lat = round((home.latitude_deg + north_m / 111_320) * 1e7)
+        return M.MAVLink_mission_item_int_message(
+            1, 1, seq, 6, cmd, 0, 1, *p, lat, round(home.longitude_deg * 1e7), alt_m, 0)
+
+    items = [item(0, 16, (0, 0, 0, 0), 0.0, 0.0), item(1, 22, (0, 0, 0, 0), 0.0),
+             item(2, 82, (0, 0, 0, 0), 30.0), item(3, 18, (1, 0, 8.0, 0), 50.0),
+             item(4, 16, (0, 0, 0, 0), 0.0)]
+    client.send(M.MAVLink_mission_count_message(1, 1, len(items), 0))
+    for it in items:
+        run(server, client, 0.05)
+        client.send(it)
+    run(server, client, 0.05)
+    assert client.of("MISSION_ACK")[-1].type == M.MAV_MISSION_ACCEPTED
+    assert command(server, client, 176, 1, 4).result == 0  # GUIDED
+    assert command(server, client, 400, 1).result == 0
+    assert command(server, client, 176, 1, 3).result == 0  # AUTO: take-off item first
+    run(server, client, 60.0)
+    reached = [m.seq for m in client.of("MISSION_ITEM_REACHED")]
+    assert reached[:4] == [1, 2, 3, 4], reached
+    n, e, _ = vehicle.true_position_ned_m
+    assert abs(n) < 1.0 and abs(e) < 1.0
