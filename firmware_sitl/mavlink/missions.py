@@ -10,6 +10,10 @@ several times over) before the client abandons the transfer; after 20 unanswered
 after the ACK (the ACK was lost) gets the ACK again. COUNT 0 clears.
 Download: MISSION_REQUEST_LIST → MISSION_COUNT; MISSION_REQUEST_INT → MISSION_ITEM_INT and
 the legacy MISSION_REQUEST → MISSION_ITEM (float degrees). Seq 0 of a mission is home.
+Which items a mission may hold is the vehicle's verdict (firmware_sitl.mission.validate_items:
+waypoints, spline waypoints, loiter unlimited/turns/time, delay, take-off, land, RTL and the
+DO_/CONDITION_ items); a refusal becomes MAV_MISSION_UNSUPPORTED ("not supported" in the
+reason), MAV_MISSION_UNSUPPORTED_FRAME ("frame") or MAV_MISSION_INVALID, with a STATUSTEXT.
 """
 
 from __future__ import annotations

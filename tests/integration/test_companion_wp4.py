@@ -1,10 +1,11 @@
 """WP4 end to end in the SITL with sensor noise on: minimum-snap and minimum-acceleration
 flown through the companion, against the same waypoints flown as a plain AUTO mission that
-stops at each waypoint (the SITL's AUTO flies rest-to-rest lines at WPNAV_SPEED 5 m/s and
-WPNAV_ACCEL 2.5 m/s²). The companion flies twice per planner: with AUTO's limits, and with
-limits nearer the airframe's (8 m/s, 4 m/s², ~22° tilt). Prints the figures; docs/companion.md
-explains them (with equal limits AUTO's bang-coast-bang legs are shorter in time than any
-smooth polynomial, and hover power dominates energy).
+stops at each waypoint (the thesis's AUTO: WP_STOP 1 flies rest-to-rest lines, here at
+WPNAV_SPEED 5 m/s and WPNAV_ACCEL 2.5 m/s²; the SITL's default is ArduCopter's S-curve AUTO at
+10 m/s that cuts corners, docs/sitl.md). The companion flies twice per planner: with AUTO's
+limits, and with limits nearer the airframe's (8 m/s, 4 m/s², ~22° tilt). Prints the figures;
+docs/companion.md explains them (with equal limits AUTO's bang-coast-bang legs are shorter in
+time than any smooth polynomial, and hover power dominates energy).
 
 Host stalls: on a loaded 2-CPU host the whole container is sometimes descheduled for ~100 ms
 (the SITL too, which then catches up in a burst); the vehicle then flies without fresh
@@ -24,7 +25,8 @@ from companion.testing import Companion, upload_mission, wait_for, wp4_waypoints
 
 pytestmark = pytest.mark.integration
 SPEEDUP = 1.5  # a loaded host stalls us 100 ms at times: at 3x that is 0.3 s of flight
-V_MAX, A_MAX = 5.0, 2.5  # the SITL's WPNAV_SPEED, WPNAV_ACCEL defaults
+V_MAX, A_MAX = 5.0, 2.5  # the AUTO flight's WPNAV_SPEED, WPNAV_ACCEL
+THESIS_AUTO = {"WP_STOP": 1, "WPNAV_SPEED": V_MAX, "WPNAV_RADIUS": 1.0}  # the plain mission
 
 
 def _fly_companion(c: Companion, planner: str, v_max: float, a_max: float) -> dict:
@@ -79,7 +81,8 @@ def _fly_auto(c: Companion) -> dict:
 
 def _with_vehicle(sitl_factory, fly, *args) -> dict:
     """Each flight on a fresh SITL: the same start, battery and noise seed for every one."""
-    sitl = sitl_factory(instances=1, speedup=SPEEDUP, params={"FS_GCS_ENABLE": 0})
+    sitl = sitl_factory(instances=1, speedup=SPEEDUP,
+                        params={"FS_GCS_ENABLE": 0, **THESIS_AUTO})
     with Companion(autopilots=[sitl[0].pymavlink_url], speedup=SPEEDUP) as c:
         c.wait_ready([1])
         out = fly(c, *args)
