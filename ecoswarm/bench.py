@@ -12,6 +12,8 @@ BENCHES: dict[str, tuple[str, str]] = {
     "companion": ("companion.bench", "setpoint period error and routing latency"),
     "reliability": ("ecoswarm.reliability.report",
                     "signing, bad links, fuzzing, crash recovery, web security, soak (markdown)"),
+    "energy": ("ecoswarm.energy_bench.report",
+               "missions x planners x wind flown in the SITL: energy, polyline distance"),
 }
 
 

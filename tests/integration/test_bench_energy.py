@@ -1,0 +1,40 @@
+"""`ecoswarm bench energy --quick`, end to end on one small mission: AUTO and one companion
+planner flown in the in-process SITL (noise on) with a real companion process. Checks that
+the report is written and its figures are sane and finite; no timing assertions."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from ecoswarm.energy_bench.report import main
+
+pytestmark = pytest.mark.integration
+
+
+def test_bench_energy_quick_square40(tmp_path, capsys) -> None:
+    code = main(["--quick", "--only", "square40,auto,minacc,calm", "--out", str(tmp_path),
+                 "--speedup", "8"])
+    assert code == 0
+    printed = capsys.readouterr().out
+    assert "| square40 | calm | auto |" in printed
+    report = json.loads((tmp_path / "energy.json").read_text())
+    flights = {f["planner"]: f for f in report["flights"]}
+    assert set(flights) == {"auto", "minacc"}
+    for name, f in flights.items():
+        assert f["status"] == "ok", f
+        for key in ("energy_wh", "duration_s", "mean_power_w", "max_off_polyline_m",
+                    "max_off_polyline_xy_m", "max_wp_miss_m"):
+            assert f[key] is not None and math.isfinite(f[key]), (name, key, f[key])
+        assert f["energy_wh"] > 0 and f["duration_s"] > 0
+        assert 100.0 < f["mean_power_w"] < 400.0, f  # a 1.5 kg quad, hover ~190 W
+        assert len(f["wp_miss_m"]) == 5
+        assert f["landed"] and f["disarmed"], f
+    assert flights["minacc"]["track_rms_m"] is not None
+    assert math.isfinite(flights["minacc"]["track_rms_m"])
+    assert flights["minacc"]["solve_time_s"] is not None
+    assert (tmp_path / "energy.md").read_text().count("| square40 |") == 2
+    assert (tmp_path / "energy.png").stat().st_size > 0
+    assert (tmp_path / "profile.png").stat().st_size > 0
