@@ -182,3 +182,59 @@ def body_drag_n(k: AeroConstants, air_velocity_body_m_s: tuple[float, float, flo
     h = 0.5 * k.air_density_kg_m3
     return (-h * k.drag_area_x_m2 * abs(vx) * vx, -h * k.drag_area_y_m2 * abs(vy) * vy,
             -h * k.drag_area_z_m2 * abs(vz) * vz)
+
+
+# -- compiled kernels for the SITL's 4 ms step (plain floats in, plain floats out) ----
+
+@njit(cache=True)
+def body_air_velocity(van, vae, vad, qw, qx, qy, qz):
+    """The air-relative velocity (m/s, NED: vehicle velocity minus wind) in body FRD axes,
+    R(q)ᵀ v_air for the body-to-NED quaternion q."""
+    return (
+        (1.0 - 2.0 * (qy * qy + qz * qz)) * van + 2.0 * (qx * qy + qw * qz) * vae
+        + 2.0 * (qx * qz - qw * qy) * vad,
+        2.0 * (qx * qy - qw * qz) * van + (1.0 - 2.0 * (qx * qx + qz * qz)) * vae
+        + 2.0 * (qy * qz + qw * qx) * vad,
+        2.0 * (qx * qz + qw * qy) * van + 2.0 * (qy * qz - qw * qx) * vae
+        + (1.0 - 2.0 * (qx * qx + qy * qy)) * vad,
+    )
+
+
+@njit(cache=True)
+def drag_accel_ned(van, vae, vad, qw, qx, qy, qz, kx, ky, kz):
+    """Body drag over mass (m/s², NED) for the air-relative velocity v_air (NED, m/s): per body
+    axis −k_i |v_i| v_i with k_i = ½ ρ (C_d A)_i / m (1/m), rotated back to NED."""
+    bx, by, bz = body_air_velocity(van, vae, vad, qw, qx, qy, qz)
+    fx, fy, fz = -kx * abs(bx) * bx, -ky * abs(by) * by, -kz * abs(bz) * bz
+    return (
+        (1.0 - 2.0 * (qy * qy + qz * qz)) * fx + 2.0 * (qx * qy - qw * qz) * fy
+        + 2.0 * (qx * qz + qw * qy) * fz,
+        2.0 * (qx * qy + qw * qz) * fx + (1.0 - 2.0 * (qx * qx + qz * qz)) * fy
+        + 2.0 * (qy * qz - qw * qx) * fz,
+        2.0 * (qx * qz - qw * qy) * fx + 2.0 * (qy * qz + qw * qx) * fy
+        + (1.0 - 2.0 * (qx * qx + qy * qy)) * fz,
+    )
+
+
+@njit(cache=True)
+def drag_accel_ned_euler(van, vae, vad, roll, pitch, yaw, kx, ky, kz):
+    """``drag_accel_ned`` with the attitude as ZYX Euler angles (rad), as the autopilot has it."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return drag_accel_ned(van, vae, vad, cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                          cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, kx, ky, kz)
+
+
+@njit
+def quad_power_w(t1, t2, t3, t4, van, vae, vad, qw, qx, qy, qz, rho, area, radius, k_f, kappa,
+                 p0_hover, t_hover, eta):
+    """Electrical power (W) of the four rotors (no avionics) at thrusts t1..t4 (N), the vehicle
+    moving at v_air (NED, m/s) relative to the air with attitude q: the disk inflow is
+    V sin α = −v_air,body z (thrust along −z_body) and V cos α = |(v_x, v_y)_body|."""
+    bx, by, bz = body_air_velocity(van, vae, vad, qw, qx, qy, qz)
+    vn, vt = -bz, math.sqrt(bx * bx + by * by)
+    return (rotor_power_w(t1, vn, vt, rho, area, radius, k_f, kappa, p0_hover, t_hover, eta)
+            + rotor_power_w(t2, vn, vt, rho, area, radius, k_f, kappa, p0_hover, t_hover, eta)
+            + rotor_power_w(t3, vn, vt, rho, area, radius, k_f, kappa, p0_hover, t_hover, eta)
+            + rotor_power_w(t4, vn, vt, rho, area, radius, k_f, kappa, p0_hover, t_hover, eta))

@@ -23,7 +23,6 @@ class Frame:
     inertia_xx_kg_m2: float
     inertia_yy_kg_m2: float
     inertia_zz_kg_m2: float
-    drag_n_per_m_s: float
 
 
 @dataclass(frozen=True, slots=True)

@@ -17,10 +17,13 @@ compensation, ~1 at the thesis's small angles, needed for real manoeuvres); roll
 rotated by the estimated yaw instead of the desired yaw (identical when yaw tracks, safer when
 it does not); the horizontal command is limited in acceleration and tilt and the thrust to the
 rotors' range (tilt and thrust limits of the issue). Two model-based feed-forward terms are
-added to a_d, both from the reference only (no noise, no effect on stability): the airframe's
-linear drag at the reference velocity, (c_d / m) v_d, and the motor lag, tau_m j_d (j_d the
-reference jerk). The thesis's model has neither drag nor motor lag; ours has both, and without
-these terms the soft `linie` altitude gains (K_pz = 1.4) leave ~5 cm of error on the line.
+added to a_d, from the reference (no sensor noise in them, no effect on stability): the
+airframe's quadratic body drag at the reference velocity, −D(v_d)/m with D per body axis
+−½ ρ (C_d A)_i |u_i| u_i, u = Rᵀ v_d in the estimated attitude (firmware_sitl/aero.py; the
+reference is a ground velocity: the autopilot does not know the wind, its PD takes up the rest),
+and the motor lag, tau_m j_d (j_d the reference jerk). The thesis's model has neither drag nor
+motor lag; ours has both, and without these terms the soft `linie` altitude gains (K_pz = 1.4)
+leave ~5 cm of error on the line and a 15 m/s cruise lags metres behind its reference.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware_sitl.aero import drag_accel_ned_euler
 from firmware_sitl.airframe import GRAVITY_M_S2
 from firmware_sitl.estimator import NavEstimate
 from firmware_sitl.gains import GainSet
@@ -41,7 +45,8 @@ class ControlLimits:
     max_horizontal_accel_m_s2: float
     min_thrust_n: float
     max_thrust_n: float
-    drag_per_mass_1_s: float = 0.0  # c_d / m, drag feed-forward; 0 disables
+    # 1/2 rho (C_d A)_i / m per body axis FRD (1/m): quadratic drag feed-forward; 0 disables
+    drag_per_mass_1_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     motor_lag_s: float = 0.0  # tau_m, jerk feed-forward; 0 disables
 
 
@@ -77,11 +82,17 @@ def commanded_acceleration(est: NavEstimate, target: PositionTarget, g: GainSet,
     """PD on position and velocity plus feed-forward, NED m/s^2 (Alg. 2, module docstring)."""
     p, v = est.position_ned_m, est.velocity_ned_m_s
     pd, vd, ad = target.position_ned_m, target.velocity_ned_m_s, target.acceleration_ned_m_s2
-    jd, cd, tau = target.jerk_ned_m_s3, lim.drag_per_mass_1_s, lim.motor_lag_s
+    jd, tau = target.jerk_ned_m_s3, lim.motor_lag_s
+    kx, ky, kz = lim.drag_per_mass_1_m
+    if (vd[0] != 0.0 or vd[1] != 0.0 or vd[2] != 0.0) and (kx > 0.0 or ky > 0.0 or kz > 0.0):
+        dn, de, dd = drag_accel_ned_euler(vd[0], vd[1], vd[2], est.roll_rad, est.pitch_rad,
+                                          est.yaw_rad, kx, ky, kz)
+    else:
+        dn = de = dd = 0.0
     return (
-        ad[0] + cd * vd[0] + tau * jd[0] + g.kd_x * (vd[0] - v[0]) + g.kp_x * (pd[0] - p[0]),
-        ad[1] + cd * vd[1] + tau * jd[1] + g.kd_y * (vd[1] - v[1]) + g.kp_y * (pd[1] - p[1]),
-        ad[2] + cd * vd[2] + tau * jd[2] + g.kd_z * (vd[2] - v[2]) + g.kp_z * (pd[2] - p[2]),
+        ad[0] - dn + tau * jd[0] + g.kd_x * (vd[0] - v[0]) + g.kp_x * (pd[0] - p[0]),
+        ad[1] - de + tau * jd[1] + g.kd_y * (vd[1] - v[1]) + g.kp_y * (pd[1] - p[1]),
+        ad[2] - dd + tau * jd[2] + g.kd_z * (vd[2] - v[2]) + g.kp_z * (pd[2] - p[2]),
     )
 
 

@@ -109,8 +109,14 @@ def _specs() -> list[ParamSpec]:
         s("TKOFF_ALT_MAX", 120.0, 1.0, 1000.0, "largest take-off altitude accepted (m)"),
         s("DISARM_DELAY", 2.0, 0.0, 127.0, "disarm after landing (s)"),
         s("SIM_GPS_DISABLE", 0, 0, 1, "simulation: 1 makes the GPS report no fix", integer=True),
-        s("CTL_FF_DRAG", 1, 0, 1, "feed forward the airframe drag at the reference velocity",
-          integer=True),
+        s("SIM_WIND_SPD", 0.0, 0.0, 40.0, "simulation: mean wind speed (m/s), as ArduPilot SITL"),
+        s("SIM_WIND_DIR", 0.0, 0.0, 360.0, "simulation: direction the wind comes from (deg, "
+          "clockwise from north), as ArduPilot SITL"),
+        s("SIM_WIND_DIR_Z", 0.0, -90.0, 90.0, "simulation: wind elevation (deg, > 0 rising air)"),
+        s("SIM_WIND_TURB", 0.0, 0.0, 10.0, "simulation: turbulence intensity (m/s, 1 sigma "
+          "horizontal; seeded Gauss-Markov gusts, firmware_sitl/wind.py)"),
+        s("CTL_FF_DRAG", 1, 0, 1, "feed forward the airframe's quadratic body drag at the "
+          "reference (ground) velocity", integer=True),
         s("CTL_FF_LAG", 1, 0, 1, "feed forward the motor lag times the reference jerk",
           integer=True),
     ]

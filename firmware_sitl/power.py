@@ -1,8 +1,10 @@
-"""Electrical power of the rotors (momentum theory) and the 3S Li-Po battery.
+"""Electrical power of the rotors (firmware_sitl/aero.py's forward-flight law) and the battery.
 
-Per rotor, ideal induced power at thrust T is T^1.5 / sqrt(2 rho A) (momentum theory, hover);
-the electrical power drawn is that over the figure of merit FM and the motor + ESC efficiency
-eta: P_e = T^1.5 / (sqrt(2 rho A) FM eta). For the thesis F450 this is ~192 W in hover.
+Power: ``PowerModel`` is the vehicle's side of firmware_sitl.aero, the one energy model the SITL
+and the planner share: per rotor Glauert inflow, induced + climb/propulsive + profile power over
+the motor + ESC efficiency, the disk inflow from the airspeed (vehicle velocity minus wind) and
+the thrust direction (−z body); plus avionics. In hover it is the momentum-theory value
+T^1.5 / (sqrt(2 rho A) FM eta) per rotor, ~194 W for the thesis F450.
 
 The battery is an open-circuit voltage over state of charge with a series internal resistance:
 V_terminal = V_oc(SoC) - I R, I = P / V_terminal (solved exactly as a quadratic), and it
@@ -15,30 +17,47 @@ import bisect
 import math
 from dataclasses import dataclass
 
+from firmware_sitl.aero import AeroConstants, quad_power_w, rotor_power_w
 from firmware_sitl.airframe import Airframe
+
+Vec3 = tuple[float, float, float]
+LEVEL = (1.0, 0.0, 0.0, 0.0)  # body-to-NED quaternion of a level vehicle heading north
 
 
 @dataclass(frozen=True, slots=True)
 class PowerModel:
-    coefficient_w_per_n15: float  # 1 / (sqrt(2 rho A) FM eta)
-    avionics_w: float
+    """Electrical power (W) of the four rotors and the avionics (module docstring)."""
+
+    aero: AeroConstants
+    rotor_args: tuple[float, ...]  # aero.rotor_args, flattened once for the compiled law
 
     @staticmethod
     def of(af: Airframe) -> PowerModel:
-        p = af.power
-        ideal = math.sqrt(2.0 * p.air_density_kg_m3 * af.rotor.disk_area_m2)
-        return PowerModel(1.0 / (ideal * p.figure_of_merit * p.motor_esc_efficiency),
-                          p.avionics_power_w)
+        k = AeroConstants.of(af)
+        return PowerModel(k, k.rotor_args)
 
-    def rotor_power_w(self, thrust_n: float) -> float:
-        return self.coefficient_w_per_n15 * max(thrust_n, 0.0) ** 1.5
+    @property
+    def avionics_w(self) -> float:
+        return self.aero.avionics_w
 
-    def electrical_power_w(self, thrusts_n: tuple[float, ...], armed: bool) -> float:
-        """Total electrical power (W): the four rotors (if armed) plus avionics."""
+    def rotor_power_w(self, thrust_n: float, v_through_m_s: float = 0.0,
+                      v_inplane_m_s: float = 0.0) -> float:
+        """One rotor at thrust T (N) and disk inflow V sin α, V cos α (m/s); hover by default."""
+        return rotor_power_w(thrust_n, v_through_m_s, v_inplane_m_s, *self.rotor_args)
+
+    def electrical_power_w(self, thrusts_n: tuple[float, ...], armed: bool,
+                           air_velocity_ned_m_s: Vec3 = (0.0, 0.0, 0.0),
+                           attitude: tuple[float, float, float, float] = LEVEL) -> float:
+        """Total electrical power (W): the four rotors (if armed) plus avionics, the vehicle
+        moving at ``air_velocity_ned_m_s`` relative to the air with the body-to-NED quaternion
+        ``attitude`` (qw, qx, qy, qz)."""
         if not armed:
-            return self.avionics_w
-        c = self.coefficient_w_per_n15
-        return self.avionics_w + sum(c * max(t, 0.0) ** 1.5 for t in thrusts_n)
+            return self.aero.avionics_w
+        t1, t2, t3, t4 = thrusts_n
+        van, vae, vad = air_velocity_ned_m_s
+        qw, qx, qy, qz = attitude
+        return self.aero.avionics_w + quad_power_w(t1, t2, t3, t4, van, vae, vad, qw, qx, qy,
+                                                   qz, *self.rotor_args)
 
 
 @dataclass(frozen=True, slots=True)

@@ -7,7 +7,8 @@ State (a flat tuple of floats, so the 250 Hz hot path allocates nothing else):
      p, q, r (rad/s))                      body rates, FRD
 
 Equations (NED, FRD; thrust along -z_body):
-    m dv/dt   = m g e_z - R(q) (0, 0, F) - c_d v
+    m dv/dt   = m g e_z - R(q) (0, 0, F) + R(q) D_b,   D_b,i = -1/2 rho (C_d A)_i |u_i| u_i
+    u         = R(q)^T (v - w)                      air-relative velocity in body axes
     dq/dt     = 1/2 q (x) (0, omega)
     I domega/dt = tau - omega x (I omega)
 
@@ -19,6 +20,9 @@ where the Euler equations have body rates: the correct terms are (I_yy - I_zz)/I
 (I_zz - I_xx)/I_yy p r and (I_xx - I_yy)/I_zz p q, as implemented here. We also integrate the
 attitude as a quaternion (no gimbal lock) instead of Euler angles, and work in NED/FRD (MAVLink's
 frames) instead of the thesis's z-up world; the + configuration and torque signs follow fig. 3.1.
+The thesis's model has no drag; ours is quadratic per body axis on the airspeed (w the wind's
+air-mass velocity, NED, held over a step like the force), with the drag areas of the airframe's
+[aero] section (firmware_sitl/aero.py, the same law the planner's energy estimate uses).
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ from dataclasses import dataclass
 
 from numba import njit
 
+from firmware_sitl.aero import body_air_velocity, drag_accel_ned
 from firmware_sitl.airframe import GRAVITY_M_S2, Airframe
 
 State = tuple[float, ...]  # 13 floats, see module docstring
@@ -41,15 +46,22 @@ class BodyConstants:
     ixx: float
     iyy: float
     izz: float
-    drag_n_per_m_s: float
+    drag_x_per_mass_1_m: float  # 1/2 rho (C_d A)_x / m: drag acceleration per (m/s)^2
+    drag_y_per_mass_1_m: float
+    drag_z_per_mass_1_m: float
 
     @staticmethod
     def of(af: Airframe) -> BodyConstants:
-        f = af.frame
+        f, a = af.frame, af.aero
+        h = 0.5 * af.power.air_density_kg_m3 / f.mass_kg
         return BodyConstants(
             f.mass_kg, f.inertia_xx_kg_m2, f.inertia_yy_kg_m2, f.inertia_zz_kg_m2,
-            f.drag_n_per_m_s,
+            h * a.drag_area_front_m2, h * a.drag_area_side_m2, h * a.drag_area_top_m2,
         )
+
+    @property
+    def drag_per_mass_1_m(self) -> tuple[float, float, float]:
+        return self.drag_x_per_mass_1_m, self.drag_y_per_mass_1_m, self.drag_z_per_mass_1_m
 
 
 def initial_state(yaw_rad: float = 0.0) -> State:
@@ -59,17 +71,19 @@ def initial_state(yaw_rad: float = 0.0) -> State:
 
 
 @njit(cache=True)
-def _rates(vn, ve, vd, qw, qx, qy, qz, p, q, r, thrust_n, tx, ty, tz, m, c, ixx, iyy, izz):
+def _rates(vn, ve, vd, qw, qx, qy, qz, p, q, r, thrust_n, tx, ty, tz, m, ixx, iyy, izz, wn, we,
+           wd, kx, ky, kz):
     """Time derivatives of (v_ned, q, omega): the Newton-Euler equations above."""
     inv_m = 1.0 / m
     # third column of R(q): the body z axis in NED
     r13 = 2.0 * (qx * qz + qw * qy)
     r23 = 2.0 * (qy * qz - qw * qx)
     r33 = 1.0 - 2.0 * (qx * qx + qy * qy)
+    dn, de, dd = drag_accel_ned(vn - wn, ve - we, vd - wd, qw, qx, qy, qz, kx, ky, kz)
     return (
-        (-thrust_n * r13 - c * vn) * inv_m,
-        (-thrust_n * r23 - c * ve) * inv_m,
-        GRAVITY_M_S2 + (-thrust_n * r33 - c * vd) * inv_m,
+        -thrust_n * r13 * inv_m + dn,
+        -thrust_n * r23 * inv_m + de,
+        GRAVITY_M_S2 - thrust_n * r33 * inv_m + dd,
         -0.5 * (qx * p + qy * q + qz * r),
         0.5 * (qw * p + qy * r - qz * q),
         0.5 * (qw * q - qx * r + qz * p),
@@ -81,21 +95,24 @@ def _rates(vn, ve, vd, qw, qx, qy, qz, p, q, r, thrust_n, tx, ty, tz, m, c, ixx,
 
 
 def step(x: State, thrust_n: float, torque_nm: tuple[float, float, float],
-         k: BodyConstants, dt_s: float) -> State:
-    """Advance ``dt_s`` by classical RK4 with force and torque held (zero-order hold).
+         k: BodyConstants, dt_s: float,
+         wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> State:
+    """Advance ``dt_s`` by classical RK4 with force, torque and wind held (zero-order hold).
 
-    Compiled with numba (about 1 us instead of 7 us in plain Python): this runs 250 times per
-    simulated second per vehicle and was the largest part of the SITL's step budget.
+    ``wind_ned_m_s`` is the air mass's velocity (NED, m/s; firmware_sitl.wind). Compiled with
+    numba (about 1 us instead of 7 us in plain Python): this runs 250 times per simulated second
+    per vehicle and was the largest part of the SITL's step budget.
     """
     tx, ty, tz = torque_nm
-    return _rk4(x, thrust_n, tx, ty, tz, k.mass_kg, k.drag_n_per_m_s, k.ixx, k.iyy, k.izz,
-                dt_s)
+    wn, we, wd = wind_ned_m_s
+    return _rk4(x, thrust_n, tx, ty, tz, k.mass_kg, k.ixx, k.iyy, k.izz, wn, we, wd,
+                k.drag_x_per_mass_1_m, k.drag_y_per_mass_1_m, k.drag_z_per_mass_1_m, dt_s)
 
 
 @njit(cache=True)
-def _rk4(x, thrust_n, tx, ty, tz, m, cd, ixx, iyy, izz, dt_s):
+def _rk4(x, thrust_n, tx, ty, tz, m, ixx, iyy, izz, wn, we, wd, kx, ky, kz, dt_s):
     n, e, d, vn, ve, vd, qw, qx, qy, qz, p, q, r = x
-    k = (m, cd, ixx, iyy, izz)
+    k = (m, ixx, iyy, izz, wn, we, wd, kx, ky, kz)
     h = 0.5 * dt_s
     a = _rates(vn, ve, vd, qw, qx, qy, qz, p, q, r, thrust_n, tx, ty, tz, *k)
     vn2, ve2, vd2 = vn + h * a[0], ve + h * a[1], vd + h * a[2]
@@ -167,16 +184,12 @@ def quaternion_from_euler(roll: float, pitch: float, yaw: float) -> tuple[float,
             cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy)
 
 
-def specific_force_body(x: State, thrust_n: float, k: BodyConstants) -> tuple[float, ...]:
-    """What an ideal accelerometer reads (m/s^2, FRD): (thrust + drag) / m in the body frame."""
-    qw, qx, qy, qz = x[6], x[7], x[8], x[9]
-    c = k.drag_n_per_m_s / k.mass_kg
-    dn, de, dd = -c * x[3], -c * x[4], -c * x[5]
-    # R^T (NED -> body) applied to the drag acceleration
-    bx = ((1 - 2 * (qy * qy + qz * qz)) * dn + 2 * (qx * qy + qw * qz) * de
-          + 2 * (qx * qz - qw * qy) * dd)
-    by = (2 * (qx * qy - qw * qz) * dn + (1 - 2 * (qx * qx + qz * qz)) * de
-          + 2 * (qy * qz + qw * qx) * dd)
-    bz = (2 * (qx * qz + qw * qy) * dn + 2 * (qy * qz - qw * qx) * de
-          + (1 - 2 * (qx * qx + qy * qy)) * dd)
-    return bx, by, bz - thrust_n / k.mass_kg
+def specific_force_body(x: State, thrust_n: float, k: BodyConstants,
+                        wind_ned_m_s: tuple[float, float, float] = (0.0, 0.0, 0.0),
+                        ) -> tuple[float, float, float]:
+    """What an ideal accelerometer reads (m/s^2, FRD): (thrust + drag) / m in the body frame,
+    the drag on the airspeed (vehicle velocity minus ``wind_ned_m_s``) as in ``step``."""
+    bx, by, bz = body_air_velocity(x[3] - wind_ned_m_s[0], x[4] - wind_ned_m_s[1],
+                                   x[5] - wind_ned_m_s[2], x[6], x[7], x[8], x[9])
+    return (-k.drag_x_per_mass_1_m * abs(bx) * bx, -k.drag_y_per_mass_1_m * abs(by) * by,
+            -k.drag_z_per_mass_1_m * abs(bz) * bz - thrust_n / k.mass_kg)

@@ -47,10 +47,11 @@ from firmware_sitl.types import (
     StickInput,
     VehicleEvent,
 )
+from firmware_sitl.wind import Wind, WindSettings
 
 DEFAULT_HOME = GeoPoint(44.418163, 26.086555, 80.0)  # thesis table 5.1 GPS-hold point
 SLOW_CHECKS_EVERY = 25  # failsafes, fence, land detector run at 10 Hz
-BATTERY_EVERY = 5  # the battery integrates the mean power every 20 ms
+BATTERY_EVERY = 5  # the battery integrates the power at the mean rotor thrusts every 20 ms
 
 
 @dataclass(frozen=True, slots=True)
@@ -75,8 +76,10 @@ class Vehicle(CommandsMixin):
         self.body = rigid_body.BodyConstants.of(af)
         self.rotors = motors.RotorConstants.of(af)
         self._lag = motors.lag_factor(self.rotors, self.STEP_S)
-        self._energy_j = 0.0  # electrical energy drawn since the last battery update
+        self._thrust_sum = [0.0, 0.0, 0.0, 0.0]  # N s / step, since the last battery update
         self.power_model = PowerModel.of(af)
+        self.wind = Wind(cfg.seed)
+        self.wind_ned_m_s = self.wind.velocity_ned_m_s
         self.battery = Battery(af)
         self.params = ParameterStore(load_gains(cfg.gains), cfg.params_path)
         if self.params["SYSID_THISMAV"] != cfg.sysid:
@@ -119,6 +122,9 @@ class Vehicle(CommandsMixin):
         p, af = self.params, self.airframe
         self.sensors.gps_enabled = not p["SIM_GPS_DISABLE"]
         self.battery.capacity_mah = float(p["BATT_CAPACITY"])  # mAh, as ArduPilot's
+        self.wind.configure(WindSettings(p["SIM_WIND_SPD"], p["SIM_WIND_DIR"], p["SIM_WIND_DIR_Z"],
+                                         p["SIM_WIND_TURB"]))
+        self.wind_ned_m_s = self.wind.velocity_ned_m_s
         self.gains = GainSet(
             p["POS_X_KP"], p["POS_X_KD"], p["POS_Y_KP"], p["POS_Y_KD"], p["POS_Z_KP"],
             p["POS_Z_KD"], p["ATT_RLL_KP"], p["ATT_RLL_KD"], p["ATT_PIT_KP"], p["ATT_PIT_KD"],
@@ -128,7 +134,7 @@ class Vehicle(CommandsMixin):
             f.mass_kg, (f.inertia_xx_kg_m2, f.inertia_yy_kg_m2, f.inertia_zz_kg_m2),
             math.radians(p["ANGLE_MAX"]), p["ACC_MAX_XY"],
             0.1 * af.weight_n, 0.95 * af.rotor.max_total_thrust_n,
-            f.drag_n_per_m_s / f.mass_kg if p["CTL_FF_DRAG"] else 0.0,
+            self.body.drag_per_mass_1_m if p["CTL_FF_DRAG"] else (0.0, 0.0, 0.0),
             af.rotor.time_constant_s if p["CTL_FF_LAG"] else 0.0)
 
     # -- the 4 ms step ----
@@ -164,24 +170,41 @@ class Vehicle(CommandsMixin):
         kf = self.rotors.k_f
         self.rotor_thrusts = (kf * speeds[0] ** 2, kf * speeds[1] ** 2, kf * speeds[2] ** 2,
                               kf * speeds[3] ** 2)
-        x = rigid_body.step(x, thrust, torque, self.body, dt)
+        self.wind_ned_m_s = w = self.wind.step(dt, not self.contact)
+        x = rigid_body.step(x, thrust, torque, self.body, dt, w)
         self.x, contact = rigid_body.ground_contact(x)
         if contact != self.contact:
             self.contact, self._contact_change_s = contact, t
-        self._energy_j += self.power_model.electrical_power_w(self.rotor_thrusts, self.armed) * dt
+        ts = self._thrust_sum
+        th = self.rotor_thrusts
+        ts[0] += th[0]
+        ts[1] += th[1]
+        ts[2] += th[2]
+        ts[3] += th[3]
         if self.steps % BATTERY_EVERY == 0:
-            span = BATTERY_EVERY * dt
-            self.battery.draw(self._energy_j / span, span)
-            self._energy_j = 0.0
+            self._draw_battery(BATTERY_EVERY * dt)
         if self.steps % SLOW_CHECKS_EVERY == 0:
             self._slow_checks(est)
+
+    def _draw_battery(self, span_s: float) -> None:
+        """Draw the power at the window's mean rotor thrusts and the current airspeed and
+        attitude (firmware_sitl.aero via PowerModel) for ``span_s``. Evaluated at the battery's
+        50 Hz: the thrusts' spread within 20 ms changes the mean power by < 0.1 %."""
+        ts, x, w = self._thrust_sum, self.x, self.wind_ned_m_s
+        k = 1.0 / BATTERY_EVERY
+        power = self.power_model.electrical_power_w(
+            (ts[0] * k, ts[1] * k, ts[2] * k, ts[3] * k), self.armed,
+            (x[3] - w[0], x[4] - w[1], x[5] - w[2]), (x[6], x[7], x[8], x[9]))
+        self.battery.draw(power, span_s)
+        ts[0] = ts[1] = ts[2] = ts[3] = 0.0
 
     def _estimate(self, x: rigid_body.State, fix: GpsFix | None, t: float) -> NavEstimate:
         """Run the sensors and the estimator one step (noise on)."""
         if self.contact and self.thrust_cmd_n <= self.airframe.weight_n:
             force = (0.0, 0.0, -GRAVITY_M_S2)  # resting: the ground holds the weight
         else:
-            force = rigid_body.specific_force_body(x, sum(self.rotor_thrusts), self.body)
+            force = rigid_body.specific_force_body(x, sum(self.rotor_thrusts), self.body,
+                                                   self.wind_ned_m_s)
         sens = self.sensors
         imu = sens.imu((x[10], x[11], x[12]), force)
         self.estimator.predict(imu, sens.heading(rigid_body.yaw_of(x)), self.STEP_S,

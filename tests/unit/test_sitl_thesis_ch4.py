@@ -13,6 +13,7 @@ import math
 import numpy as np
 import pytest
 
+from firmware_sitl import rigid_body
 from firmware_sitl.airframe import GRAVITY_M_S2, load_airframe
 from firmware_sitl.track import fly_reference, hover_vehicle
 from firmware_sitl.types import FlightMode
@@ -102,10 +103,13 @@ def test_free_fall_with_motors_off():
     assert max(v.rotor_speeds) < 20.0
     vd0, d0 = v.true_velocity_ned_m_s[2], v.true_position_ned_m[2]
     v.step(250)
-    # v' = g - (c/m) v, integrated exactly over 1 s
-    k = load_airframe().frame.drag_n_per_m_s / load_airframe().frame.mass_kg
-    vd1 = GRAVITY_M_S2 / k + (vd0 - GRAVITY_M_S2 / k) * math.exp(-k * 1.0)
-    d1 = d0 + GRAVITY_M_S2 / k * 1.0 + (vd0 - GRAVITY_M_S2 / k) * (1 - math.exp(-k)) / k
+    # level fall, quadratic drag on the top area: v' = g - k v^2, integrated exactly over 1 s
+    k = rigid_body.BodyConstants.of(load_airframe()).drag_z_per_mass_1_m
+    v_terminal = math.sqrt(GRAVITY_M_S2 / k)
+    a0 = math.atanh(vd0 / v_terminal)
+    a1 = a0 + GRAVITY_M_S2 / v_terminal * 1.0
+    vd1 = v_terminal * math.tanh(a1)
+    d1 = d0 + v_terminal**2 / GRAVITY_M_S2 * math.log(math.cosh(a1) / math.cosh(a0))
     assert v.true_velocity_ned_m_s[2] == pytest.approx(vd1, rel=2e-3)
     assert v.true_position_ned_m[2] == pytest.approx(d1, abs=0.01)
     assert v.modes.mode == FlightMode.GUIDED and not v.armed
