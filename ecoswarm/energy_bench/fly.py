@@ -208,6 +208,11 @@ def fly_companion(sitl: InProcessSitl, mission: Mission, planner: str, v_max: fl
         comp = CompanionProcess(sitl.url, speedup, Path(tmp))
         try:
             return _fly_companion(sitl, comp, mission, planner, v_max, a_max, time_limit_s)
+        except NotAvailable:
+            raise
+        except FlightError as exc:
+            comp.close()  # its log is complete once it has exited
+            raise FlightError(f"{exc}; companion log: ...{comp.log_tail(700)}") from exc
         finally:
             comp.close()
 
@@ -223,8 +228,7 @@ def _fly_companion(sitl: InProcessSitl, comp: CompanionProcess, mission: Mission
     if _refuses_planner(r):
         raise NotAvailable(f"the companion does not accept planner {planner!r}")
     if r.status_code != 200:
-        raise FlightError(f"POST /plans {r.status_code}: {r.text[:400]}; companion log: "
-                          + comp.log_tail(600))
+        raise FlightError(f"POST /plans {r.status_code}: {r.text[:400]}")
     plan = r.json()
     out = FlightOutcome(solve_time_s=plan.get("solve_time_s"),
                         planned_wh=plan["vehicles"][0].get("energy_wh"),

@@ -75,7 +75,8 @@ def plot_energy(rows: list[Flight], path: Path) -> None:
 
     winds = list(dict.fromkeys(r.wind for r in rows))
     missions = list(dict.fromkeys(r.mission for r in rows))
-    planners = list(dict.fromkeys(r.planner for r in rows))
+    planners = list(dict.fromkeys(r.planner for r in rows if r.energy_wh is not None)) or \
+        list(dict.fromkeys(r.planner for r in rows))
     fig, axes = plt.subplots(len(winds), 1, figsize=(max(6, 1.6 * len(missions) + 3),
                                                      3.2 * len(winds)), squeeze=False)
     width = 0.8 / max(1, len(planners))
@@ -87,12 +88,15 @@ def plot_energy(rows: list[Flight], path: Path) -> None:
                 r = next((r for r in rows if (r.mission, r.wind, r.planner) == (m, wind, planner)
                           and r.status == "ok"), None)
                 vals.append(r.energy_wh if r and r.energy_wh is not None else np.nan)
-            ax.bar(x + (k - (len(planners) - 1) / 2) * width, vals, width, label=planner)
+            bars = ax.bar(x + (k - (len(planners) - 1) / 2) * width, vals, width,
+                          label=planner)
+            ax.bar_label(bars, fmt="%.2f", fontsize=6, padding=1)
         ax.set_xticks(x, missions)
+        ax.set_xlim(-0.5, len(missions) - 0.5)
         ax.set_ylabel("energy, arming → touchdown (Wh)")
         ax.set_title(f"wind: {wind}")
         ax.grid(axis="y", alpha=0.3)
-    axes[0, 0].legend(fontsize=8, ncol=len(planners))
+    axes[0, 0].legend(fontsize=8, ncol=len(planners), loc="lower right")
     fig.suptitle(f"SITL battery energy per mission (v_max {V_MAX_M_S:g} m/s, a_max "
                  f"{A_MAX_M_S2:g} m/s², noise on)", fontsize=10)
     fig.tight_layout()

@@ -28,7 +28,8 @@ AUTO_PLANNERS: dict[str, dict[str, float]] = {
     # ArduCopter 4.5 AUTO: S-curves that cut corners, its default take-off and LAND
     "auto": {"WPNAV_SPEED": V_MAX_M_S, "WPNAV_ACCEL": A_MAX_M_S2, "WP_STOP": 0},
     # the thesis's AUTO: rest to rest at every waypoint, 5 m/s
-    "auto-stop5": {"WPNAV_SPEED": 5.0, "WPNAV_ACCEL": A_MAX_M_S2, "WP_STOP": 1},
+    "auto-stop5": {"WPNAV_SPEED": 5.0, "WPNAV_ACCEL": A_MAX_M_S2, "WP_STOP": 1,
+                   "WPNAV_RADIUS": 1.0},
 }
 COMPANION_PLANNERS = ("minacc", "minsnap", "minenergy")
 PLANNERS = tuple(AUTO_PLANNERS) + COMPANION_PLANNERS
