@@ -62,7 +62,8 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
         self._obstacle_shapes = planning_obstacles(self.obstacles, plan.frame, 2)
         self.min_sep = math.inf
         self.min_clear = math.inf
-        self.energy_start: dict[int, tuple[float | None, float, float]] = {}
+        self.energy_start: dict[int, tuple[float | None, float, float]] = {}  # at arming
+        self.energy_path: dict[int, float | None] = {}  # battery Wh at the trajectory's end
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan")
         self._replan: Future | None = None
         self._replan_reason = ""
@@ -125,6 +126,9 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
         self._update(phase="takeoff")
         alt = {s: float(self.plan.vehicle(s).waypoints_m[0, 2]) for s in self.aps}
         for sysid, ap in self.aps.items():
+            # the measured energy covers the whole flight: from here (arming) to touchdown
+            self.energy_start[sysid] = (ap.energy_wh, ap.energy_integrated_wh,
+                                        ap.vehicle_time_s() or self.clock.now_s())
             if ap.armed and ap.landed is False:
                 ap.set_mode("GUIDED")  # already flying: fly from where it is
                 continue
@@ -185,8 +189,6 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
             self.plan = self._plan_from(here, tau_s=0.0)
         for s, ap in self.aps.items():
             ap.position_listeners.append(self.monitors[s].on_sample)
-            self.energy_start[s] = (ap.energy_wh, ap.energy_integrated_wh,
-                                    ap.vehicle_time_s() or self.clock.now_s())
         self.loop = loop = Periodic(self.clock, self.spec.setpoint_rate_hz)
         raise_thread_priority()
         vt_prev = self._vehicle_times()
@@ -229,7 +231,7 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
             elif w.tau_s >= self.plan.duration_s and w.rate == 1.0:
                 end_since = now if end_since is None else end_since
                 if now - end_since >= self.cfg.settle_s:
-                    self._measure_end()
+                    self.energy_path = {s: ap.energy_wh for s, ap in self.aps.items()}
                     return "completed"
             self._persist_progress(self.clock.now_s(), w.tau_s)
 

@@ -33,7 +33,8 @@ class MissionRecord:
     request: dict  # the mission as POSTed (input schema, JSON)
     state: str = "planned"
     reason: str | None = None
-    phase: str | None = None  # preflight, takeoff, tracking, replanning, finishing
+    phase: str | None = None  # preflight, takeoff, tracking, replanning, finishing, landing,
+    #                           returning (RTL), then None when done
     progress: float = 0.0  # 0..1 of trajectory time
     tracking_rms_m: float | None = None
     tracking_max_m: float | None = None

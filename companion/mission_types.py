@@ -20,6 +20,7 @@ class ExecutorSettings:
     min_battery_pct: float = 30.0
     settle_s: float = 1.0  # after the trajectory's end, before the finish action
     start_tolerance_m: float = 1.0  # farther than this from the planned start: replan
+    landing_timeout_s: float = 300.0  # LAND/RTL to touchdown and disarm, companion clock s
 
 
 @dataclass(frozen=True)

@@ -67,14 +67,19 @@ class OutcomeMixin:
         self.store.update(self.mission_id, persist=persist, progress=progress, **self._stats())
 
     def _measure_end(self) -> None:
+        """Energy (from the autopilot's battery, since arming or since the companion took a
+        flying vehicle over), duration and tracking figures, per vehicle."""
         measured = {}
         for s, ap in self.aps.items():
             vt = ap.vehicle_time_s() or self.clock.now_s()
             e0, i0, t0 = self.energy_start.get(s, (None, 0.0, vt))
             e1 = ap.energy_wh
             st = self.monitors[s].stats
+            e_path = self.energy_path.get(s)
             measured[str(s)] = {
                 "energy_wh": (e1 - e0) if e0 is not None and e1 is not None else None,
+                "energy_path_wh": (e_path - e0) if e0 is not None and e_path is not None
+                else None,
                 "energy_integrated_wh": ap.energy_integrated_wh - i0,
                 "duration_s": vt - t0,  # vehicle time
                 "tracking_rms_m": st.rms_m, "tracking_max_m": st.max_m or None,
@@ -91,6 +96,9 @@ class OutcomeMixin:
         self._update(measured=measured, **self._stats())
 
     def _finish(self) -> None:
+        """The finish action, then (land, RTL) wait until every vehicle is on the ground and
+        disarmed: a mission is done when it has landed, and its measured energy covers the
+        whole flight, arming to touchdown."""
         self._update(phase="finishing", progress=1.0)
         finish = self.spec.finish
         if finish == "hold":
@@ -98,8 +106,30 @@ class OutcomeMixin:
                 end = self.plan.vehicle(s).reference.sample(self.plan.duration_s + 1)
                 ap.hold_position(int(self.clock.now_s() * 1000),
                                  self.frames[s].to_ned(end.position_m), self.yaw_ned[s])
-        else:
-            self._safe_mode("LAND" if finish == "land" else "RTL")
-        self._update(event=f"done: {finish}", state="done", phase=None)
-
-
+            self._measure_end()
+            self._update(event="done: hold", state="done", phase=None)
+            return
+        mode = "LAND" if finish == "land" else "RTL"
+        self._safe_mode(mode)
+        self._update(event=f"finish: {mode}, waiting for touchdown",
+                     phase="landing" if finish == "land" else "returning")
+        deadline = self.clock.now_s() + self.cfg.landing_timeout_s
+        while True:
+            flying = [s for s, ap in self.aps.items() if ap.armed or ap.landed is not True]
+            if not flying:
+                break
+            lost = [s for s in flying if not self.aps[s].connected]
+            if lost:
+                self._measure_end()
+                reason = f"{mode}: autopilot link to sysid {lost} lost before touchdown"
+                self._update(event=reason, state="failed", reason=reason, phase=None)
+                return
+            if self.clock.now_s() > deadline:
+                self._measure_end()
+                reason = (f"{mode}: sysid {flying} not landed and disarmed "
+                          f"{self.cfg.landing_timeout_s:.0f} s after the trajectory's end")
+                self._update(event=reason, state="failed", reason=reason, phase=None)
+                return
+            self.clock.sleep(0.2)
+        self._measure_end()
+        self._update(event=f"done: {finish}, landed and disarmed", state="done", phase=None)
