@@ -18,6 +18,7 @@ URIs::
 from __future__ import annotations
 
 import contextlib
+import select
 import socket
 import time
 from collections import deque
@@ -140,22 +141,18 @@ class TcpServerPort(Port):
         self._clients: list[_SocketLink] = []
 
     def poll(self) -> None:
-        while True:
-            try:
-                sock, addr = self._server.accept()
-            except (BlockingIOError, InterruptedError):
-                break
-            except OSError:
-                break
-            if len(self._clients) >= TCP_MAX_CLIENTS:
-                sock.close()
-                continue
-            sock.setblocking(False)
-            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-            self._clients.append(_SocketLink(f"tcp client {addr[0]}:{addr[1]}", sock))
+        # one select instead of an accept() and a recv() per client that mostly raise
+        # BlockingIOError: the server polls every couple of milliseconds
+        socks = [self._server] + [c.sock for c in self._clients if not c.closed]
+        try:
+            readable = set(select.select(socks, [], [], 0)[0])
+        except (OSError, ValueError):  # a socket closed under us: try them all
+            readable = set(socks)
+        if self._server in readable:
+            readable.update(self._accept())  # a new client's first bytes are read at once
         for link in self._clients:
             link.flush()
-            if link.closed:
+            if link.closed or link.sock not in readable:
                 continue
             try:
                 data = link.sock.recv(MAX_READ_BYTES)
@@ -169,6 +166,24 @@ class TcpServerPort(Port):
                 continue
             link._deliver(data)
         self._clients = [c for c in self._clients if not c.closed]
+
+    def _accept(self) -> list[socket.socket]:
+        new = []
+        while True:
+            try:
+                sock, addr = self._server.accept()
+            except (BlockingIOError, InterruptedError):
+                break
+            except OSError:
+                break
+            if len(self._clients) >= TCP_MAX_CLIENTS:
+                sock.close()
+                continue
+            sock.setblocking(False)
+            sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+            self._clients.append(_SocketLink(f"tcp client {addr[0]}:{addr[1]}", sock))
+            new.append(sock)
+        return new
 
     def links(self) -> list[Link]:
         return list(self._clients)

@@ -10,6 +10,7 @@ import logging
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from firmware_sitl.mavlink.framing import Packed, frame
 from firmware_sitl.mavlink.rates import RateTable
 from firmware_sitl.mavlink.signing import SignatureChecker, configure_outgoing, refresh_timestamp
 from firmware_sitl.transport import Link
@@ -83,17 +84,21 @@ class Channel:
             out.append(msg)
         return out
 
-    def send(self, msg: Message) -> None:
+    def send(self, msg: Message | Packed) -> None:
         """Pack (with this channel's sequence number and signature) and queue for flush()."""
-        refresh_timestamp(self._sender)
-        try:
-            data = msg.pack(self._sender)
-        except Exception as exc:  # a value out of a field's range: a bug, but keep flying
-            log.warning("%s: cannot pack %s: %s", self.name, msg.get_type(), exc)
-            return
+        sender = self._sender
+        refresh_timestamp(sender)
+        if type(msg) is Packed:  # telemetry: payload packed already, framed without pymavlink
+            data = frame(sender, msg.msg_id, msg.crc_extra, msg.payload)
+        else:
+            try:
+                data = msg.pack(sender)
+            except Exception as exc:  # a value out of a field's range: a bug, keep flying
+                log.warning("%s: cannot pack %s: %s", self.name, msg.get_type(), exc)
+                return
         # pack() reads the sequence number but only MAVLink.send() advances it: do it here,
         # so that receivers can count lost frames
-        self._sender.seq = (self._sender.seq + 1) % 256
+        sender.seq = (sender.seq + 1) % 256
         self.sent += 1
         self._out.append(data)
 

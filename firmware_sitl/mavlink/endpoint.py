@@ -9,6 +9,7 @@ A message that breaks a handler is logged and dropped; the vehicle keeps flying.
 from __future__ import annotations
 
 import logging
+import struct
 import time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -18,11 +19,18 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from firmware_sitl.mavlink import setpoints as sp
 from firmware_sitl.mavlink.channel import Channel
 from firmware_sitl.mavlink.commands import CommandService
+from firmware_sitl.mavlink.framing import Packed
 from firmware_sitl.mavlink.missions import MissionService, MissionStore, fence_store
 from firmware_sitl.mavlink.param_service import ParamService, ftp_nak
 from firmware_sitl.mavlink.rates import STREAM_GROUPS
 from firmware_sitl.mavlink.signing import SignatureChecker
-from firmware_sitl.mavlink.telemetry import ENCODERS, STREAMABLE, VehicleFacts, statustext
+from firmware_sitl.mavlink.telemetry import (
+    ENCODERS,
+    STREAMABLE,
+    Encoder,
+    VehicleFacts,
+    statustext,
+)
 from firmware_sitl.params import ParamError
 from firmware_sitl.transport import Port
 from firmware_sitl.types import (
@@ -129,12 +137,19 @@ class VehicleEndpoint:
         fence = bool(self.vehicle.params["FENCE_ENABLE"])
         return VehicleFacts(self.sysid, fence, state, 0xEC05 << 16 | self.sysid)
 
-    def message_for(self, msg_id: int) -> Message | None:
+    def message_for(self, msg_id: int) -> Packed | None:
         encoder = ENCODERS.get(msg_id)
         if encoder is None:
             return None
         tel = self.telemetry()
-        return encoder(tel, self._facts(tel))
+        return self._encode(encoder, tel, self._facts(tel))
+
+    def _encode(self, encoder: Encoder, tel: Telemetry, facts: VehicleFacts) -> Packed | None:
+        try:
+            return encoder(tel, facts)
+        except (struct.error, OverflowError, ValueError) as exc:  # out of range: a bug; fly on
+            log.warning("sysid %d: cannot pack %s: %s", self.sysid, encoder.__name__, exc)
+            return None
 
     # -- I/O -------------------------------------------------------------------------------------
     def poll(self) -> None:
@@ -180,7 +195,7 @@ class VehicleEndpoint:
                 if tel is None:
                     tel = self.telemetry()
                     facts = self._facts(tel)
-                msg = ENCODERS[msg_id](tel, facts)  # type: ignore[arg-type]
+                msg = self._encode(ENCODERS[msg_id], tel, facts)  # type: ignore[arg-type]
                 if msg is not None:
                     ch.send(msg)
         for event in self.vehicle.drain_events():
@@ -194,7 +209,7 @@ class VehicleEndpoint:
         """Write what emit() queued, one write per channel (the server calls this)."""
         self._flush()
 
-    def broadcast(self, msg: Message) -> None:
+    def broadcast(self, msg: Message | Packed) -> None:
         for ch in self._channels.values():
             ch.send(msg)
 
