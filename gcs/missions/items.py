@@ -53,6 +53,17 @@ def vehicle_items(body: dict, sysid: int, home: tuple[float, float, float]) -> l
     return items
 
 
+def obstacle_ring(o: dict) -> list[tuple[float, float]]:
+    """A polygon's vertices (lat, lon); a box's as the rectangle it stands for (the planners
+    keep out of the axis-aligned box around a polygon too, so the keep-out is the same)."""
+    pts = [(v["lat"], v["lon"]) for v in o["vertices"]]
+    if o["kind"] == "polygon":
+        return pts
+    lats, lons = [p[0] for p in pts], [p[1] for p in pts]
+    s, n, w, e = min(lats), max(lats), min(lons), max(lons)
+    return [(s, w), (s, e), (n, e), (n, w)]
+
+
 def _alt(body: dict, w: dict) -> float:
     return float(w["alt_m"] if w.get("alt_m") is not None else body["altitude_m"])
 

@@ -7,6 +7,8 @@ import math
 import re
 import xml.etree.ElementTree as ET
 
+from gcs.missions.items import obstacle_ring
+
 KML_NS = "http://www.opengis.net/kml/2.2"
 # characters XML 1.0 cannot carry at all (ElementTree writes them and the file is then broken)
 NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
@@ -22,6 +24,10 @@ def _circle(lat: float, lon: float, r_m: float, n: int = 48) -> list[tuple[float
     dlon = r_m / (111_320.0 * max(math.cos(math.radians(lat)), 1e-6))
     return [(lat + dlat * math.sin(2 * math.pi * k / n), lon + dlon * math.cos(2 * math.pi * k / n))
             for k in range(n + 1)]
+
+
+def _alt(body: dict, w: dict) -> float:
+    return w["alt_m"] if w.get("alt_m") is not None else body["altitude_m"]
 
 
 def _placemark(doc: ET.Element, name: str, style: str) -> ET.Element:
@@ -55,11 +61,11 @@ def export_kml(body: dict, paths: dict[int, list[dict]] | None = None, note: str
         for i, w in enumerate(v["waypoints"]):
             pt = ET.SubElement(_placemark(folder, f"WP{i + 1}", "route"), "Point")
             ET.SubElement(pt, "altitudeMode").text = "relativeToGround"
-            ET.SubElement(pt, "coordinates").text = f"{w['lon']:.8f},{w['lat']:.8f},{w['alt_m']}"
+            ET.SubElement(pt, "coordinates").text = f"{w['lon']:.8f},{w['lat']:.8f},{_alt(body, w)}"
         line = ET.SubElement(_placemark(folder, "route", "route"), "LineString")
         ET.SubElement(line, "altitudeMode").text = "relativeToGround"
         ET.SubElement(line, "coordinates").text = " ".join(
-            f"{w['lon']:.8f},{w['lat']:.8f},{w['alt_m']}" for w in v["waypoints"])
+            f"{w['lon']:.8f},{w['lat']:.8f},{_alt(body, w)}" for w in v["waypoints"])
         path = (paths or {}).get(v["sysid"])
         if path:
             line = ET.SubElement(_placemark(folder, "planned path", "path"), "LineString")
@@ -67,9 +73,11 @@ def export_kml(body: dict, paths: dict[int, list[dict]] | None = None, note: str
             ET.SubElement(line, "coordinates").text = " ".join(
                 f"{p['lon']:.8f},{p['lat']:.8f},{p['alt_m']:.2f}" for p in path)
     for i, o in enumerate(body.get("obstacles", [])):
-        ring = ([(p["lat"], p["lon"]) for p in o["vertices"]] + [(o["vertices"][0]["lat"],
-                                                                 o["vertices"][0]["lon"])]
-                if o["kind"] == "polygon" else _circle(o["lat"], o["lon"], o["radius_m"]))
+        if o["kind"] == "circle":
+            ring = _circle(o["lat"], o["lon"], o["radius_m"])
+        else:
+            ring = obstacle_ring(o)
+            ring.append(ring[0])
         _polygon(_placemark(doc, f"obstacle {i + 1}", "obstacle"), ring)
     for i, s in enumerate(body.get("sensors", [])):
         _polygon(_placemark(doc, s.get("name") or f"sensor {i + 1}", "sensor"),

@@ -13,7 +13,13 @@ import json
 import math
 
 from gcs.core.errors import InvalidField
-from gcs.missions.items import NAV_TAKEOFF, RawItem, items_to_waypoints, vehicle_items
+from gcs.missions.items import (
+    NAV_TAKEOFF,
+    RawItem,
+    items_to_waypoints,
+    obstacle_ring,
+    vehicle_items,
+)
 
 # the mission's fields mission items cannot carry, kept in a key QGC and MAVSDK ignore
 OPTIONS_KEY = "ecoswarm"
@@ -170,7 +176,7 @@ def export_plan(body: dict, sysid: int, home: tuple[float, float, float]) -> str
     for o in body.get("obstacles", []):
         if o["kind"] in ("polygon", "box"):
             polygons.append({"inclusion": False, "version": 1,
-                             "polygon": _ring(o)})
+                             "polygon": [list(p) for p in obstacle_ring(o)]})
         else:
             circles.append({"inclusion": False, "version": 1,
                             "circle": {"center": [o["lat"], o["lon"]], "radius": o["radius_m"]}})
@@ -184,14 +190,3 @@ def export_plan(body: dict, sysid: int, home: tuple[float, float, float]) -> str
     doc[OPTIONS_KEY] = {"version": 1, "mission": {
         k: body[k] for k in OPTION_FIELDS if k in body}}
     return json.dumps(doc, indent=4)
-
-
-def _ring(o: dict) -> list[list[float]]:
-    """A polygon's vertices; a box's as the rectangle it stands for (the planners keep out of
-    the axis-aligned box around a polygon too, so the keep-out is the same)."""
-    pts = [[v["lat"], v["lon"]] for v in o["vertices"]]
-    if o["kind"] == "polygon":
-        return pts
-    lats, lons = [p[0] for p in pts], [p[1] for p in pts]
-    s, n, w, e = min(lats), max(lats), min(lons), max(lons)
-    return [[s, w], [s, e], [n, e], [n, w]]
