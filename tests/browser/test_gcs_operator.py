@@ -79,9 +79,9 @@ def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> 
     page.mouse.up()
     assert page.locator("#wp-body tr[data-i='1'] input[data-f=lat]").input_value() != lat_before
 
-    # an altitude above the 100 m fence ceiling, typed in the list: refused, field named
+    # an altitude above the 100 m fence ceiling (below the schema's 120 m): refused, field named
     alt = page.locator("#wp-body tr[data-i='0'] input[data-f=alt_m]")
-    alt.fill("500")
+    alt.fill("110")
     alt.dispatch_event("change")
     page.click("#btn-preview")
     text = error_toast(page, "fence ceiling")
