@@ -9,7 +9,7 @@ Records the true trajectory, the tracking error and the electrical energy drawn.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 import numpy as np
@@ -69,9 +69,13 @@ class TrackResult:
         return float(np.mean(self.power_w))
 
 
-def hover_vehicle(cfg: VehicleConfig, altitude_m: float = 10.0, settle_s: float = 8.0) -> Vehicle:
-    """A vehicle armed in GUIDED, hovering at ``altitude_m`` after ``settle_s`` of calm."""
+def hover_vehicle(cfg: VehicleConfig, altitude_m: float = 10.0, settle_s: float = 8.0,
+                  params: Mapping[str, float] | None = None) -> Vehicle:
+    """A vehicle armed in GUIDED, hovering at ``altitude_m`` after ``settle_s`` of calm;
+    ``params`` (e.g. SIM_WIND_*) are set, not persisted, before it arms."""
     v = Vehicle(cfg)
+    for name, value in (params or {}).items():
+        v.params.set(name, value, persist=False)
     v.step(int(2.0 / v.STEP_S))  # GPS fix, home
     for result in (v.set_mode(FlightMode.GUIDED), v.arm(), v.takeoff(altitude_m)):
         if not result.accepted:

@@ -1,17 +1,27 @@
 """Electrical energy (Wh) and mean power (W) of a planned trajectory, two ways (thesis 6.4).
 
 FAST (``estimate_energy_fast``): differential flatness through the SITL's own airframe, mixer and
-power model, vectorised over the samples. In NED with body FRD (firmware_sitl.rigid_body):
-    f     = m (g e_z − a) − c_d v = F b3          thrust vector (N); F collective, b3 body z
-    ḟ     = −m j − c_d a,  f̈ = −m s − c_d j        (j jerk, s snap)
+power law (firmware_sitl/aero.py, the one energy model), vectorised over the samples. In NED
+with body FRD (firmware_sitl.rigid_body), the air mass moving at w (constant, optional):
+    f     = m (g e_z − a) + R D_b(Rᵀ (v − w)) = F b3       thrust vector (N); F collective, b3
+            D_b,i = −½ ρ (C_d A)_i |u_i| u_i                 body z; quadratic body drag on the
+                                                             airspeed, solved for R by a fixed
+                                                             point (drag depends on attitude)
+    ḟ     = −m j + Ḋ,  f̈ = −m s + D̈                        (j jerk, s snap; D's derivatives by
+                                                             differences along the samples)
     ḃ3    = (ḟ − Ḟ b3) / F,  Ḟ = b3·ḟ
     x_b   = (y_c × b3)/|·|, y_b = b3 × x_b         ZYX attitude with yaw ψ, y_c = (−sin ψ, cos ψ, 0)
     p     = −y_b·ḃ3,  q = x_b·ḃ3,  r = (ψ̇ cos θ − q sin φ) / cos φ    (ZYX kinematics)
     ω̇     from snap (p, q; r by differences) or by finite differences of ω
     τ     = I ω̇ + ω × I ω                        (Euler, thesis eq. 3.3 corrected as rigid_body)
-    T_1..4 = mix(F, τ) with the SITL's saturation;  P = Σ c T_i^1.5 + P_avionics (PowerModel)
-The motor lag (30 ms) and the controller's corrections are not modelled here: the estimate is
-what an ideal tracker of the reference would draw.
+    T_1..4 = mix(F, τ) with the SITL's saturation
+    P     = Σ P_rotor(T_i, V sin α, V cos α) + P_avionics   (aero.rotor_power_w_array)
+            V sin α = (v − w)·(−b3), V cos α = |(v − w) − (V sin α)(−b3)|   (disk inflow)
+What the SITL draws beyond this ideal tracker was measured and is left out: the controller's
+attitude activity on noisy sensors (+0.1 % in hover and cruise), the motor lag (30 ms, fed
+forward by the SITL), the tracking lag in a wind the autopilot does not know (energy-neutral at
+steady speed). The estimate is checked against SITL flights within 3 % per mission
+(tests/unit/test_energy_vs_sitl.py).
 
 FAITHFUL (``estimate_energy_faithful``): flies the reference through the SITL vehicle, its PD
 cascade and its battery at 4 ms steps (firmware_sitl.track, as thesis 6.4 integrates the rotor
@@ -33,6 +43,7 @@ from typing import Literal
 import numpy as np
 
 from companion.planning.errors import InvalidInput, PlanningError
+from firmware_sitl.aero import AeroConstants, vehicle_power_w
 from firmware_sitl.airframe import GRAVITY_M_S2, Airframe, load_airframe
 from firmware_sitl.motors import RotorConstants
 from firmware_sitl.power import PowerModel
@@ -40,6 +51,8 @@ from firmware_sitl.power import PowerModel
 Frame = Literal["enu", "ned"]
 SITL_STEP_S = 0.004  # the SITL's control and integration step (thesis attitude loop), s
 DEFAULT_HOVER_ALTITUDE_M = 3.0  # the thesis's flights are at 3-4 m
+DRAG_FIXED_POINT_TOL_N = 1e-9  # thrust ↔ drag-attitude fixed point: change in f between iterates
+DRAG_FIXED_POINT_MAX_ITERATIONS = 40  # it contracts by ~0.04-0.2 per step up to 25 m/s airspeed
 
 
 class EnergyEstimateError(PlanningError):
@@ -174,11 +187,13 @@ class TrajectorySamples:
         jerk = np.gradient(acc, t, axis=0)
         return TrajectorySamples(t - t_k[0], pos, vel, acc, jerk)
 
-    def fast(self, airframe: Airframe | None = None) -> EnergyEstimate:
-        """``estimate_energy_fast`` of these samples (ENU)."""
+    def fast(self, airframe: Airframe | None = None,
+             wind_m_s: np.ndarray | None = None) -> EnergyEstimate:
+        """``estimate_energy_fast`` of these samples (ENU; ``wind_m_s`` ENU m/s)."""
         return estimate_energy_fast(self.t_s, self.position_m, self.velocity_m_s,
                                     self.acceleration_m_s2, self.jerk_m_s3, self.yaw_rad,
-                                    snap_m_s4=self.snap_m_s4, airframe=airframe)
+                                    snap_m_s4=self.snap_m_s4, airframe=airframe,
+                                    wind_m_s=wind_m_s)
 
     def faithful(self, **kwargs) -> EnergyEstimate:
         """``estimate_energy_faithful`` of these samples (ENU); keyword options pass through."""
@@ -233,6 +248,21 @@ def _yaw(yaw: object, n: int) -> np.ndarray | None:
     return np.unwrap(y)
 
 
+def _wind(wind_m_s: object, frame: str) -> np.ndarray | None:
+    """A constant wind vector (3,) in ``frame`` → NED (m/s), or None."""
+    if wind_m_s is None:
+        return None
+    try:
+        w = np.asarray(wind_m_s, dtype=float)
+    except (TypeError, ValueError):
+        raise InvalidInput("wind_m_s is not numeric", field="wind_m_s") from None
+    if w.shape not in ((2,), (3,)) or not np.all(np.isfinite(w)):
+        raise InvalidInput(f"wind_m_s must be 2 or 3 finite numbers (m/s), got {w.shape}",
+                           field="wind_m_s")
+    w = np.append(w, 0.0) if w.shape == (2,) else w
+    return w if frame == "ned" else enu_to_ned(w)
+
+
 def _to_ned(frame: str, *vectors: np.ndarray | None) -> list[np.ndarray | None]:
     if frame not in ("enu", "ned"):
         raise InvalidInput(f"frame must be 'enu' or 'ned', got {frame!r}", field="frame")
@@ -276,7 +306,8 @@ class FlatState:
     """What an ideal tracker needs at each sample (NED world, FRD body, SI units), from flatness.
 
     ``rotation[k]`` maps body FRD to NED (columns x_b, y_b, b3); rates, angular accelerations
-    and torques are body FRD; ``rotor_thrust_n`` (N, 4) after the SITL mixer's saturation.
+    and torques are body FRD; ``rotor_thrust_n`` (N, 4) after the SITL mixer's saturation;
+    ``air_velocity_frd_m_s`` the airspeed vector in body axes (m/s).
     """
 
     thrust_n: np.ndarray
@@ -285,35 +316,78 @@ class FlatState:
     angular_acc_frd_rad_s2: np.ndarray
     torque_frd_nm: np.ndarray
     rotor_thrust_n: np.ndarray
+    air_velocity_frd_m_s: np.ndarray
+
+    @property
+    def disk_inflow_m_s(self) -> tuple[np.ndarray, np.ndarray]:
+        """(V sin α, V cos α) per sample (m/s): thrust along −z body (aero module docstring)."""
+        u = self.air_velocity_frd_m_s
+        return -u[:, 2], np.hypot(u[:, 0], u[:, 1])
 
     @property
     def tilt_rad(self) -> np.ndarray:
         return np.arccos(np.clip(self.rotation[:, 2, 2], -1.0, 1.0))
 
 
-def flat_state(t_s: np.ndarray, vel_ned: np.ndarray, acc_ned: np.ndarray, jerk_ned: np.ndarray,
-               snap_ned: np.ndarray | None, yaw_ned_rad: np.ndarray,
-               airframe: Airframe) -> FlatState:
-    """Thrust, attitude, body rates, torques and rotor thrusts (module docstring equations).
+def _attitude(b3: np.ndarray, yaw_ned_rad: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Body x and y axes (NED) for body z ``b3`` and ZYX yaw ψ."""
+    y_c = np.column_stack((-np.sin(yaw_ned_rad), np.cos(yaw_ned_rad), np.zeros(b3.shape[0])))
+    x_b, _ = _unit(np.cross(y_c, b3))
+    return x_b, np.cross(b3, x_b)
 
-    Arrays are validated NED (N, 3) and (N,); raises InvalidInput where the thrust would not
-    point up (free fall, inverted flight), where the attitude is undefined.
-    """
-    af, n = airframe, t_s.size
-    m, c_d = af.frame.mass_kg, af.frame.drag_n_per_m_s
-    inertia = np.array([af.frame.inertia_xx_kg_m2, af.frame.inertia_yy_kg_m2,
-                        af.frame.inertia_zz_kg_m2])
-    f = m * (np.array([0.0, 0.0, GRAVITY_M_S2]) - acc_ned) - c_d * vel_ned
+
+def _thrust_vector(acc_ned: np.ndarray, air_ned: np.ndarray, yaw_ned_rad: np.ndarray,
+                   af: Airframe) -> tuple[np.ndarray, np.ndarray]:
+    """f = m (g e_z − a) + D(v_air) with the quadratic body drag in the attitude f itself sets
+    (fixed point from the drag-free attitude); returns f (N, NED) and the airspeed in body
+    axes (m/s) at that attitude."""
+    m, a = af.frame.mass_kg, af.aero
+    half_rho_area = 0.5 * af.power.air_density_kg_m3 * np.array(
+        [a.drag_area_front_m2, a.drag_area_side_m2, a.drag_area_top_m2])
+    base = m * (np.array([0.0, 0.0, GRAVITY_M_S2]) - acc_ned)
+    f = base
+    for _ in range(DRAG_FIXED_POINT_MAX_ITERATIONS):
+        if np.any(f[:, 2] <= 1e-6 * m):
+            raise InvalidInput("the trajectory asks for free fall or inverted flight "
+                               "(thrust would not point up)", field="acc_m_s2")
+        b3, _ = _unit(f)
+        x_b, y_b = _attitude(b3, yaw_ned_rad)
+        u = np.column_stack((_dot(air_ned, x_b), _dot(air_ned, y_b), _dot(air_ned, b3)))
+        drag_body = -half_rho_area * np.abs(u) * u
+        f, previous = base + (drag_body[:, :1] * x_b + drag_body[:, 1:2] * y_b
+                              + drag_body[:, 2:] * b3), f
+        if np.max(np.abs(f - previous)) < DRAG_FIXED_POINT_TOL_N:
+            break
     if np.any(f[:, 2] <= 1e-6 * m):
         raise InvalidInput("the trajectory asks for free fall or inverted flight "
                            "(thrust would not point up)", field="acc_m_s2")
+    b3, _ = _unit(f)
+    x_b, y_b = _attitude(b3, yaw_ned_rad)
+    return f, np.column_stack((_dot(air_ned, x_b), _dot(air_ned, y_b), _dot(air_ned, b3)))
+
+
+def flat_state(t_s: np.ndarray, vel_ned: np.ndarray, acc_ned: np.ndarray, jerk_ned: np.ndarray,
+               snap_ned: np.ndarray | None, yaw_ned_rad: np.ndarray,
+               airframe: Airframe, wind_ned_m_s: np.ndarray | None = None) -> FlatState:
+    """Thrust, attitude, body rates, torques and rotor thrusts (module docstring equations).
+
+    Arrays are validated NED (N, 3) and (N,); ``wind_ned_m_s`` the air mass's constant velocity
+    (3,), NED m/s. Raises InvalidInput where the thrust would not point up (free fall, inverted
+    flight), where the attitude is undefined.
+    """
+    af, n = airframe, t_s.size
+    m = af.frame.mass_kg
+    inertia = np.array([af.frame.inertia_xx_kg_m2, af.frame.inertia_yy_kg_m2,
+                        af.frame.inertia_zz_kg_m2])
+    wind = np.zeros(3) if wind_ned_m_s is None else np.asarray(wind_ned_m_s, dtype=float)
+    f, air_body = _thrust_vector(acc_ned, vel_ned - wind, yaw_ned_rad, af)
+    drag = f - m * (np.array([0.0, 0.0, GRAVITY_M_S2]) - acc_ned)
+    drag_dot = np.gradient(drag, t_s, axis=0) if n > 2 else np.zeros_like(drag)
     b3, thrust = _unit(f)
-    f_dot = -m * jerk_ned - c_d * acc_ned
+    f_dot = -m * jerk_ned + drag_dot
     thrust_dot = _dot(b3, f_dot)
     b3_dot = (f_dot - thrust_dot[:, None] * b3) / thrust[:, None]
-    y_c = np.column_stack((-np.sin(yaw_ned_rad), np.cos(yaw_ned_rad), np.zeros(n)))
-    x_b, _ = _unit(np.cross(y_c, b3))
-    y_b = np.cross(b3, x_b)
+    x_b, y_b = _attitude(b3, yaw_ned_rad)
     p = -_dot(y_b, b3_dot)
     q = _dot(x_b, b3_dot)
     roll = np.arctan2(y_b[:, 2], b3[:, 2])
@@ -323,7 +397,8 @@ def flat_state(t_s: np.ndarray, vel_ned: np.ndarray, acc_ned: np.ndarray, jerk_n
     if snap_ned is None:
         omega_dot = np.gradient(omega, t_s, axis=0)
     else:
-        f_ddot = -m * snap_ned - c_d * jerk_ned
+        drag_ddot = np.gradient(drag_dot, t_s, axis=0) if n > 2 else np.zeros_like(drag)
+        f_ddot = -m * snap_ned + drag_ddot
         thrust_ddot = _dot(b3_dot, f_dot) + _dot(b3, f_ddot)
         b3_ddot = (f_ddot - thrust_ddot[:, None] * b3
                    - 2.0 * thrust_dot[:, None] * b3_dot) / thrust[:, None]
@@ -335,7 +410,8 @@ def flat_state(t_s: np.ndarray, vel_ned: np.ndarray, acc_ned: np.ndarray, jerk_n
             np.gradient(r, t_s)))
     torque = inertia * omega_dot + np.cross(omega, inertia * omega)
     rotors = mix_vectorised(thrust, torque, RotorConstants.of(af))
-    return FlatState(thrust, np.stack((x_b, y_b, b3), axis=2), omega, omega_dot, torque, rotors)
+    return FlatState(thrust, np.stack((x_b, y_b, b3), axis=2), omega, omega_dot, torque, rotors,
+                     air_body)
 
 
 def estimate_energy_fast(
@@ -349,12 +425,15 @@ def estimate_energy_fast(
     *,
     snap_m_s4: np.ndarray | None = None,
     airframe: Airframe | None = None,
+    wind_m_s: np.ndarray | None = None,
 ) -> EnergyEstimate:
     """Energy (Wh) and power (W) of an ideally tracked trajectory by differential flatness.
 
     Samples (N, 2|3) at times t_s (N,) in ``frame`` (see module docstring for ENU ↔ NED). Jerk
     defaults to finite differences of the acceleration, angular accelerations to finite
-    differences of the body rates unless snap is given. Energy is the trapezoid integral of the
+    differences of the body rates unless snap is given. ``wind_m_s``: the air mass's constant
+    velocity (3,) in ``frame`` (m/s; ENU by default: (5, 0, 0) is a west wind blowing east);
+    airspeed, not ground speed, drives drag and power. Energy is the trapezoid integral of the
     power over [t_0, t_N-1]. Raises InvalidInput on malformed input.
     """
     t = _times(t_s)
@@ -370,10 +449,11 @@ def estimate_energy_fast(
     if jerk is None:
         jerk = np.gradient(acc, t, axis=0)
     af = airframe or _default_airframe()
-    state = flat_state(t, vel, acc, jerk, snap, yaw_ned, af)
-    rc, pm = RotorConstants.of(af), PowerModel.of(af)
+    wind = _wind(wind_m_s, frame)
+    state = flat_state(t, vel, acc, jerk, snap, yaw_ned, af, wind)
+    rc = RotorConstants.of(af)
     rotors = state.rotor_thrust_n
-    power = pm.avionics_w + pm.coefficient_w_per_n15 * np.sum(rotors**1.5, axis=1)
+    power = vehicle_power_w(AeroConstants.of(af), rotors, *state.disk_inflow_m_s)
     saturated = np.any((rotors <= rc.thrust_min_n + 1e-9) | (rotors >= rc.thrust_max_n - 1e-9),
                        axis=1)
     return _estimate("fast", t - t[0], power, af, float(np.max(state.tilt_rad)),
@@ -401,7 +481,8 @@ def _default_airframe() -> Airframe:
 
 
 def hover_power_w(airframe: Airframe | None = None) -> float:
-    """Electrical power (W) in hover: four rotors at m g / 4 through the SITL's PowerModel."""
+    """Electrical power (W) in hover in still air: four rotors at m g / 4 through the SITL's
+    PowerModel (firmware_sitl.aero's law)."""
     af = airframe or _default_airframe()
     return PowerModel.of(af).electrical_power_w((af.hover_thrust_per_rotor_n,) * 4, armed=True)
 
@@ -421,8 +502,13 @@ def estimate_energy_faithful(
     hover_altitude_m: float | None = None,
     setpoint_rate_hz: float = 250.0,
     tail_s: float = 0.5,
+    wind_m_s: np.ndarray | None = None,
+    turbulence_m_s: float = 0.0,
 ) -> EnergyEstimate:
     """Fly the trajectory in the SITL (vehicle, PD cascade, motors, battery at 4 ms) and measure.
+
+    ``wind_m_s`` (3,) in ``frame``, m/s, and ``turbulence_m_s`` set the SITL's SIM_WIND_*
+    parameters before take-off (firmware_sitl.wind); the autopilot is not told the wind.
 
     The vehicle takes off to ``hover_altitude_m`` (default: the start's height if 3-D and
     ≥ 1 m, else 3 m), settles, then tracks the samples relative to their first position,
@@ -434,6 +520,7 @@ def estimate_energy_faithful(
     """
     from firmware_sitl.track import fly_reference, hover_vehicle
     from firmware_sitl.vehicle import VehicleConfig
+    from firmware_sitl.wind import settings_for_velocity
 
     t = _times(t_s)
     n = t.size
@@ -461,8 +548,15 @@ def estimate_energy_faithful(
         return ((row[0], row[1], row[2]), (row[3], row[4], row[5]), (row[6], row[7], row[8]),
                 float(row[9]), float(row[10]))
 
+    wind = _wind(wind_m_s, frame)
+    settings = settings_for_velocity((0.0, 0.0, 0.0) if wind is None else tuple(wind),
+                                     float(turbulence_m_s))
+    params = {"SIM_WIND_SPD": settings.speed_m_s, "SIM_WIND_DIR": settings.from_direction_deg,
+              "SIM_WIND_DIR_Z": settings.vertical_direction_deg,
+              "SIM_WIND_TURB": settings.turbulence_m_s}
     try:
-        vehicle = hover_vehicle(VehicleConfig(noise=noise, seed=seed), hover_altitude_m)
+        vehicle = hover_vehicle(VehicleConfig(noise=noise, seed=seed), hover_altitude_m,
+                                params=params)
         track = fly_reference(vehicle, reference, duration, setpoint_rate_hz, tail_s)
     except RuntimeError as exc:
         raise EnergyEstimateError(f"SITL flight failed: {exc}") from exc

@@ -1,7 +1,8 @@
 """Energy of a trajectory (companion.planning.energy): fast flatness estimate and SITL flight.
 
-Reference values come from the SITL's own pieces (airframe, mixer, power model) evaluated
-independently here, or from closed-form cases (hover, constant-velocity drag).
+Reference values come from the SITL's own pieces (airframe, mixer, aero power law) evaluated
+independently here, or from closed-form cases (hover, steady level flight: aero.level_flight).
+The estimate against SITL flights per mission, with wind and noise: test_energy_vs_sitl.py.
 """
 
 from __future__ import annotations
@@ -24,13 +25,13 @@ from companion.planning.energy import (
 )
 from companion.planning.errors import InvalidInput
 from companion.planning.timing import plan_min_derivative
-from firmware_sitl import motors
+from firmware_sitl import aero, motors
 from firmware_sitl.airframe import GRAVITY_M_S2, load_airframe
-from firmware_sitl.power import PowerModel
 
 pytestmark = pytest.mark.unit
 
 AF = load_airframe()
+K = aero.AeroConstants.of(AF)
 WAYPOINTS = np.array([[0.0, 0.0, 3.0], [20.0, 10.0, 3.0], [30.0, -5.0, 4.0], [10.0, -15.0, 3.5]])
 
 
@@ -48,10 +49,11 @@ def min_snap_flight() -> tuple[TrajectorySamples, EnergyEstimate, EnergyEstimate
 
 
 def test_hover_power_is_the_sitl_airframe_momentum_theory_value():
-    pm = PowerModel.of(AF)
+    p = AF.power
     per_rotor = AF.frame.mass_kg * GRAVITY_M_S2 / 4.0
-    expected = pm.avionics_w + 4.0 * pm.coefficient_w_per_n15 * per_rotor**1.5
-    assert hover_power_w() == pytest.approx(expected, rel=1e-12)
+    ideal = per_rotor**1.5 / math.sqrt(2.0 * p.air_density_kg_m3 * AF.rotor.disk_area_m2)
+    expected = p.avionics_power_w + 4.0 * ideal / (p.figure_of_merit * p.motor_esc_efficiency)
+    assert hover_power_w() == pytest.approx(expected, rel=1e-9)  # Glauert's Newton solve
     assert 185.0 < expected < 200.0  # GUIDE 3: ~190 W for the 1.54 kg F450, 10" props
 
 
@@ -81,18 +83,27 @@ def test_fast_and_faithful_agree_on_a_smooth_min_snap_flight(min_snap_flight):
     assert fast.energy_wh == pytest.approx(flown.energy_wh, rel=0.02)
     assert fast.peak_power_w == pytest.approx(flown.peak_power_w, rel=0.05)
     assert flown.rms_error_m < 0.2
-    assert fast.mean_power_w > hover_power_w()  # manoeuvring costs more than hovering
+    # flying at a few m/s costs less than hovering (translational lift, GUIDE 3), the
+    # accelerations more: the peak is above hover
+    assert fast.mean_power_w < hover_power_w() - 3.0
+    assert fast.peak_power_w > hover_power_w()
 
 
-def test_more_aggressive_trajectory_costs_more_power():
-    powers_fast, powers_flown = [], []
+def test_faster_flight_of_the_same_path_costs_less_energy_and_more_peak_power():
+    """Forward flight: the a_max 2 flight (5.5 m/s peak, 19 s) draws less mean power and
+    about half the energy of the a_max 0.5 one (2.8 m/s, 39 s), but a higher peak."""
+    fast, flown = [], []
     for a_max in (0.5, 2.0):
         samples = TrajectorySamples.from_polynomial(plan_min_derivative(WAYPOINTS, 3, 10.0,
                                                                         a_max))
-        powers_fast.append(samples.fast().mean_power_w)
-        powers_flown.append(samples.faithful().mean_power_w)
-    assert powers_fast[1] > powers_fast[0] + 0.5
-    assert powers_flown[1] > powers_flown[0] + 0.5
+        fast.append(samples.fast())
+        flown.append(samples.faithful())
+    for est in (fast, flown):
+        assert est[1].mean_power_w < est[0].mean_power_w - 3.0
+        assert est[1].energy_wh < 0.6 * est[0].energy_wh
+        assert est[1].peak_power_w > est[0].peak_power_w + 1.0
+    for a, b in zip(fast, flown, strict=True):
+        assert a.energy_wh == pytest.approx(b.energy_wh, rel=0.01)
 
 
 def test_snap_and_finite_differences_give_the_same_energy(min_snap_flight):
@@ -106,18 +117,38 @@ def test_snap_and_finite_differences_give_the_same_energy(min_snap_flight):
     np.testing.assert_allclose(without.power_w, with_snap.power_w, rtol=1e-4)
 
 
-def test_constant_velocity_pays_the_linear_drag():
-    n, speed = 501, 4.0
+def _level_tilt(speed_m_s: float, forward_force_n: float) -> tuple[float, float]:
+    """Tilt (rad) and thrust (N) of level flight at airspeed V with an extra forward force
+    m a: the fixed point of aero.level_flight's balance, written independently (scalar)."""
+    h, w, theta = 0.5 * K.air_density_kg_m3, AF.weight_n, 0.0
+    for _ in range(60):
+        drag_x = h * K.drag_area_x_m2 * (speed_m_s * math.cos(theta)) ** 2
+        drag_z = h * K.drag_area_z_m2 * (speed_m_s * math.sin(theta)) ** 2
+        horizontal = forward_force_n + drag_x * math.cos(theta) + drag_z * math.sin(theta)
+        vertical = w - drag_x * math.sin(theta) + drag_z * math.cos(theta)
+        theta = math.atan2(horizontal, vertical)
+    return theta, math.hypot(horizontal, vertical)
+
+
+def _uniform_rotor_power(speed_m_s: float, tilt_rad: float, thrust_n: float) -> float:
+    rotor = aero.rotor_power_w(thrust_n / 4.0, speed_m_s * math.sin(tilt_rad),
+                               speed_m_s * math.cos(tilt_rad), *K.rotor_args)
+    return AF.power.avionics_power_w + 4.0 * rotor
+
+
+@pytest.mark.parametrize("speed", [4.0, 8.0, 12.0, 15.0])
+def test_constant_velocity_is_steady_level_flight_with_quadratic_drag(speed):
+    n = 501
     t = np.linspace(0.0, 5.0, n)
     vel = np.tile([speed, 0.0, 0.0], (n, 1))
     pos = np.column_stack((speed * t, np.zeros(n), np.full(n, 3.0)))
     est = estimate_energy_fast(t, pos, vel, np.zeros((n, 3)))
-    pm = PowerModel.of(AF)
-    thrust = math.hypot(AF.weight_n, AF.frame.drag_n_per_m_s * speed)
-    expected = pm.avionics_w + 4.0 * pm.coefficient_w_per_n15 * (thrust / 4.0) ** 1.5
-    assert est.mean_power_w == pytest.approx(expected, rel=1e-9)
-    assert est.max_tilt_rad == pytest.approx(
-        math.atan2(AF.frame.drag_n_per_m_s * speed, AF.weight_n), rel=1e-9)
+    tilt, thrust = _level_tilt(speed, 0.0)
+    assert est.mean_power_w == pytest.approx(_uniform_rotor_power(speed, tilt, thrust),
+                                             rel=1e-9)
+    assert est.max_tilt_rad == pytest.approx(tilt, rel=1e-9)
+    curve = aero.level_flight(K, AF.frame.mass_kg, speed)
+    assert est.mean_power_w == pytest.approx(float(curve["power_w"][0]), rel=1e-6)
 
 
 def test_constant_horizontal_acceleration_tilts_and_raises_thrust():
@@ -127,11 +158,33 @@ def test_constant_horizontal_acceleration_tilts_and_raises_thrust():
     v = np.column_stack((np.zeros(n), acc * t, np.zeros(n)))
     p = np.column_stack((np.zeros(n), 0.5 * acc * t**2, np.zeros(n)))
     est = estimate_energy_fast(t, p, v, a)
-    pm = PowerModel.of(AF)
-    m, c = AF.frame.mass_kg, AF.frame.drag_n_per_m_s
-    thrust = np.hypot(AF.weight_n, m * acc + c * acc * t)
-    expected = pm.avionics_w + 4.0 * pm.coefficient_w_per_n15 * (thrust / 4.0) ** 1.5
-    np.testing.assert_allclose(est.power_w, expected, rtol=1e-9)
+    expected = [_uniform_rotor_power(acc * ti, *_level_tilt(acc * ti, AF.frame.mass_kg * acc))
+                for ti in t]
+    # the tilt grows with the drag: a small pitch acceleration, rotor thrusts a hair apart
+    np.testing.assert_allclose(est.power_w, expected, rtol=1e-5)
+
+
+def test_wind_is_airspeed_for_the_estimate():
+    n = 501
+    t = np.linspace(0.0, 5.0, n)
+    zero = np.zeros((n, 3))
+    hover_in_wind = estimate_energy_fast(t, zero, zero, zero, wind_m_s=[0.0, 8.0, 0.0])
+    still = float(aero.level_flight(K, AF.frame.mass_kg, 8.0)["power_w"][0])
+    assert hover_in_wind.mean_power_w == pytest.approx(still, rel=1e-6)
+    assert hover_in_wind.mean_power_w < 0.9 * hover_power_w()
+    vel = np.tile([10.0, 0.0, 0.0], (n, 1))  # east at 10 m/s over the ground
+    pos = np.column_stack((10.0 * t, np.zeros(n), np.full(n, 3.0)))
+    head = estimate_energy_fast(t, pos, vel, zero, wind_m_s=[-5.0, 0.0, 0.0])
+    tail = estimate_energy_fast(t, pos, vel, zero, wind_m_s=[5.0, 0.0, 0.0])
+    for est, airspeed in ((head, 15.0), (tail, 5.0)):
+        curve = aero.level_flight(K, AF.frame.mass_kg, airspeed)
+        assert est.mean_power_w == pytest.approx(float(curve["power_w"][0]), rel=1e-6)
+    ned = estimate_energy_fast(t, enu_to_ned(pos), enu_to_ned(vel), zero, frame="ned",
+                               wind_m_s=enu_to_ned(np.array([-5.0, 0.0, 0.0])))
+    assert ned.energy_wh == pytest.approx(head.energy_wh, rel=1e-12)
+    with pytest.raises(InvalidInput) as info:
+        estimate_energy_fast(t, pos, vel, zero, wind_m_s=[1.0, np.nan, 0.0])
+    assert info.value.field == "wind_m_s"
 
 
 def test_frames_enu_and_ned_give_the_same_estimate(min_snap_flight):
