@@ -13,12 +13,18 @@ accelerometer bias), predicted at 250 Hz from the rotated accelerometer and corr
 (10 Hz, north/east/down velocity and north/east position) and the barometer (50 Hz, down).
 The gains are those of a critically damped filter with time constant tau: k1 = 3/tau,
 k2 = 3/tau^2, k3 = 1/tau^3 per second of correction.
+
+The 250 Hz prediction and the Euler angles are compiled with numba (``_predict``,
+``_euler_zyx``; no fastmath, so the same IEEE operations as the Python they replaced, bit for
+bit): predict + estimate take about half the CPU time of the plain-Python form.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+
+from numba import njit
 
 from firmware_sitl.airframe import GRAVITY_M_S2
 from firmware_sitl.sensors import GpsFix, ImuSample
@@ -65,58 +71,23 @@ class Estimator:
     def predict(self, imu: ImuSample, heading_rad: float, dt_s: float, on_ground: bool) -> None:
         qw, qx, qy, qz = self.q
         fx, fy, fz = imu.specific_force_m_s2
-        # heading error about NED down, expressed in body axes (third row of R)
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        dyaw = math.remainder(heading_rad - yaw, math.tau)
-        r31, r32 = 2 * (qx * qz - qw * qy), 2 * (qy * qz + qw * qx)
-        r33 = 1 - 2 * (qx * qx + qy * qy)
-        # the tilt correction of the last GPS fix, NED -> body: R^T c
-        cn, ce, cd = self._tilt_rate_ned
-        cx = (1 - 2 * (qy * qy + qz * qz)) * cn + 2 * (qx * qy + qw * qz) * ce + r31 * cd
-        cy = 2 * (qx * qy - qw * qz) * cn + (1 - 2 * (qx * qx + qz * qz)) * ce + r32 * cd
-        cz = 2 * (qx * qz + qw * qy) * cn + 2 * (qy * qz - qw * qx) * ce + r33 * cd
-        b = self.gyro_bias
-        ki = _KI_GYRO / _KP_TILT * dt_s
-        b[0] -= ki * cx
-        b[1] -= ki * cy
-        b[2] -= ki * cz
         gx, gy, gz = imu.gyro_rad_s
-        p, r_q, r = gx - b[0], gy - b[1], gz - b[2]
-        self.rates = (p, r_q, r)
-        wx = p + cx + _KP_YAW * dyaw * r31
-        wy = r_q + cy + _KP_YAW * dyaw * r32
-        wz = r + cz + _KP_YAW * dyaw * r33
-        h = 0.5 * dt_s
-        nw = qw - h * (qx * wx + qy * wy + qz * wz)
-        nx = qx + h * (qw * wx + qy * wz - qz * wy)
-        ny = qy + h * (qw * wy - qx * wz + qz * wx)
-        nz = qz + h * (qw * wz + qx * wy - qy * wx)
-        n = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
-        self.q = [nw * n, nx * n, ny * n, nz * n]
-        # translation: a_ned = R f + g, less the learned bias
-        qw, qx, qy, qz = self.q
-        a = (
-            (1 - 2 * (qy * qy + qz * qz)) * fx + 2 * (qx * qy - qw * qz) * fy
-            + 2 * (qx * qz + qw * qy) * fz,
-            2 * (qx * qy + qw * qz) * fx + (1 - 2 * (qx * qx + qz * qz)) * fy
-            + 2 * (qy * qz - qw * qx) * fz,
-            2 * (qx * qz - qw * qy) * fx + 2 * (qy * qz + qw * qx) * fy
-            + (1 - 2 * (qx * qx + qy * qy)) * fz + GRAVITY_M_S2,
-        )
+        cn, ce, cd = self._tilt_rate_ned
+        b, pos, vel, ab = self.gyro_bias, self.pos, self.vel, self.acc_bias
+        (qw, qx, qy, qz, b0, b1, b2, p, q, r, s0, s1, s2, n, e, d, vn, ve, vd) = _predict(
+            qw, qx, qy, qz, fx, fy, fz, gx, gy, gz, heading_rad, dt_s, cn, ce, cd,
+            b[0], b[1], b[2], pos[0], pos[1], pos[2], vel[0], vel[1], vel[2],
+            ab[0], ab[1], ab[2], on_ground)
+        self.q = [qw, qx, qy, qz]
+        self.gyro_bias = [b0, b1, b2]
+        self.rates = (p, q, r)
         sf = self._sf_sum
-        sf[0] += a[0] * dt_s
-        sf[1] += a[1] * dt_s
-        sf[2] += (a[2] - GRAVITY_M_S2) * dt_s
+        sf[0] += s0
+        sf[1] += s1
+        sf[2] += s2
         self._sf_time += dt_s
-        pos, vel, ab = self.pos, self.vel, self.acc_bias
-        for i in range(3):
-            acc = a[i] - ab[i]
-            pos[i] += (vel[i] + 0.5 * acc * dt_s) * dt_s
-            vel[i] += acc * dt_s
-        if on_ground:  # resting on the ground: zero-velocity update, no drift while landed
-            vel[0] = vel[1] = vel[2] = 0.0
-            pos[2] = min(pos[2], GROUND_DOWN_M)
-
+        self.pos = [n, e, d]
+        self.vel = [vn, ve, vd]
 
     # -- corrections ----
     def correct_gps(self, fix: GpsFix) -> None:
@@ -167,8 +138,89 @@ class Estimator:
 
     # -- output ----
     def estimate(self) -> NavEstimate:
-        qw, qx, qy, qz = self.q
-        roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
-        pitch = math.asin(max(-1.0, min(1.0, 2.0 * (qw * qy - qz * qx))))
-        yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        roll, pitch, yaw = _euler_zyx(*self.q)
         return NavEstimate(tuple(self.pos), tuple(self.vel), roll, pitch, yaw, self.rates)
+
+
+# -- the 250 Hz arithmetic, compiled (numba, no fastmath: IEEE operations in source order) ----
+@njit(cache=True)
+def _remainder(x: float, y: float) -> float:
+    """``math.remainder`` (IEEE 754 remainder, exact) for finite ``x`` and ``y`` > 0, as
+    CPython computes it; numba has no math.remainder."""
+    if not (math.isfinite(x) and math.isfinite(y)) or y == 0.0:
+        return math.nan if not math.isnan(x) else x
+    absx, absy = abs(x), abs(y)
+    m = absx % absy  # both >= 0: Python's % is C's fmod, exact
+    c = absy - m
+    if m < c:
+        r = m
+    elif m > c:
+        r = -c
+    else:  # half-way: the even multiple
+        r = m - 2.0 * ((0.5 * (absx - m)) % absy)
+    return math.copysign(1.0, x) * r
+
+
+@njit(cache=True)
+def _predict(qw, qx, qy, qz, fx, fy, fz, gx, gy, gz, heading_rad, dt_s, cn, ce, cd,
+             b0, b1, b2, n, e, d, vn, ve, vd, ab0, ab1, ab2, on_ground):
+    """One prediction step: attitude (gyro less bias, GPS tilt and heading corrections),
+    then position and velocity from the rotated accelerometer. Returns the new quaternion,
+    gyro bias, body rates, the specific-force increment and the new position and velocity."""
+    # R (body -> NED) of the current attitude
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    r11, r21 = 1.0 - 2.0 * (yy + zz), 2.0 * (xy + wz)
+    # heading error about NED down, expressed in body axes (third row of R)
+    yaw = math.atan2(r21, r11)
+    dyaw = _remainder(heading_rad - yaw, 2.0 * math.pi)
+    r31, r32 = 2.0 * (xz - wy), 2.0 * (yz + wx)
+    r33 = 1.0 - 2.0 * (xx + yy)
+    # the tilt correction of the last GPS fix, NED -> body: R^T c
+    cx = r11 * cn + r21 * ce + r31 * cd
+    cy = 2.0 * (xy - wz) * cn + (1.0 - 2.0 * (xx + zz)) * ce + r32 * cd
+    cz = 2.0 * (xz + wy) * cn + 2.0 * (yz - wx) * ce + r33 * cd
+    ki = _KI_GYRO / _KP_TILT * dt_s
+    b0, b1, b2 = b0 - ki * cx, b1 - ki * cy, b2 - ki * cz
+    p, q, r = gx - b0, gy - b1, gz - b2
+    ky = _KP_YAW * dyaw
+    ox = p + cx + ky * r31
+    oy = q + cy + ky * r32
+    oz = r + cz + ky * r33
+    h = 0.5 * dt_s
+    nw = qw - h * (qx * ox + qy * oy + qz * oz)
+    nx = qx + h * (qw * ox + qy * oz - qz * oy)
+    ny = qy + h * (qw * oy - qx * oz + qz * ox)
+    nz = qz + h * (qw * oz + qx * oy - qy * ox)
+    k = 1.0 / math.sqrt(nw * nw + nx * nx + ny * ny + nz * nz)
+    qw, qx, qy, qz = nw * k, nx * k, ny * k, nz * k
+    # translation: a_ned = R f + g, less the learned bias
+    xx, yy, zz = qx * qx, qy * qy, qz * qz
+    xy, xz, yz = qx * qy, qx * qz, qy * qz
+    wx, wy, wz = qw * qx, qw * qy, qw * qz
+    a0 = (1.0 - 2.0 * (yy + zz)) * fx + 2.0 * (xy - wz) * fy + 2.0 * (xz + wy) * fz
+    a1 = 2.0 * (xy + wz) * fx + (1.0 - 2.0 * (xx + zz)) * fy + 2.0 * (yz - wx) * fz
+    a2 = 2.0 * (xz - wy) * fx + 2.0 * (yz + wx) * fy + (1.0 - 2.0 * (xx + yy)) * fz \
+        + GRAVITY_M_S2
+    acc0, acc1, acc2 = a0 - ab0, a1 - ab1, a2 - ab2
+    n += (vn + 0.5 * acc0 * dt_s) * dt_s
+    e += (ve + 0.5 * acc1 * dt_s) * dt_s
+    d += (vd + 0.5 * acc2 * dt_s) * dt_s
+    if on_ground:  # resting on the ground: zero-velocity update, no drift while landed
+        vn = ve = vd = 0.0
+        d = GROUND_DOWN_M if d > GROUND_DOWN_M else d  # min(d, GROUND_DOWN_M), NaN kept
+    else:
+        vn, ve, vd = vn + acc0 * dt_s, ve + acc1 * dt_s, vd + acc2 * dt_s
+    return (qw, qx, qy, qz, b0, b1, b2, p, q, r, a0 * dt_s, a1 * dt_s,
+            (a2 - GRAVITY_M_S2) * dt_s, n, e, d, vn, ve, vd)
+
+
+@njit(cache=True)
+def _euler_zyx(qw, qx, qy, qz):
+    roll = math.atan2(2.0 * (qw * qx + qy * qz), 1.0 - 2.0 * (qx * qx + qy * qy))
+    s = 2.0 * (qw * qy - qz * qx)
+    s = s if s < 1.0 else 1.0  # max(-1.0, min(1.0, s)) as Python evaluates it, NaN included
+    pitch = math.asin(s if s > -1.0 else -1.0)
+    yaw = math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    return roll, pitch, yaw
