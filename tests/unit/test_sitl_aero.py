@@ -202,7 +202,7 @@ def test_sitl_level_flight_power_curve(power_curve):
     best = min(speeds, key=power_curve.get)
     assert 5.0 <= best <= 10.0
     assert 0.75 * hover <= power_curve[best] <= 0.92 * hover  # 8-25 % below hover
-    assert power_curve[14.0] > 0.99 * hover and power_curve[15.0] > hover
+    assert power_curve[12.0] < hover < power_curve[14.0] < power_curve[15.0]  # crosses at 13.1
     assert power_curve[15.0] > power_curve[8.0] + 40.0  # drag work: 15 m/s costs more per s
     for s in speeds:  # the SITL flies the model's steady level-flight curve
         model = float(aero.level_flight(K, AF.frame.mass_kg, s)["power_w"][0])
