@@ -11,6 +11,8 @@ from firmware_sitl.types import GeoPoint, Telemetry
 if TYPE_CHECKING:
     from firmware_sitl.vehicle import Vehicle
 
+NO_FIX = GeoPoint(0.0, 0.0, 0.0)
+
 
 def snapshot(v: Vehicle) -> Telemetry:
     est = v.est
@@ -20,7 +22,7 @@ def snapshot(v: Vehicle) -> Telemetry:
     fix = v.last_gps
     bat = v.battery.state
     hover = v.airframe.weight_n
-    no_fix = GeoPoint(0.0, 0.0, 0.0)
+    rc, pwm = v.rotors, motors.pwm_us
     gs = math.hypot(vel[0], vel[1])
     return Telemetry(
         time_s=v.time_s,
@@ -41,7 +43,7 @@ def snapshot(v: Vehicle) -> Telemetry:
         gps_fix_type=fix.fix_type if fix else 0,
         gps_satellites=fix.satellites if fix else 0,
         gps_position=v.ned_to_geodetic(fix.position_ned_m) if fix and fix.fix_type >= 3
-        else no_fix,
+        else NO_FIX,
         gps_eph_m=fix.eph_m if fix else 99.99,
         gps_epv_m=fix.epv_m if fix else 99.99,
         gps_ground_speed_m_s=math.hypot(*fix.velocity_ned_m_s[:2]) if fix else 0.0,
@@ -56,8 +58,8 @@ def snapshot(v: Vehicle) -> Telemetry:
         ground_speed_m_s=gs,
         climb_rate_m_s=-vel[2],
         throttle_pct=min(100.0, 100.0 * v.thrust_cmd_n / (2.0 * hover)) if v.armed else 0.0,
-        motor_pwm_us=tuple(motors.pwm_us(w, v.rotors) if v.armed else 1000
-                           for w in v.rotor_speeds),
+        motor_pwm_us=tuple([pwm(w, rc) for w in v.rotor_speeds] if v.armed
+                           else [1000] * len(v.rotor_speeds)),
         rotor_speed_rad_s=v.rotor_speeds,
         prearm_ok=v.prearm_failure() is None,
         sensors_healthy=fix is not None and fix.fix_type >= 3,
