@@ -20,7 +20,8 @@ from companion.planning.geometry import Box, Circle, Cylinder, Obstacle, point_i
 
 DISCRETE_PLANNERS = ("optacc", "optdacc", "optddacc", "irrtoptacc", "irrtoptdacc", "irrtoptddacc")
 POLYNOMIAL_PLANNERS = ("minvel", "minacc", "minjerk", "minsnap")
-PLANNERS = POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS
+ENERGY_PLANNERS = ("minenergy",)
+PLANNERS = POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS + ENERGY_PLANNERS
 
 
 @dataclass(frozen=True)
@@ -44,6 +45,17 @@ class Options:
     seed: int = 1                # OMPL RNG seed (set once per process)
     polygon_sides: int = 8       # sides of the polygon circumscribing circles in OPTACC
     optacc_substeps: int = 0     # OPTACC pieces per step in one half-space; 0: ceil(δt/0.5 s)
+
+
+@dataclass(frozen=True)
+class EnergyMission:
+    """``minenergy`` fields (top level in JSON, all optional): corridor half-width and waypoint
+    radius (m), constant wind (m/s, the scenario frame), time budget (s, None: free)."""
+
+    corridor_m: float = 2.0
+    waypoint_radius_m: float = 1.0
+    wind_m_s: tuple[float, ...] | None = None
+    time_budget_s: float | None = None
 
 
 @dataclass(frozen=True)
@@ -77,6 +89,7 @@ class Scenario:
     separation_m: float | None = None
     options: Options = Options()
     name: str = ""
+    energy: EnergyMission = EnergyMission()
 
     @property
     def dim(self) -> int:
@@ -205,9 +218,20 @@ def scenario_from_dict(d: Any) -> Scenario:
     options = Options(**{k: (int(_num(opts, k, "options.", allow_zero=True)) if k in ints
                              else _num(opts, k, "options.")) for k in opts})
     sc = Scenario(planner, dt, horizon, limits, safety, obstacles, vehicles, sep, options,
-                  str(d.get("name", "")))
+                  str(d.get("name", "")), _energy_mission(d))
     validate(sc)
     return sc
+
+
+def _energy_mission(d: dict) -> EnergyMission:
+    wind = None
+    if "wind_m_s" in d:
+        wind = tuple(_vec(d["wind_m_s"], "wind_m_s").tolist())
+    return EnergyMission(
+        _num(d, "corridor_m", "", allow_zero=True) if "corridor_m" in d else 2.0,
+        _num(d, "waypoint_radius_m", "", allow_zero=True) if "waypoint_radius_m" in d else 1.0,
+        wind,
+        _num(d, "time_budget_s", "") if "time_budget_s" in d else None)
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -251,6 +275,9 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
     }
     if sc.separation_m is not None:
         d["separation_m"] = sc.separation_m
+    for k, v in sc.energy.__dict__.items():
+        if v != getattr(EnergyMission(), k):
+            d[k] = list(v) if isinstance(v, tuple) else v
     return d
 
 
@@ -319,5 +346,8 @@ def plan_scenario(sc: Scenario):
     if sc.planner.startswith("irrtopt"):
         from companion.planning.formation import plan_irrtopt
         return plan_irrtopt(sc)
+    if sc.planner in ENERGY_PLANNERS:
+        from companion.planning.minenergy.scenario_plan import plan_minenergy
+        return plan_minenergy(sc)
     from companion.planning.polyplan import plan_polynomial
     return plan_polynomial(sc)

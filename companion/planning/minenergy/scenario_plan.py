@@ -1,0 +1,66 @@
+"""Scenario adapter of ``minenergy`` (docs/scenario-schema.md): one plan per vehicle, sampled on
+the δt grid, checked like every planner's output. ``cost`` is the energy (Wh) of the planned
+flight (aero law on the samples); ``horizon_s`` bounds the duration. Vehicles plan
+independently (no separation constraint: a formation is refused unless its plans keep it)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from companion.planning.checks import check_all
+from companion.planning.errors import Infeasible
+from companion.planning.geometry import polyline_clearance
+from companion.planning.minenergy.plan import EnergyLimits, plan_min_energy
+from companion.planning.minenergy.trajectory import SampledTrajectory
+from companion.planning.result import SUBSTEPS, PlanResult, VehicleTrajectory
+from companion.planning.scenario import Scenario
+
+
+def _resample(tr: SampledTrajectory, t: np.ndarray, dim: int) -> list[np.ndarray]:
+    tc = np.minimum(t, tr.duration_s)
+    cols = []
+    for arr in (tr.position_m, tr.velocity_m_s, tr.acceleration_m_s2):
+        out = np.column_stack([np.interp(tc, tr.t_s, arr[:, i]) for i in range(dim)])
+        cols.append(out)
+    moving = (t <= tr.duration_s)[:, None]
+    return [cols[0], cols[1] * moving, cols[2] * moving]
+
+
+def plan_minenergy(sc: Scenario) -> PlanResult:
+    e = sc.energy
+    lim = EnergyLimits(sc.limits.v_max_m_s, sc.limits.a_max_m_s2)
+    plans = [plan_min_energy(v.waypoints, lim, corridor_m=e.corridor_m,
+                             waypoint_radius_m=e.waypoint_radius_m, wind_enu_m_s=e.wind_m_s,
+                             time_budget_s=e.time_budget_s, obstacles=sc.obstacles,
+                             safety_distance_m=sc.safety_distance_m,
+                             time_limit_s=sc.options.time_limit_s) for v in sc.vehicles]
+    duration = max(p.duration_s for p in plans)
+    if duration > sc.horizon_s + 1e-9:
+        raise Infeasible(f"the minenergy trajectory needs {duration:.2f} s > horizon_s",
+                         field="horizon_s")
+    t = np.append(np.arange(0.0, duration - 1e-9, sc.dt_s), duration)
+    dense_t = np.append(np.arange(0.0, duration - 1e-9, sc.dt_s / SUBSTEPS), duration)
+    trs = []
+    for spec, p in zip(sc.vehicles, plans, strict=True):
+        pos, vel, acc = _resample(p.trajectory, t, sc.dim)
+        dense = _resample(p.trajectory, dense_t, sc.dim)[0]
+        trs.append(VehicleTrajectory(spec.id, t, pos, vel, acc, dense_t, dense,
+                                     held_acceleration=False))
+    trs_t = tuple(trs)
+    min_sep = check_all(trs_t, sc.vehicles, sc.limits, sc.obstacles, sc.safety_distance_m,
+                        sc.separation_m)
+    clear = min((float(np.min(polyline_clearance(sc.obstacles, tr.dense_position_m)))
+                 for tr in trs_t), default=None) if sc.obstacles else None
+    energy = float(sum(p.energy_wh for p in plans))
+    info = {"duration_s": duration, "cost_note": "energy (Wh) of the planned flights",
+            "vehicles": [{"energy_wh": p.energy_wh, "mean_power_w": p.mean_power_w,
+                          "duration_s": p.duration_s, "cruise_speed_m_s": p.cruise_speed_m_s,
+                          "max_corridor_deviation_m": p.max_corridor_deviation_m,
+                          "max_waypoint_miss_m": p.max_waypoint_miss_m,
+                          "minimum_time_s": p.minimum_time_s, "time_stretch": p.time_stretch,
+                          "solver_status": p.solver_status, "iterations": p.iterations,
+                          "stations": p.stations} for p in plans]}
+    return PlanResult("optimal" if all(p.solver_status == "Solve_Succeeded" for p in plans)
+                      else "feasible", sc.planner, energy, sum(p.solve_time_s for p in plans),
+                      trs_t, gap=None, min_separation_m=min_sep, min_clearance_m=clear,
+                      info=info)
