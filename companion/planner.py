@@ -21,9 +21,11 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from companion.geo import MissionFrame
+from companion.planning import flight_phases
 from companion.planning.checks import check_all
-from companion.planning.energy import TrajectorySamples
+from companion.planning.energy import EnergyEstimate, TrajectorySamples
 from companion.planning.errors import Infeasible, InvalidInput, PlanningError
+from companion.planning.flight_phases import PhaseEnergy
 from companion.planning.geometry import Box, Circle, Cylinder, polyline_clearance
 from companion.planning.result import SUBSTEPS, VehicleTrajectory
 from companion.planning.scenario import (
@@ -35,9 +37,10 @@ from companion.planning.scenario import (
     VehicleSpec,
     plan_scenario,
 )
-from companion.reference import HeldReference, PolynomialReference, Reference
+from companion.reference import HeldReference, PolynomialReference, Reference, SampledReference
 
-PLANNERS = POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS
+ENERGY_PLANNERS = ("minenergy",)
+PLANNERS = ENERGY_PLANNERS + POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS
 Z_FLOOR_M, Z_CEILING_M = -100.0, 10_000.0  # vertical extent of 2-D obstacles in 3-D plans
 PATH_DT_S = 0.5
 TRACKING_ALLOWANCE_M = 0.15  # planned margin for tracking error, per vehicle (m)
@@ -82,6 +85,12 @@ class MissionSpec:
     allocation: str = "per_segment"
     dt_s: float = 0.5  # OPT*/IRRTOPT* step
     tracking_allowance_m: float = TRACKING_ALLOWANCE_M
+    # minenergy (corridor_m also keeps the polynomial planners near the polyline when set)
+    corridor_m: float | None = None  # None: minenergy's 2 m, no corridor for polynomials
+    waypoint_radius_m: float = 1.0
+    time_budget_s: float | None = None
+    wind_speed_m_s: float = 0.0  # the operator's wind estimate, for the energy planner
+    wind_from_deg: float = 0.0  # direction it blows from, degrees clockwise from north
 
     @property
     def min_separation_m(self) -> float:
@@ -97,15 +106,30 @@ class MissionSpec:
     def planned_safety_m(self) -> float:
         return self.safety_distance_m + self.tracking_allowance_m
 
+    @property
+    def wind_enu_m_s(self) -> np.ndarray:
+        """Wind velocity (ENU m/s, where the air moves to) from speed and from-direction."""
+        to = math.radians(self.wind_from_deg) + math.pi
+        return np.array([self.wind_speed_m_s * math.sin(to), self.wind_speed_m_s * math.cos(to),
+                         0.0])
+
 
 @dataclass(frozen=True)
 class VehiclePlan:
+    """One vehicle's plan. ``energy_wh`` covers the whole flight, arming to touchdown: the
+    planned trajectory (``path_energy_wh``) and the parts the autopilot flies (``phases``:
+    take-off, landing or RTL, on the ground); ``mean_power_w`` is the trajectory's."""
+
     sysid: int
     reference: Reference
     waypoints_m: np.ndarray  # (K, 3) mission frame, first = start
     length_m: float
     energy_wh: float
     mean_power_w: float
+    path_energy_wh: float = math.nan
+    phases: tuple[PhaseEnergy, ...] = ()
+    cruise_speed_m_s: float | None = None
+    profile: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None  # t s, speed m/s, power W
 
 
 @dataclass(frozen=True)
@@ -130,9 +154,11 @@ class MissionPlan:
         for t in ts:
             s = v.reference.sample(float(t))
             lat, lon = self.frame.to_geo(s.position_m[0], s.position_m[1])
+            power = None if v.profile is None else float(np.interp(t, v.profile[0],
+                                                                   v.profile[2]))
             out.append({"t_s": round(float(t), 3), "lat": lat, "lon": lon,
                         "alt_m": s.position_m[2] + alt_offset_m,
-                        "speed_m_s": float(np.linalg.norm(s.velocity_m_s))})
+                        "speed_m_s": float(np.linalg.norm(s.velocity_m_s)), "power_w": power})
         return out
 
 
@@ -190,17 +216,36 @@ def _poly_trajectory(vid: str, poly: object, duration: float, dim: int) -> Vehic
                              acc[:, :dim] * moving, dense_t, dense[:, :dim], False)
 
 
+def _min_derivative(spec: MissionSpec, pts: np.ndarray, order: int):
+    """The polynomial of one vehicle: in the corridor if ``corridor_m`` is set; with
+    allocation "energy" the limit-tight trajectory slowed to its least-energy time scale."""
+    from companion.planning.polycorridor import energy_time_scale, plan_in_corridor
+    from companion.planning.timing import plan_min_derivative
+
+    allocation = "per_segment" if spec.allocation == "energy" else spec.allocation
+    if spec.corridor_m is not None:
+        poly = plan_in_corridor(pts, order, spec.v_max_m_s, spec.a_max_m_s2, spec.corridor_m,
+                                allocation=allocation).trajectory  # type: ignore[arg-type]
+    else:
+        poly = plan_min_derivative(pts, order, spec.v_max_m_s, spec.a_max_m_s2,
+                                   allocation=allocation)  # type: ignore[arg-type]
+    if spec.allocation == "energy":
+        wind = spec.wind_enu_m_s
+        k, _ = energy_time_scale(poly, lambda p: TrajectorySamples.from_polynomial(
+            p, 0.05).fast(wind_m_s=wind).energy_wh)
+        poly = poly.scaled(k)
+    return poly
+
+
 def _plan_polynomial(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: tuple,
                      ) -> tuple[list[VehiclePlan], float | None, float | None]:
     from companion.planning.polynomial import PLANNER_ORDERS
-    from companion.planning.timing import plan_min_derivative
 
     order = PLANNER_ORDERS[spec.planner]
     polys = {}
     for sysid, pts in routes.items():
         try:
-            polys[sysid] = plan_min_derivative(pts, order, spec.v_max_m_s, spec.a_max_m_s2,
-                                               allocation=spec.allocation)  # type: ignore
+            polys[sysid] = _min_derivative(spec, pts, order)
         except PlanningError as exc:
             raise type(exc)(f"vehicle {sysid}: {exc.message}",
                             field=_vfield(spec, sysid, exc)) from exc
@@ -213,13 +258,107 @@ def _plan_polynomial(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles
                  for tr in trs), default=None) if obstacles else None
     plans = []
     for sysid, poly in polys.items():
-        est = TrajectorySamples.from_polynomial(poly, 0.02).fast()
+        est = TrajectorySamples.from_polynomial(poly, 0.02).fast(wind_m_s=spec.wind_enu_m_s)
         ref = PolynomialReference(poly)
         length = float(np.sum(np.linalg.norm(np.diff(ref.positions(
             np.linspace(0, ref.duration_s, 400)), axis=0), axis=1)))
-        plans.append(VehiclePlan(sysid, ref, routes[sysid], length, est.energy_wh,
-                                 est.mean_power_w))
+        plans.append(_whole_flight(spec, sysid, ref, routes[sysid], length, est))
     return plans, min_sep, clear
+
+
+def _finish_phases(spec: MissionSpec, end_m: np.ndarray, home_m: np.ndarray,
+                   lands_at_end: bool) -> list[PhaseEnergy]:
+    """What the autopilot flies after the trajectory: LAND here, RTL, or nothing (hold)."""
+    height = float(end_m[2] - home_m[2])
+    if lands_at_end or spec.finish == "land":
+        return flight_phases.landing(height)
+    if spec.finish == "rtl":
+        return flight_phases.rtl(end_m, home_m)
+    return []
+
+
+def _whole_flight(spec: MissionSpec, sysid: int, ref: Reference, points: np.ndarray,
+                  length_m: float, est: EnergyEstimate, lands_at_end: bool = False,
+                  cruise_m_s: float | None = None) -> VehiclePlan:
+    """A vehicle's plan priced over the whole flight: take-off to the trajectory's start (from
+    the ground below it), the trajectory, the finish (module flight_phases)."""
+    start = np.asarray(points[0], float)
+    home = np.array([start[0], start[1], 0.0])
+    end = np.asarray(ref.sample(ref.duration_s + 1.0).position_m, float)
+    phases = (flight_phases.takeoff(float(start[2]))
+              + _finish_phases(spec, end, home, lands_at_end))
+    total = est.energy_wh + flight_phases.total_wh(phases)
+    t = est.t_s
+    speed = np.array([np.linalg.norm(ref.sample(float(x)).velocity_m_s) for x in
+                      np.linspace(0.0, ref.duration_s, min(len(t), 400))])
+    grid = np.linspace(0.0, ref.duration_s, speed.size)
+    profile = (grid, speed, np.interp(grid, t, est.power_w))
+    return VehiclePlan(sysid, ref, points, length_m, total, est.mean_power_w, est.energy_wh,
+                       tuple(phases), cruise_m_s, profile)
+
+
+def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: tuple,
+                    from_ground: bool) -> tuple[list[VehiclePlan], float | None, float | None,
+                                                dict]:
+    """minenergy per vehicle (companion.planning.minenergy): from the ground below the start
+    (take-off to the lift-off height, climb along the first leg) to a landing below the last
+    waypoint (finish land), home (rtl: the planner flies the way back, descending) or a hover."""
+    from companion.planning.minenergy.plan import EnergyLimits, plan_min_energy
+
+    finish = {"land": "land", "rtl": "rtl", "hold": "hover"}[spec.finish]
+    corridor = 2.0 if spec.corridor_m is None else spec.corridor_m
+    plans, info = [], {"status": "optimal", "solve_time_s": 0.0}
+    trs = []
+    for sysid, pts in routes.items():
+        home = np.array([pts[0, 0], pts[0, 1], 0.0]) if from_ground else None
+        wps = pts[1:] if from_ground else pts
+        if len(wps) < 2 and from_ground:
+            wps = pts
+        try:
+            me = plan_min_energy(wps, EnergyLimits(spec.v_max_m_s, spec.a_max_m_s2),
+                                 corridor_m=corridor, waypoint_radius_m=spec.waypoint_radius_m,
+                                 wind_enu_m_s=spec.wind_enu_m_s,
+                                 time_budget_s=spec.time_budget_s, obstacles=obstacles,
+                                 safety_distance_m=spec.planned_safety_m, home_enu_m=home,
+                                 finish=finish if from_ground else "hover")
+        except PlanningError as exc:
+            raise type(exc)(f"vehicle {sysid}: {exc.message}",
+                            field=_vfield(spec, sysid, exc)) from exc
+        tr = me.trajectory
+        ref = SampledReference(tr.t_s, tr.position_m, tr.velocity_m_s, tr.acceleration_m_s2,
+                               me.waypoint_times_s)
+        est = tr.to_energy_samples().fast(wind_m_s=spec.wind_enu_m_s)
+        length = float(np.sum(np.linalg.norm(np.diff(tr.position_m, axis=0), axis=1)))
+        plans.append(_whole_flight(spec, sysid, ref, me.points_m, length, est,
+                                   lands_at_end=from_ground and finish in ("land", "rtl"),
+                                   cruise_m_s=me.cruise_speed_m_s))
+        trs.append((sysid, tr))
+        info["solve_time_s"] += me.solve_time_s
+        info.setdefault("corridor", {})[sysid] = {
+            "max_deviation_m": me.max_corridor_deviation_m,
+            "max_waypoint_miss_m": me.max_waypoint_miss_m, "solver": me.solver_status,
+            "minimum_time_s": me.minimum_time_s}
+        if me.solver_status != "optimal":
+            info["status"] = me.solver_status
+    info["finish_action"] = "LAND" if from_ground and finish in ("land", "rtl") else None
+    clear = None
+    if obstacles:
+        clear = min(float(np.min(polyline_clearance(obstacles, tr.position_m[:, :o.dim])))
+                    for _, tr in trs for o in obstacles)
+    sep = None
+    if len(trs) > 1:
+        sep = _min_separation([tr for _, tr in trs])
+    return plans, sep, clear, info
+
+
+def _min_separation(trs: list) -> float:
+    """Smallest distance between any two vehicles at common times (m), 50 Hz samples, each at
+    rest at its end after it arrives."""
+    t = np.arange(0.0, max(tr.duration_s for tr in trs) + 0.02, 0.02)
+    pos = [np.column_stack([np.interp(t, tr.t_s, tr.position_m[:, i]) for i in range(3)])
+           for tr in trs]
+    return float(min(np.min(np.linalg.norm(a - b, axis=1))
+                     for i, a in enumerate(pos) for b in pos[i + 1:]))
 
 
 def _vfield(spec: MissionSpec, sysid: int, exc: PlanningError) -> str:
@@ -264,9 +403,9 @@ def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: 
         z = float(pts[0, 2])
         ref = HeldReference(tr.t_s, tr.position_m, tr.velocity_m_s, tr.acceleration_m_s2, z)
         est = TrajectorySamples.from_held(tr.t_s, tr.position_m, tr.velocity_m_s,
-                                          tr.acceleration_m_s2, dt_s=0.02).fast()
-        plans.append(VehiclePlan(sysid, ref, pts, tr.path_length_m, est.energy_wh,
-                                 est.mean_power_w))
+                                          tr.acceleration_m_s2, dt_s=0.02).fast(
+            wind_m_s=spec.wind_enu_m_s[:2])
+        plans.append(_whole_flight(spec, sysid, ref, pts, tr.path_length_m, est))
     info = {"status": result.status, "solve_time_s": result.solve_time_s,
             "horizon_s": horizon, "gap": result.gap}
     return plans, result.min_separation_m, result.min_clearance_m, info
@@ -293,7 +432,10 @@ def plan_mission(spec: MissionSpec, frame: MissionFrame | None = None,
                                field=f"vehicles[{i}].waypoints")
     obs_specs = spec.obstacles if obstacles is None else obstacles
     info: dict = {}
-    if spec.planner in POLYNOMIAL_PLANNERS:
+    if spec.planner in ENERGY_PLANNERS:
+        obs = planning_obstacles(obs_specs, frame, 3)
+        plans, sep, clear, info = _plan_minenergy(spec, routes, obs, remaining is None)
+    elif spec.planner in POLYNOMIAL_PLANNERS:
         obs = planning_obstacles(obs_specs, frame, 3)
         plans, sep, clear = _plan_polynomial(spec, routes, obs)
     else:
@@ -323,4 +465,5 @@ def replan_from(spec: MissionSpec, plan: MissionPlan, here: dict[int, np.ndarray
 
 def plan_figures(plan: MissionPlan) -> list[dict]:
     return [{"sysid": v.sysid, "duration_s": v.reference.duration_s, "length_m": v.length_m,
-             "energy_wh": v.energy_wh, "mean_power_w": v.mean_power_w} for v in plan.vehicles]
+             "energy_wh": v.energy_wh, "path_energy_wh": v.path_energy_wh,
+             "mean_power_w": v.mean_power_w} for v in plan.vehicles]

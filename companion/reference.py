@@ -5,7 +5,8 @@ Built from a planner's output (companion.planning.result.VehicleTrajectory):
   r(t_k + τ) = r_k + v_k τ + u_k τ²/2, with the acceleration feed-forward blended over
   ``BLEND_S`` (a vehicle cannot jump its attitude; energy.TrajectorySamples.from_held does the
   same for the estimate);
-- polynomial plans are evaluated from their ``PiecewisePolynomial`` exactly.
+- polynomial plans are evaluated from their ``PiecewisePolynomial`` exactly;
+- sampled plans (minenergy, 50 Hz) by cubic Hermite interpolation of their samples.
 2-D plans fly at the constant altitude ``z_m``. Before 0 and after the end the vehicle is at
 rest at the first / last point.
 """
@@ -93,3 +94,37 @@ class HeldReference(Reference):
         pos = self.r[k] + self.v[k] * tau + 0.5 * u * tau * tau
         vel = self.v[k] + u * tau if t_s > 0 else self.v[k] * 0.0
         return RefSample(_pad3(pos, self.z_m), _pad3(vel, 0.0), _pad3(self._acc(t), 0.0))
+
+
+class SampledReference(Reference):
+    """A trajectory given as uniform-time samples (the minenergy planner's 50 Hz output):
+    position by cubic Hermite interpolation between samples (from position and velocity),
+    velocity and acceleration linearly; at rest at the ends as the other references."""
+
+    def __init__(self, t_s: np.ndarray, r: np.ndarray, v: np.ndarray, a: np.ndarray,
+                 waypoint_times_s: tuple[float, ...], z_m: float = 0.0) -> None:
+        self.t = np.asarray(t_s, float) - float(t_s[0])
+        self.r, self.v, self.a = (np.asarray(x, float) for x in (r, v, a))
+        self.z_m = z_m
+        self.duration_s = float(self.t[-1])
+        self.waypoint_times_s = tuple(waypoint_times_s) or (self.duration_s,)
+
+    def sample(self, t_s: float) -> RefSample:
+        t = min(max(t_s, 0.0), self.duration_s)
+        k = int(min(max(np.searchsorted(self.t, t, side="right") - 1, 0), len(self.t) - 2))
+        h = float(self.t[k + 1] - self.t[k])
+        u = (t - float(self.t[k])) / h
+        h00, h10 = 2 * u**3 - 3 * u**2 + 1, u**3 - 2 * u**2 + u
+        h01, h11 = -2 * u**3 + 3 * u**2, u**3 - u**2
+        pos = (h00 * self.r[k] + h10 * h * self.v[k] + h01 * self.r[k + 1]
+               + h11 * h * self.v[k + 1])
+        if not 0.0 < t_s < self.duration_s:
+            zero = np.zeros(self.r.shape[1])
+            return RefSample(_pad3(pos, self.z_m), _pad3(zero, 0.0), _pad3(zero, 0.0))
+        vel = self.v[k] + u * (self.v[k + 1] - self.v[k])
+        acc = self.a[k] + u * (self.a[k + 1] - self.a[k])
+        return RefSample(_pad3(pos, self.z_m), _pad3(vel, 0.0), _pad3(acc, 0.0))
+
+    def positions(self, t_s: np.ndarray) -> np.ndarray:
+        t = np.clip(np.asarray(t_s, float), 0.0, self.duration_s)
+        return np.column_stack([np.interp(t, self.t, self.r[:, i]) for i in range(3)])

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from companion.geo import MissionFrame
-from companion.mission.schema import MissionIn, PathPoint, PlanOut, VehiclePlanOut
+from companion.mission.schema import MissionIn, PathPoint, PhaseOut, PlanOut, VehiclePlanOut
 from companion.planner import MissionPlan, MissionSpec, mission_frame, plan_mission
 
 
@@ -61,6 +61,9 @@ def plan_spec(spec: MissionSpec, frame: MissionFrame | None = None,
 def vehicle_figures(plan: MissionPlan, with_path: bool = True) -> list[VehiclePlanOut]:
     return [VehiclePlanOut(sysid=v.sysid, duration_s=v.reference.duration_s,
                            length_m=v.length_m, energy_wh=v.energy_wh,
+                           path_energy_wh=v.path_energy_wh,
+                           phases=[PhaseOut(**p.summary()) for p in v.phases],
+                           cruise_speed_m_s=v.cruise_speed_m_s,
                            mean_power_w=v.mean_power_w,
                            path=[PathPoint(**p) for p in plan.path(v.sysid)] if with_path
                            else []) for v in plan.vehicles]

@@ -31,7 +31,7 @@ from companion.planner import (
 
 Planner = Literal[PLANNERS]  # type: ignore[valid-type]  # one tuple names every planner
 Finish = Literal["hold", "land", "rtl"]
-Allocation = Literal["uniform", "per_segment"]
+Allocation = Literal["per_segment", "uniform", "thesis", "energy"]
 Lat = Annotated[float, Field(ge=-90.0, le=90.0, description="latitude, degrees WGS-84")]
 Lon = Annotated[float, Field(ge=-180.0, le=180.0, description="longitude, degrees WGS-84")]
 Altitude = Annotated[float, Field(ge=0.5, le=120.0, description="m above home (take-off point)")]
@@ -108,7 +108,7 @@ class MissionIn(Strict):
     """A mission: vehicles with GPS waypoints, obstacles, planner, limits, finish action."""
 
     name: str = Field("mission", min_length=1, max_length=128)
-    planner: Planner = "minsnap"  # type: ignore[valid-type]
+    planner: Planner = "minenergy"  # type: ignore[valid-type]
     limits: LimitsIn = LimitsIn()
     safety_distance_m: float = Field(1.0, ge=0.0, le=100.0,
                                      description="clearance from obstacles and, unless "
@@ -121,8 +121,21 @@ class MissionIn(Strict):
     setpoint_rate_hz: float | None = Field(
         None, ge=1.0, le=50.0, description="setpoint stream rate; default: the companion's "
                                            "setting (25 Hz, Algorithm 4)")
-    allocation: Allocation = Field("per_segment", description="polynomial planners: segment "
-                                   "times from each segment's limits, or uniform")
+    allocation: Allocation = Field(
+        "per_segment", description="polynomial planners: segment times from each segment's "
+        "limits (per_segment), Algorithm 3 stretched to the limits (uniform), Algorithm 3 "
+        "exactly as the thesis (thesis), or per_segment slowed to the least energy (energy)")
+    corridor_m: float | None = Field(
+        None, gt=0.0, le=100.0, description="stay within this distance of the polyline "
+        "between consecutive waypoints (m); minenergy default 2, polynomial planners: none")
+    waypoint_radius_m: float = Field(1.0, ge=0.0, le=50.0, description="minenergy: pass "
+                                     "within this distance of each waypoint (0 = through it)")
+    time_budget_s: float | None = Field(None, gt=0.0, le=7200.0,
+                                        description="minenergy: the flight's longest duration")
+    wind_speed_m_s: float = Field(0.0, ge=0.0, le=20.0, description="operator's wind "
+                                  "estimate for the energy planner and estimates")
+    wind_from_deg: float = Field(0.0, ge=0.0, le=360.0,
+                                 description="where the wind blows from, degrees from north")
     dt_s: float = Field(0.5, ge=0.05, le=2.0, description="OPT*/IRRTOPT* time step")
     vehicles: list[VehiclePlanIn] = Field(min_length=1, max_length=20)
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=100)
@@ -164,13 +177,25 @@ class PathPoint(BaseModel):
     lon: float
     alt_m: float = Field(description="above home, m")
     speed_m_s: float
+    power_w: float | None = Field(None, description="estimated electrical power, W")
+
+
+class PhaseOut(BaseModel):
+    phase: str
+    energy_wh: float
+    duration_s: float
 
 
 class VehiclePlanOut(BaseModel):
     sysid: int
     duration_s: float
     length_m: float
-    energy_wh: float = Field(description="estimated electrical energy (digital twin), Wh")
+    energy_wh: float = Field(description="estimated electrical energy of the whole flight, "
+                                         "arming to touchdown (digital twin), Wh")
+    path_energy_wh: float | None = Field(None, description="the planned trajectory's part, Wh")
+    phases: list[PhaseOut] = Field(default_factory=list, description="the parts the autopilot "
+                                   "flies: take-off, landing or RTL, on the ground")
+    cruise_speed_m_s: float | None = None
     mean_power_w: float
     path: list[PathPoint] = Field(default_factory=list)
 

@@ -172,8 +172,12 @@ def test_wp4_plan_respects_limits_and_estimates_energy() -> None:
     assert max(np.linalg.norm(s.velocity_m_s) for s in samples) <= 5.0 + 1e-6
     assert max(np.linalg.norm(s.acceleration_m_s2) for s in samples) <= 2.5 + 1e-6
     assert samples[0].position_m == pytest.approx((0, 0, 3.0), abs=1e-9)
-    assert 180 < v.mean_power_w < 230 and v.energy_wh == pytest.approx(
+    assert 150 < v.mean_power_w < 230 and v.path_energy_wh == pytest.approx(
         v.mean_power_w * v.reference.duration_s / 3600)
+    # the whole flight: take-off to 3 m, the trajectory, the finish (WP4 lands: 3 m at 0.5 m/s)
+    names = [p.name for p in v.phases]
+    assert names[:2] == ["arming", "take-off climb"] and "landing descent" in names
+    assert v.energy_wh == pytest.approx(v.path_energy_wh + sum(p.energy_wh for p in v.phases))
     path = plan.path(1)
     assert path[-1]["lat"] == pytest.approx(wp4_waypoints()[-1]["lat"], abs=1e-7)
 

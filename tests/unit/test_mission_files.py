@@ -93,7 +93,7 @@ def test_waypoints_file_round_trip_keeps_speed_finish_altitudes(client: TestClie
     assert back["limits"]["v_max_m_s"] == 4.0  # DO_CHANGE_SPEED, not the 3 m/s default
     assert (back["finish"], back["altitude_m"]) == (finish, 12.0)
     # QGC WPL 110 has no place for a fence or the planner's options: defaults come back
-    assert back["obstacles"] == [] and back["planner"] == "minsnap"
+    assert back["obstacles"] == [] and back["planner"] == "minenergy"
     assert warnings == []
 
 
