@@ -109,10 +109,11 @@ class OutcomeMixin:
             self._measure_end()
             self._update(event="done: hold", state="done", phase=None)
             return
-        mode = "LAND" if finish == "land" else "RTL"
+        # minenergy flies the way home itself and ends low over the landing point: LAND there
+        mode = self.plan.info.get("finish_action") or ("LAND" if finish == "land" else "RTL")
         self._safe_mode(mode)
         self._update(event=f"finish: {mode}, waiting for touchdown",
-                     phase="landing" if finish == "land" else "returning")
+                     phase="landing" if mode == "LAND" else "returning")
         deadline = self.clock.now_s() + self.cfg.landing_timeout_s
         while True:
             flying = [s for s, ap in self.aps.items() if ap.armed or ap.landed is not True]
