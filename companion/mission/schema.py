@@ -196,6 +196,10 @@ class VehiclePlanOut(BaseModel):
     phases: list[PhaseOut] = Field(default_factory=list, description="the parts the autopilot "
                                    "flies: take-off, landing or RTL, on the ground")
     cruise_speed_m_s: float | None = None
+    auto_energy_wh: float | None = Field(None, description="the same waypoints flown as the "
+                                         "autopilot's AUTO (ArduCopter WPNAV at these limits, "
+                                         "take-off, the finish), estimated, Wh")
+    auto_duration_s: float | None = None
     mean_power_w: float
     path: list[PathPoint] = Field(default_factory=list)
 
