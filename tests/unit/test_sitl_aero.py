@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from firmware_sitl import aero, rigid_body
-from firmware_sitl.airframe import load_airframe
+from firmware_sitl.airframe import GRAVITY_M_S2, load_airframe
 from firmware_sitl.power import PowerModel
 from firmware_sitl.track import fly_reference, hover_vehicle
 from firmware_sitl.vehicle import Vehicle, VehicleConfig
@@ -217,3 +217,27 @@ def test_airspeed_not_ground_speed_drives_power(power_curve):
     assert tail == pytest.approx(power_curve[5.0], rel=0.01)
     hovering_in_wind = cruise_power_w(0.0, WindSettings(8.0, 270.0))  # airspeed 8 m/s
     assert hovering_in_wind == pytest.approx(power_curve[8.0], rel=0.01)
+
+
+def test_drag_feed_forward_removes_the_cruise_lag():
+    """CTL_FF_DRAG feeds the quadratic drag at the reference velocity forward: at 12 m/s the
+    PD alone lags by ~drag / (m K_p), with the feed-forward only the modelling residue is left."""
+    lags = []
+    for ff in (0, 1):
+        v = hover_vehicle(VehicleConfig(noise=False), settle_s=2.0,
+                          params={"CTL_FF_DRAG": ff})
+        reference, ramp = _cruise_reference(12.0)
+        track = fly_reference(v, reference, ramp + 8.0, tail_s=0.0)
+        steady = track.t_s > ramp + 5.0
+        # the error the PD sees: its clock runs one 4 ms step ahead of the state it flies on
+        # (Vehicle._step_once advances time first), so the state at t meets the reference at
+        # t + 4 ms (5 cm further at 12 m/s)
+        north0 = track.reference_ned_m[0, 0] - reference(0.0)[0][0]
+        ref_north = np.array([north0 + reference(t + v.STEP_S)[0][0]
+                              for t in track.t_s[steady]])
+        behind = ref_north - track.true_ned_m[steady, 0]  # m
+        lags.append(float(np.mean(behind)))
+    tilt = float(aero.level_flight(K, AF.frame.mass_kg, 12.0)["tilt_rad"][0])
+    expected = GRAVITY_M_S2 * math.tan(tilt) / 17.0  # K_p = 17 1/s^2 (spirala), m
+    assert lags[0] == pytest.approx(expected, rel=0.1)
+    assert abs(lags[1]) < 0.05 * lags[0]
