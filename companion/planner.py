@@ -285,8 +285,10 @@ def _whole_flight(spec: MissionSpec, sysid: int, ref: Reference, points: np.ndar
     start = np.asarray(points[0], float)
     home = np.array([start[0], start[1], 0.0])
     end = np.asarray(ref.sample(ref.duration_s + 1.0).position_m, float)
-    phases = (flight_phases.takeoff(float(start[2]))
-              + _finish_phases(spec, end, home, lands_at_end))
+    finish = _finish_phases(spec, end, home, lands_at_end)
+    settle = [flight_phases.hover(flight_phases.END_SETTLE_S, float(end[2] - home[2]),
+                                  "end settle")] if finish else []
+    phases = flight_phases.takeoff(float(start[2])) + settle + finish
     total = est.energy_wh + flight_phases.total_wh(phases)
     t = est.t_s
     speed = np.array([np.linalg.norm(ref.sample(float(x)).velocity_m_s) for x in

@@ -8,7 +8,8 @@ SITL's parameters), sampled and priced by the same energy estimate as the trajec
 - take-off: GUIDED NAV_TAKEOFF is a vertical rest-to-rest line at WPNAV_SPEED_UP with
   WPNAV_ACCEL (firmware_sitl.navigation.LineGoal), then the companion's 1 s settle;
 - landing: LAND descends at LAND_SPEED_HIGH above 10 m, LAND_SPEED below, changing speed at
-  1 m/s² (navigation.DescendGoal), then ~1 s of touchdown and DISARM_DELAY on the ground;
+  1 m/s² and touching down at that speed (navigation.DescendGoal), then the land detector's
+  ~0.5 s and DISARM_DELAY on the ground;
 - RTL (the thesis's RTH): climb RTL_ALT_ADD, fly home in a straight line at WPNAV_SPEED with
   WPNAV_ACCEL, land as above.
 On the ground (arming to lift-off, touchdown to disarm) the motors idle at their minimum speed.
@@ -29,7 +30,10 @@ from firmware_sitl.params import ParameterStore
 
 SAMPLE_DT_S = 0.02
 TAKEOFF_SETTLE_S = 1.0  # companion.executor waits 1 s at altitude before tracking
-TOUCHDOWN_S = 1.0  # land detector: ~1 s at rest on the ground
+END_SETTLE_S = 1.0  # and 1 s at the trajectory's end before the finish (settle_s)
+TOUCHDOWN_S = 0.6  # land detector: ~0.5 s at rest on the ground before it says landed
+LAND_SLOW_BELOW_M = 10.0  # navigation.DescendGoal: LAND_SPEED below this height
+LAND_ACCEL_M_S2 = 1.0  # and its change of descent speed
 SPOOL_S = 1.0  # arming to lift-off: GUIDED, arm, take-off command round trips
 
 
@@ -94,29 +98,45 @@ def ground(seconds: float, name: str) -> PhaseEnergy:
     return PhaseEnergy(name, idle_power_w() * seconds / 3600.0, seconds)
 
 
+def hover(seconds: float, height_m: float, name: str) -> PhaseEnergy:
+    """At rest ``height_m`` above the take-off point for ``seconds``."""
+    p = np.array([0.0, 0.0, height_m])
+    return _energy(TrajectorySamples(np.array([0.0, seconds]), np.array([p, p]),
+                                     np.zeros((2, 3)), np.zeros((2, 3))), name)
+
+
 def takeoff(height_m: float) -> list[PhaseEnergy]:
     """Arming, the vertical climb to ``height_m`` and the settle before the trajectory."""
     top = np.array([0.0, 0.0, height_m])
     climb = _line_samples(np.zeros(3), top, _param("WPNAV_SPEED_UP"), _param("WPNAV_ACCEL"))
-    settle = TrajectorySamples(np.array([0.0, TAKEOFF_SETTLE_S]), np.array([top, top]),
-                               np.zeros((2, 3)), np.zeros((2, 3)))
     return [ground(SPOOL_S, "arming"), _energy(climb, "take-off climb"),
-            _energy(settle, "take-off settle")]
+            hover(TAKEOFF_SETTLE_S, height_m, "take-off settle")]
+
+
+def descent_samples(height_m: float, dt_s: float = SAMPLE_DT_S) -> TrajectorySamples:
+    """LAND's vertical law (navigation.DescendGoal): the descent speed moves towards
+    LAND_SPEED_HIGH above 10 m, LAND_SPEED below, at 1 m/s²; touchdown at that speed."""
+    fast, slow = _param("LAND_SPEED_HIGH"), _param("LAND_SPEED")
+    z, speed, t = float(height_m), 0.0, 0.0
+    rows = [(t, z, 0.0, 0.0)]
+    while z > 0.0:
+        want = fast if z > LAND_SLOW_BELOW_M else slow
+        change = max(-LAND_ACCEL_M_S2 * dt_s, min(LAND_ACCEL_M_S2 * dt_s, want - speed))
+        speed += change
+        z -= speed * dt_s
+        t += dt_s
+        rows.append((t, max(z, 0.0), -speed, -change / dt_s))
+    a = np.array(rows)
+    zeros = np.zeros(len(a))
+    return TrajectorySamples(a[:, 0], np.column_stack((zeros, zeros, a[:, 1])),
+                             np.column_stack((zeros, zeros, a[:, 2])),
+                             np.column_stack((zeros, zeros, a[:, 3])))
 
 
 def landing(height_m: float) -> list[PhaseEnergy]:
-    """LAND from ``height_m``: fast above 10 m, slow below, touchdown and disarm delay."""
-    fast, slow, slow_below = (_param("LAND_SPEED_HIGH"), _param("LAND_SPEED"), 10.0)
-    parts = []
-    if height_m > slow_below:
-        parts.append(_line_samples(np.array([0.0, 0.0, height_m]),
-                                   np.array([0.0, 0.0, slow_below]), fast, 1.0))
-    low = min(height_m, slow_below)
-    parts.append(_line_samples(np.array([0.0, 0.0, low]), np.zeros(3), slow, 1.0))
-    energy = [_energy(p, "landing descent") for p in parts]
-    descent = PhaseEnergy("landing descent", sum(e.energy_wh for e in energy),
-                          sum(e.duration_s for e in energy))
-    return [descent, ground(TOUCHDOWN_S + _param("DISARM_DELAY"), "touchdown and disarm")]
+    """LAND from ``height_m``: the descent, then touchdown and the disarm delay on the ground."""
+    return [_energy(descent_samples(height_m), "landing descent"),
+            ground(TOUCHDOWN_S + _param("DISARM_DELAY"), "touchdown and disarm")]
 
 
 def rtl(from_enu_m: np.ndarray, home_enu_m: np.ndarray) -> list[PhaseEnergy]:
