@@ -10,15 +10,16 @@ from companion.api.deps import ServiceDep
 from companion.api.schemas import MissionIn, MissionOut, ObstacleIn, PlanOut
 from companion.mission.plan import TimedPlan, plan_out, vehicle_figures
 from companion.mission_store import MissionNotFound, MissionRecord
-from companion.planner import MissionPlan
+from companion.planner import MissionPlan, MissionSpec
 from companion.service import CompanionService
 
 plans = APIRouter(prefix="/api/v1/plans", tags=["plans"])
 missions = APIRouter(prefix="/api/v1/missions", tags=["missions"])
 
 
-def figures(plan: MissionPlan, with_path: bool = True) -> tuple[dict, ...]:
-    return tuple(v.model_dump() for v in vehicle_figures(plan, with_path))
+def figures(plan: MissionPlan, with_path: bool = True, spec: MissionSpec | None = None,
+            auto: bool = True) -> tuple[dict, ...]:
+    return tuple(v.model_dump() for v in vehicle_figures(plan, with_path, spec, auto))
 
 
 def _out(rec: MissionRecord) -> MissionOut:
@@ -39,14 +40,15 @@ def preview(body: MissionIn, service: ServiceDep) -> PlanOut:
     spec = body.to_spec(service.settings.setpoint_rate_hz)
     t0 = time.perf_counter()
     plan = service.plan(spec)
-    return plan_out(spec, TimedPlan(plan, time.perf_counter() - t0))
+    return plan_out(spec, TimedPlan(plan, time.perf_counter() - t0), body.auto_estimate)
 
 
 @missions.post("", response_model=MissionOut, status_code=status.HTTP_201_CREATED)
 def create(body: MissionIn, service: ServiceDep) -> MissionOut:
     """Create and plan a mission (state ``planned``); nothing flies until ``/start``."""
-    rec = service.create_mission(body.model_dump(), body.to_spec(
-        service.settings.setpoint_rate_hz), figures)
+    spec = body.to_spec(service.settings.setpoint_rate_hz)
+    rec = service.create_mission(body.model_dump(), spec, lambda plan: figures(
+        plan, spec=spec, auto=body.auto_estimate))
     return _out(rec)
 
 

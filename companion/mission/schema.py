@@ -137,6 +137,9 @@ class MissionIn(Strict):
     wind_from_deg: float = Field(0.0, ge=0.0, le=360.0,
                                  description="where the wind blows from, degrees from north")
     dt_s: float = Field(0.5, ge=0.05, le=2.0, description="OPT*/IRRTOPT* time step")
+    auto_estimate: bool = Field(True, description="also estimate the same waypoints flown as "
+                                "the autopilot's AUTO (in-process SITL, ~1 s per vehicle and "
+                                "minute of flight): the plan's auto_energy_wh/auto_duration_s")
     vehicles: list[VehiclePlanIn] = Field(min_length=1, max_length=20)
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=100)
     sensors: list[SensorIn] = Field(default_factory=list, max_length=200)
@@ -161,7 +164,8 @@ class MissionIn(Strict):
                            vehicles=vehicles, obstacles=tuple(o.to_spec() for o in self.obstacles))
 
 
-BUILT = frozenset({"vehicles", "obstacles", "setpoint_rate_hz", "limits", "sensors"})
+BUILT = frozenset({"vehicles", "obstacles", "setpoint_rate_hz", "limits", "sensors",
+                   "auto_estimate"})  # auto_estimate: an output option, not the planner's
 
 
 def spec_option_names() -> tuple[str, ...]:
@@ -199,7 +203,8 @@ class VehiclePlanOut(BaseModel):
     auto_energy_wh: float | None = Field(None, description="the same waypoints flown as the "
                                          "autopilot's AUTO (ArduCopter WPNAV at these limits, "
                                          "take-off, the finish), estimated, Wh")
-    auto_duration_s: float | None = None
+    auto_duration_s: float | None = Field(None, description="that AUTO flight's duration, "
+                                          "arming to disarming (hold: to the last waypoint), s")
     mean_power_w: float
     path: list[PathPoint] = Field(default_factory=list)
 
