@@ -9,8 +9,11 @@ it, compiled C ~10 µs. So ``interval_energy`` generates C for c, its gradient i
 Hessian in b (the parameter blocks declared structurally zero: IPOPT never differentiates the
 parameters), compiles it once per machine with the system C compiler into the user cache
 (``$XDG_CACHE_HOME/ecoswarm``, named by a hash of the airframe constants and this code) and
-loads it with ``casadi.external``, which finds ``jac_…`` and ``jac_jac_…`` by name. Without a
-compiler it falls back to the same function uncompiled (correct, ~10× slower).
+loads it with ``casadi.external``, which finds ``jac_…`` and ``jac_jac_…`` by name. Generated C
+and the compiler's output stay in a temporary directory inside the cache (the compiler runs
+there), never in the working directory. Without a compiler, or when compiling fails or takes
+more than ``COMPILE_TIMEOUT_S``, it falls back to the same function uncompiled (correct, ~10×
+slower) and leaves a ``.failed`` marker so later processes do not retry.
 """
 
 from __future__ import annotations
@@ -28,6 +31,7 @@ from companion.planning.minenergy.power import PowerModel, casadi_power
 NAME = "minenergy_interval"
 EPS_B = 1e-4  # m²/s² under the square roots (finite derivatives at rest)
 VERSION = "1"  # bump when the expression changes: the cache key
+COMPILE_TIMEOUT_S = 60.0  # then the uncompiled fallback, not retried (a ``.failed`` marker)
 
 
 def _functions(model: PowerModel):
@@ -79,8 +83,9 @@ def _compile(model: PowerModel, target: Path) -> None:
             gen.add(fn)
         gen.generate(tmp + os.sep)
         lib = Path(tmp) / f"{NAME}.so"
-        subprocess.run(["cc", "-O1", "-fPIC", "-shared", str(Path(tmp) / f"{NAME}.c"), "-o",
-                        str(lib)], check=True, capture_output=True, timeout=300)
+        # cwd = the temporary directory: nothing lands in the caller's working directory
+        subprocess.run(["cc", "-O1", "-fPIC", "-shared", f"{NAME}.c", "-o", str(lib)],
+                       check=True, capture_output=True, timeout=COMPILE_TIMEOUT_S, cwd=tmp)
         os.replace(lib, target)  # atomic: concurrent processes see a whole library or none
 
 
@@ -92,9 +97,15 @@ def interval_energy(model: PowerModel):
     if shutil.which("cc") is None:
         return _functions(model)[0]
     target = _cache_dir() / f"{NAME}_{_key(model)}.so"
+    failed = target.with_suffix(".failed")
     try:
-        if not target.exists():
+        if not target.exists() and not failed.exists():
             _compile(model, target)
         return ca.external(NAME, str(target))
     except (OSError, subprocess.SubprocessError, RuntimeError):
+        try:  # do not pay a failing or too slow compile again in every process
+            failed.parent.mkdir(parents=True, exist_ok=True)
+            failed.touch()
+        except OSError:
+            pass
         return _functions(model)[0]
