@@ -104,7 +104,9 @@ def main(argv: list[str] | None = None) -> int:
         f"{' --fast-only' if args.fast_only else ''}` in {elapsed:.0f} s on "
         f"{platform.machine()} / Python {platform.python_version()}. Airframe: the SITL's "
         f"F450 (`firmware_sitl/airframes/f450.toml`), hover power {hover_power_w():.1f} W by "
-        "momentum theory / FM / η. Energies: **fast** = differential flatness through the "
+        "momentum theory / FM / η, and forward-flight power (Glauert inflow, profile power, "
+        "quadratic body drag: `firmware_sitl/aero.py`). Energies: **fast** = differential "
+        "flatness through the "
         "SITL airframe, mixer and power model (`companion.planning.energy`); **SITL** = flown "
         "through the SITL vehicle and PD cascade at 4 ms (thesis 6.4), without sensor noise.",
         "",
@@ -157,7 +159,10 @@ def _table_6_1_findings(rows) -> str:
     lines.append(f"- Energy per flight spans {e_lo[1].energy_wh:.2f}–{e_hi[1].energy_wh:.2f} Wh. "
                  f"Of {len(multi)} mission × objective series, mean power rises with a_max in "
                  f"{power_up} and energy per flight falls in {energy_down}: a higher a_max "
-                 "costs power but shortens the flight, and hover power dominates.")
+                 "shortens the flight"
+                 + (", and the thrust of its accelerations costs mean power." if power_up
+                    else ", and the faster flight draws less mean power too (forward-flight "
+                    "aerodynamics: less induced power at speed), unlike the thesis's model."))
     both = [r for r in got if r.faithful is not None and r.objective != "minvel"]
     if both:
         dev = max(abs(r.fast.mean_power_w / r.faithful.mean_power_w - 1.0) for r in both)
