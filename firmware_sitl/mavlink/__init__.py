@@ -8,7 +8,8 @@ Modules (each reads in one sitting):
 - ``server``: :class:`SitlServer`, steps the vehicles in 20 ms ticks, services links, paces
   against the wall clock (or runs flat out).
 - ``channel``: one peer: parser, signer, sequence numbers, rates, batched writes.
-- ``telemetry``: Telemetry snapshot -> MAVLink messages (HEARTBEAT, SYS_STATUS, ...).
+- ``telemetry``: Telemetry snapshot -> packed MAVLink payloads (HEARTBEAT, SYS_STATUS, ...).
+- ``framing``: a packed payload -> the MAVLink 2 frame pymavlink would send (CRC, signing).
 - ``rates``: default rates, SET_MESSAGE_INTERVAL, REQUEST_DATA_STREAM groups.
 - ``commands``: COMMAND_LONG / COMMAND_INT / SET_MODE -> vehicle calls and COMMAND_ACK.
 - ``missions`` and ``fence``: the mission protocol for missions, fences and rally points.
