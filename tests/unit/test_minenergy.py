@@ -67,26 +67,27 @@ def test_square_corridor_limits_energy(side):
     assert plan.max_corridor_deviation_m <= 2.0 and plan.max_waypoint_miss_m <= 1.0
 
 
-@pytest.mark.parametrize("side", [pytest.param(40.0, marks=pytest.mark.xfail(
-    reason="open: 2.43 Wh against minsnap's 1.45 Wh (which leaves the corridor by ~20 m)",
-    strict=False)), 250.0])
+@pytest.mark.parametrize("side", [40.0, 250.0])
 def test_square_beats_minsnap(side):
     assert plan_min_energy(square(side), LIM).energy_wh < minsnap_energy_wh(square(side))
 
 
-@pytest.mark.xfail(reason="open: the jerk-limited plan after its uniform time stretch costs "
-                          "more than the jerk-free constant-v_max baseline (report)", strict=False)
-@pytest.mark.parametrize("side", [40.0, 250.0])
+@pytest.mark.parametrize("side", [pytest.param(40.0, marks=pytest.mark.xfail(
+    reason="open: the jerk-free time-optimal flight of the blended path (bang-bang "
+    "acceleration, unbounded jerk) costs 1.24 Wh; the jerk-bounded plans 1.41 Wh",
+    strict=True)), 250.0])
 def test_square_beats_constant_vmax(side):
     plan = plan_min_energy(square(side), LIM)
     assert plan.energy_wh < constant_vmax_energy_wh(plan)
 
 
-@pytest.mark.xfail(reason="the uniform time stretch after the jerk check slows the cruise to "
-                          "~9.4 m/s (report: what is missing)", strict=False)
-def test_250m_square_cruises_near_best_range():
+def test_250m_square_cruises_fast_and_is_the_least_energy_candidate():
     plan = plan_min_energy(square(250.0), LIM)
-    assert 11.0 <= plan.cruise_speed_m_s <= 14.0
+    # level-flight best range is 13.2 m/s, a shallow minimum (14.9 J/m; 15.2 J/m at 15 m/s):
+    # capped at 13.2 m/s the corridor plan costs 1.2 % more (longer corners and ramps)
+    assert 11.0 <= plan.cruise_speed_m_s <= 15.0
+    assert len(plan.candidates) >= 3
+    assert plan.energy_wh == pytest.approx(min(e for _, e, _ in plan.candidates))
 
 
 def test_l_and_3d_climb_with_takeoff_and_landing():

@@ -10,7 +10,11 @@ Path–speed decomposition (ENU, metres, seconds):
 2. speed (``speed.py``): IPOPT minimises Σ P dt of the SITL's power law over b = v² at stations
    under speed, vertical-speed, acceleration and jerk bounds, rest at both ends, optional budget;
 3. trajectory (``trajectory.py``): quintic time law, 50 Hz samples, a check on a 200 Hz grid
-   and a uniform time stretch if any bound is exceeded.
+   and a uniform time stretch if any bound is exceeded;
+4. candidates (``candidates.py``): minimum-acceleration and minimum-jerk polynomials through
+   the same points kept in the corridor, timed for least energy; the least-energy candidate
+   that keeps every limit, the corridor and the obstacles' distance is the plan (``method``
+   says which, ``candidates`` lists them all).
 Energy (Wh) and mean power (W) come from the same power law evaluated on the final samples;
 the vertical take-off and landing parts are reported separately (``vertical_parts``).
 IPOPT returns a local optimum of a non-convex problem; the warm start is the best-range cruise.
@@ -20,13 +24,21 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Literal
 
 import numpy as np
 
-from companion.planning.errors import Infeasible, InsideObstacle, InvalidInput
+from companion.planning.errors import Infeasible, InsideObstacle, InvalidInput, PlanningError
 from companion.planning.geometry import Obstacle, point_distance, point_inside_inflated
+from companion.planning.minenergy.candidates import (
+    CANDIDATE_ORDERS,
+    clear_of,
+    deviation_m,
+    polynomial_candidate,
+    sampled,
+    waypoint_times,
+)
 from companion.planning.minenergy.path import BlendedPath, build_path, polyline_distance_m
 from companion.planning.minenergy.power import PowerModel
 from companion.planning.minenergy.speed import (
@@ -46,6 +58,7 @@ from companion.planning.minenergy.trajectory import (
 )
 
 Finish = Literal["hover", "land", "rtl"]
+ORDER_NAMES = {2: "acceleration", 3: "jerk", 4: "snap"}
 TAKEOFF_SPEED_M_S = 2.5  # ArduCopter's vertical take-off at WPNAV_SPEED_UP
 LAND_SPEED_M_S = 0.5  # ArduCopter LAND_SPEED (final descent)
 
@@ -100,6 +113,8 @@ class MinEnergyPlan:
     iterations: int
     stations: int
     vertical_parts: tuple[VerticalPart, ...] = ()
+    method: str = "path-speed NLP"  # the candidate that won (candidates.py)
+    candidates: tuple[tuple[str, float, float], ...] = ()  # (method, Wh, s) of every candidate
 
     @property
     def total_energy_wh(self) -> float:
@@ -242,19 +257,79 @@ def plan_min_energy(waypoints_enu_m: object, limits: EnergyLimits, *, corridor_m
         raise Infeasible(f"time budget {budget:.1f} s is below the minimum time {t_min:.1f} s "
                          "of this path under the speed and acceleration limits",
                          field="time_budget_s")
+    vertical = _vertical_parts(model, h0, finish, home)
+    found: list[MinEnergyPlan] = []
+    failures: list[PlanningError] = []
+    try:
+        found.append(_nlp_plan(path, st, pts, lim, model, wind, budget, t_min, vertical,
+                               max(0.05, limit_s - (time.perf_counter() - t0))))
+    except PlanningError as exc:  # a solver that fails leaves the polynomial candidates
+        failures.append(exc)
+    if corridor > 0.0:
+        found += _polynomial_plans(pts, lim, corridor, model, wind, budget, t_min, path,
+                                   obstacles, safety, vertical, failures)
+    if not found:
+        raise failures[0]
+    best = min(found, key=lambda p: p.energy_wh)
+    return replace(best, solve_time_s=time.perf_counter() - t0,
+                   candidates=tuple((p.method, p.energy_wh, p.duration_s) for p in found))
+
+
+def _nlp_plan(path: BlendedPath, st, pts: np.ndarray, lim, model: PowerModel,
+              wind: np.ndarray, budget: float | None, t_min: float,
+              vertical: tuple[VerticalPart, ...], limit_s: float) -> MinEnergyPlan:
+    """The path–speed NLP's plan (module docstring, steps 1–3)."""
     cruise = best_range_speed_m_s(model, lim.v_max_m_s)
     warm = heuristic_profile(st, lim, cruise)
-    prof = solve_speed(st, lim, model, warm, wind, budget,
-                       max(0.05, limit_s - (time.perf_counter() - t0)))
+    prof = solve_speed(st, lim, model, warm, wind, budget, limit_s)
     law, stretch = fit_limits(path, time_law(st, prof.b_m2_s2), lim)
     tr = sample(path, law, SAMPLE_HZ)
-    power = model.power_w(tr.velocity_m_s - wind, tr.acceleration_m_s2)
-    energy_j = float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(tr.t_s)))
+    energy_j = _energy_j(tr, model, wind)
     fine = path.frame(np.linspace(0.0, path.length_m, max(2, int(path.length_m / 0.05))))[0]
     miss = max(float(np.min(np.linalg.norm(fine - p, axis=1))) for p in pts)
     deviation = float(np.max(polyline_distance_m(fine, pts)))
     wp_t = tuple(float(np.interp(s, law.s_m, law.t_s)) for s in path.waypoint_s_m[1:])
     return MinEnergyPlan(tr, path, pts, tr.duration_s, energy_j / 3600.0,
                          energy_j / tr.duration_s, _cruise_speed(tr, path), deviation, miss,
-                         wp_t, t_min, stretch, time.perf_counter() - t0, prof.status,
-                         prof.iterations, len(st.s_m), _vertical_parts(model, h0, finish, home))
+                         wp_t, t_min, stretch, 0.0, prof.status, prof.iterations, len(st.s_m),
+                         vertical, method="path-speed NLP")
+
+
+def _energy_j(tr: SampledTrajectory, model: PowerModel, wind: np.ndarray) -> float:
+    power = model.power_w(tr.velocity_m_s - wind, tr.acceleration_m_s2)
+    return float(np.sum(0.5 * (power[1:] + power[:-1]) * np.diff(tr.t_s)))
+
+
+def _polynomial_plans(pts: np.ndarray, lim, corridor: float, model: PowerModel,
+                      wind: np.ndarray, budget: float | None, t_min: float, path: BlendedPath,
+                      obstacles: tuple[Obstacle, ...], safety: float,
+                      vertical: tuple[VerticalPart, ...], failures: list[PlanningError],
+                      ) -> list[MinEnergyPlan]:
+    """The corridor polynomials (``candidates.py``) that keep the obstacles' distance."""
+    out = []
+    cruise = best_range_speed_m_s(model, lim.v_max_m_s)
+    caps = [lim] + ([replace(lim, v_max_m_s=cruise)] if cruise < lim.v_max_m_s - 0.5 else [])
+    for order, cap in ((o, c) for o in CANDIDATE_ORDERS for c in caps):
+        try:
+            poly, _, stretch = polynomial_candidate(pts, order, cap, corridor, model, wind,
+                                                    budget)
+        except PlanningError as exc:
+            failures.append(exc)
+            continue
+        tr = sampled(poly)
+        if obstacles and not clear_of(tr, obstacles, safety):
+            continue
+        if budget is not None and tr.duration_s > budget + 1e-6:
+            continue
+        energy_j = _energy_j(tr, model, wind)
+        speed = np.linalg.norm(tr.velocity_m_s, axis=1)
+        tangential = np.sum(tr.acceleration_m_s2 * tr.velocity_m_s, axis=1) / np.maximum(
+            speed, 1e-9)
+        steady = (np.abs(tangential) < 0.2) & (speed > 0.5)
+        cruise = float(np.median(speed[steady])) if np.any(steady) else float(speed.max())
+        out.append(MinEnergyPlan(
+            tr, path, pts, tr.duration_s, energy_j / 3600.0, energy_j / tr.duration_s, cruise,
+            deviation_m(tr, pts), 0.0, waypoint_times(tr, pts), t_min, stretch, 0.0,
+            "optimal", 0, 0, vertical,
+            method=f"corridor min-{ORDER_NAMES[order]}, v ≤ {cap.v_max_m_s:.1f} m/s"))
+    return out
