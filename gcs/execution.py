@@ -36,6 +36,10 @@ class Run:
     message: str = ""
     counts: dict[int, int] = field(default_factory=dict)
     flown: bool = False  # seen armed since the start
+    # MAVLink runs: per sysid (energy used, Wh, at the start; vehicle time_boot_ms) and
+    # the figures measured once all have landed and disarmed (the companion measures its own)
+    energy_start: dict[int, tuple[float, float]] = field(default_factory=dict)
+    measured: dict[str, dict] = field(default_factory=dict)
 
 
 class CompanionError(GcsError):
@@ -97,6 +101,7 @@ class Executor:
         items = vehicle_items(body, sysid, home)
         await self.cmd.upload_mission(sysid, items)
         run.counts[sysid] = len(items)
+        run.energy_start[sysid] = (st.energy_used_wh, st.time_boot_ms)
         await self.cmd.set_mode(sysid, "GUIDED")
         if not st.armed:
             await self.cmd.arm(sysid, True)
@@ -177,7 +182,8 @@ class Executor:
                        "fraction": m.get("progress"), "mode": st.mode if st else None,
                        "armed": st.armed if st else None})
         return {"mission_id": run.mission_id, "state": run.state, "via": run.via,
-                "message": run.message if m else why, "vehicles": vs}
+                "message": run.message if m else why, "vehicles": vs,
+                "measured": m.get("measured") or {}}
 
     def _mavlink_progress(self, run: Run) -> dict:
         mission_id = run.mission_id
@@ -194,11 +200,18 @@ class Executor:
         if run.state in ("running", "returning") and run.flown and all(
                 v["armed"] is False for v in vs):
             run.state = "done"
+            for s, (e0, t0) in run.energy_start.items():
+                st = self.hub.vehicles.get(s)
+                t1 = st.time_boot_ms if st else None
+                run.measured[str(s)] = {  # the GCS's view of the battery: arming to disarm
+                    "energy_wh": st.energy_used_wh - e0 if st else None,
+                    "duration_s": (t1 - t0) / 1000.0 if t0 is not None and t1 is not None
+                    else None}  # vehicle time
         if run.state == "done":
             for v in vs:
                 v["fraction"] = 1.0
         return {"mission_id": mission_id, "state": run.state, "via": run.via,
-                "message": run.message, "vehicles": vs}
+                "message": run.message, "vehicles": vs, "measured": run.measured}
 
     async def close(self) -> None:
         await self.client.aclose()

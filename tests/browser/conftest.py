@@ -72,7 +72,7 @@ def start_gcs(links: list[str], state_dir: Path) -> tuple[subprocess.Popen, str]
                             start_new_session=True)
     log.close()
     url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 20
+    deadline = time.monotonic() + 60  # the planners' imports take ~25 s on 2 busy cores
     while time.monotonic() < deadline:
         try:
             if httpx.get(f"{url}/api/v1/health", timeout=0.5).status_code == 200:

@@ -2,6 +2,11 @@
 password change), click four waypoints, preview the path, fly it, watch the marker move and the
 HUD update, return home, find the flight's .tlog and replay it on the map.
 
+The preview is the default planner's, minenergy: per vehicle planned energy (whole flight),
+duration, cruise speed and the AUTO estimate side by side, and its speed/power profile plot; while
+the mission flies the saved-missions list follows its state and the plots say they show the
+flying vehicle; after the flight the measured energy stands next to the planned one.
+
 Flown twice: through the companion (SITL → companion → GCS, the companion streams the planned
 trajectory in GUIDED; "Return home" is the companion's return-home), and without a companion
 as a plain MAVLink AUTO mission (the vehicle card's RTH button). Screenshots in artifacts/."""
@@ -23,6 +28,15 @@ def hud(page, key: str) -> float:
     text = page.locator(f'.vcard [data-k="{key}"]').first.inner_text()
     m = re.search(r"-?\d+(\.\d+)?", text)
     return float(m.group()) if m else float("nan")
+
+
+def preview_stats(page, sysid: int) -> dict[str, float]:  # noqa: ANN001
+    """The preview's figures of one vehicle (NaN where the page shows "–")."""
+    out = {}
+    for key in ("length", "energy", "duration", "cruise", "auto-energy", "auto-duration"):
+        text = page.locator(f'[data-stat="{key}-{sysid}"]').inner_text()
+        out[key] = float("nan") if text.strip() == "–" else float(text.split()[0])
+    return out
 
 
 def marker_xy(page) -> tuple[float, float]:
@@ -58,12 +72,23 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
     assert page.locator("#wp-body tr[data-i]").count() == 4
     assert page.locator(".wp-icon").count() == 4
 
+    assert page.locator("#m-planner").input_value() == "minenergy"  # the default planner
     page.click("#btn-preview")
-    page.wait_for_selector("#plan-stats:not([hidden])", timeout=30_000)
+    page.wait_for_function(  # the plan, or the GCS's refusal (it stops planning after 30 s)
+        "() => !!document.querySelector('#plan-stats:not([hidden]) [data-vplan=\"1\"]')"
+        " || !!document.querySelector('.toast.error')", timeout=60_000)
+    refused = page.locator(".toast.error").all_inner_texts()
+    if refused:
+        page.screenshot(path=str(artifacts / f"gcs_{via}_preview_refused.png"))
+    assert not refused, refused
     assert page.locator("path.plan-path").count() > 10
-    length = float(page.locator('[data-stat="length"]').inner_text().split()[0])
-    energy = float(page.locator('[data-stat="energy"]').inner_text().split()[0])
-    assert 150 < length < 1500 and energy > 0
+    stats = preview_stats(page, 1)
+    assert 150 < stats["length"] < 1500 and stats["energy"] > 0, stats
+    assert stats["duration"] > 0 and 0 < stats["cruise"] <= 3.0 + 1e-6, stats
+    page.wait_for_function(  # the profile plot: a uPlot canvas with the path's points
+        "() => Number(document.querySelector('[data-profile=\"1\"]')?.dataset.points) > 10"
+        " && !!document.querySelector('[data-profile=\"1\"] canvas')")
+    page.locator("#plan-stats").screenshot(path=str(artifacts / f"gcs_{via}_preview_panel.png"))
     page.screenshot(path=str(artifacts / f"gcs_{via}_preview.png"))
 
     page.click("#btn-fly")
@@ -90,6 +115,11 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
     assert page.locator(".vcard [data-k=armed]").inner_text() == "ARMED"
     page.wait_for_function(
         "() => (document.querySelector('[data-k=run-state]')?.textContent || '') === 'running'")
+    # the saved-missions list follows the flight (no longer "draft"), the plots name the vehicle
+    page.wait_for_function(
+        "() => (document.querySelector('#mission-list [data-mstate]')?.textContent || '')"
+        " === 'running'", timeout=10_000)
+    assert "vehicle 1" in page.locator("#plot-alt .u-title").inner_text()
     time.sleep(4)
     page.screenshot(path=str(artifacts / f"gcs_{via}_flight.png"))
 
@@ -101,6 +131,14 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
         "() => document.querySelector('.vcard [data-k=armed]').textContent === 'DISARMED'",
         timeout=120_000)
     assert hud(page, "alt") < 1.5
+    # the flight's measured energy (battery, from arming) next to the planned figure
+    page.wait_for_function(
+        "() => /Wh/.test(document.querySelector('[data-stat=\"measured-energy-1\"]')"
+        "?.textContent || '')", timeout=30_000)
+    measured = float(page.locator('[data-stat="measured-energy-1"]').inner_text().split()[0])
+    assert measured > 0
+    assert page.locator("#mission-list [data-mstate]").first.inner_text() != "draft"
+    page.locator("#plan-stats").screenshot(path=str(artifacts / f"gcs_{via}_measured.png"))
     page.wait_for_selector("#flight-list [data-tlog]", timeout=15_000)
     page.click("#flight-list [data-replay]")
     page.wait_for_selector("path[stroke-dasharray='6 5']", timeout=10_000)

@@ -2,7 +2,9 @@
 markers, obstacles (rectangle, circle) and a sensor with its radio range drawn on the map, a
 route per vehicle previewed together, a geofence imported from a real QGC file, every refusal
 shown to the operator (altitude above the fence, a file item that cannot be flown, a viewer
-pressing Arm)."""
+pressing Arm), the vehicle the editor's clicks belong to (the lowest sysid, then the one the
+operator last chose, remembered across a reload; each route labelled with its vehicle), and the
+energy planner's typed refusals (a time budget below the minimum, a corridor out of bounds)."""
 
 from __future__ import annotations
 
@@ -51,6 +53,11 @@ def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> 
                            timeout=20_000)
     page.wait_for_function("() => document.querySelectorAll('.veh-icon').length === 2",
                            timeout=20_000)
+    # nothing chosen yet: the editor is the lowest sysid's, whichever vehicle was heard first
+    page.wait_for_function("() => document.querySelector('#m-vehicle').value === '1'"
+                           " && !!document.querySelector('.vcard.selected[data-sysid=\"1\"]')",
+                           timeout=10_000)
+    assert page.locator("#wp-owner").inner_text() == "vehicle 1"
 
     box = page.locator("#map").bounding_box()
     cx, cy = box["x"] + box["width"] / 2, box["y"] + box["height"] / 2
@@ -96,11 +103,26 @@ def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> 
     assert page.locator("#wp-body tr[data-i]").count() == 0
     page.mouse.click(cx - 60, cy + 40)
     page.mouse.click(cx - 100, cy - 40)
+    # whose route is whose: a label in the vehicle's colour on each route, the list's owner
+    assert page.locator("#wp-owner").inner_text() == "vehicle 2"
+    assert page.locator(".route-label.current[data-route='2']").count() == 1
+    assert page.locator(".route-label[data-route='1']").count() == 1
+    assert page.locator(".wp-icon[data-owner='2']").count() == 2
     # both SITL instances share one home: plan from the first waypoints, not from the vehicles
     page.uncheck("#m-from-vehicle")
+    # the editor's test: a fast planner (minenergy takes 20-30 s for two vehicles on 2 busy
+    # cores today; it is previewed in test_gcs_flight)
+    page.select_option("#m-planner", "minacc")
+    page.fill("#m-corridor", "")  # the contract's default for polynomials: no corridor
+    page.locator(".toast").evaluate_all("els => els.forEach((e) => e.remove())")
     page.click("#btn-preview")
     try:
-        page.wait_for_selector("#plan-stats:not([hidden]) >> text=2 vehicles", timeout=30_000)
+        page.wait_for_function(  # the GCS gives up planning after 30 s: then an error toast
+            "() => !!document.querySelector('#plan-stats:not([hidden]) [data-stat=totals]')"
+            " || !!document.querySelector('.toast.error')", timeout=45_000)
+        errs = page.locator(".toast.error").all_inner_texts()
+        assert not errs, errs
+        assert "2 vehicles" in page.locator("#plan-stats").inner_text()
     finally:
         page.screenshot(path=str(artifacts / "gcs_two_vehicles_preview.png"))
     page.screenshot(path=str(artifacts / "gcs_two_vehicles_preview.png"))
@@ -114,6 +136,32 @@ def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> 
     page.set_input_files("#file-input", str(ardu))
     assert "CONDITION_YAW" in error_toast(page, "item 3")
     page.screenshot(path=str(artifacts / "gcs_editor_errors.png"))
+
+    # the operator chose vehicle 2: after a reload the editor is vehicle 2's again
+    page.reload()
+    page.wait_for_function("() => document.querySelectorAll('.vcard').length === 2",
+                           timeout=20_000)
+    page.wait_for_function("() => document.querySelector('#m-vehicle').value === '2'"
+                           " && !!document.querySelector('.vcard.selected[data-sysid=\"2\"]')",
+                           timeout=10_000)
+    page.wait_for_timeout(3500)  # past the wait for a remembered vehicle: still 2
+    assert page.locator("#m-vehicle").input_value() == "2"
+    assert page.locator("#wp-owner").inner_text() == "vehicle 2"
+
+    # the energy planner's refusals name their cause: a time budget below the minimum time
+    assert page.locator("#m-planner").input_value() == "minenergy"
+    page.mouse.click(cx - 60, cy + 40)
+    page.mouse.click(cx + 100, cy - 40)
+    page.fill("#m-budget", "1")
+    page.click("#btn-preview")
+    text = error_toast(page, "Preview failed")
+    assert "time_budget_s" in text and "below the minimum" in text, text
+    page.screenshot(path=str(artifacts / "gcs_time_budget_error.png"))
+    page.fill("#m-budget", "")
+    page.fill("#m-corridor", "-1")  # the schema's bound: a 422 naming corridor_m
+    page.click("#btn-preview")
+    page.wait_for_selector(".toast.error:has-text('corridor_m')", timeout=15_000)
+    page.fill("#m-corridor", "2")
 
     # a viewer sees everything and cannot command
     page.click("#logout")

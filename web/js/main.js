@@ -2,22 +2,29 @@
 import { api, download } from './api.js';
 import { initAuth } from './auth.js';
 import { clearErrors, showError, showInfo } from './errors.js';
-import { initMap, showPath, replayTrack } from './map.js';
+import { initMap, showPath, replayTrack, vehicleColour } from './map.js';
 import { editor, initEditor, missionBody, loadMission, mergeParsed, clearMission } from './mission.js';
-import { addSample, initPlots, startPlotLoop } from './plots.js';
-import { connectTelemetry, telemetry } from './telemetry.js';
+import { addSample, initPlots, profilePlot, startPlotLoop } from './plots.js';
+import { connectTelemetry, initSelection, telemetry } from './telemetry.js';
 
 const $ = (id) => document.getElementById(id);
 let progressTimer = null;
+const ACTIVE = ['uploading', 'running', 'paused', 'returning', 'lost'];
+let activeRun = null; // {id, sysids, state}: the mission being flown, watched live
+// the preview on screen: its plan, the body it was planned for, the mission it became (Fly)
+// and that mission's measured figures once flown
+const shown = { plan: null, key: null, missionId: null, measured: null };
 
 async function boot() {
   let config = { tile_url: '', tile_attribution: '' };
   try { config = await api('GET', '/config'); } catch (err) { showError('Cannot read the GCS configuration', err); }
   initMap(config);
+  initSelection(); // the remembered vehicle before the editor draws its route
   initEditor();
   initPlots();
-  startPlotLoop(() => telemetry.selected);
+  startPlotLoop(plotVehicle);
   telemetry.onVehicle(addSample);
+  telemetry.onVehicle((v) => addPlotOption(v.sysid));
   initAuth(() => {
     connectTelemetry();
     refreshLists();
@@ -41,30 +48,82 @@ async function saveMission() {
   return m;
 }
 
+// Which vehicle the plots show: the operator's pick, else the vehicle of the mission in flight
+// (the armed one first), else any armed vehicle, else the selected card.
+function plotVehicle() {
+  const pick = $('plot-vehicle').value;
+  if (pick !== 'auto') return Number(pick);
+  const armed = [...telemetry.vehicles.values()].filter((v) => v.armed).map((v) => v.sysid).sort((a, b) => a - b);
+  const run = activeRun && ACTIVE.includes(activeRun.state) ? activeRun.sysids : [];
+  const sysid = run.find((s) => armed.includes(s)) ?? run[0] ?? armed[0] ?? telemetry.selected;
+  const auto = $('plot-vehicle').options[0];
+  const text = sysid == null ? 'auto: the flying vehicle' : `auto: vehicle ${sysid}${armed.includes(sysid) ? ' (flying)' : ''}`;
+  if (auto.textContent !== text) auto.textContent = text;
+  return sysid;
+}
+
+function addPlotOption(sysid) {
+  const sel = $('plot-vehicle');
+  if (![...sel.options].some((o) => o.value === String(sysid))) sel.append(new Option(`vehicle ${sysid}`, String(sysid)));
+}
+
+const f = (x, d, unit) => (x == null || Number.isNaN(x) ? '–' : `${Number(x).toFixed(d)}${unit ? ` ${unit}` : ''}`);
+const sumPhases = (v, k) => (v.phases || []).reduce((a, p) => a + p[k], 0);
+const flightS = (v) => v.duration_s + sumPhases(v, 'duration_s'); // arming to touchdown
+
 function renderStats(plan) {
-  const sum = (k) => plan.vehicles.reduce((a, v) => a + v[k], 0);
-  const v = { length_m: sum('length_m'), energy_wh: sum('energy_wh'),
-    duration_s: Math.max(...plan.vehicles.map((x) => x.duration_s)),
-    mean_power_w: sum('mean_power_w') / plan.vehicles.length };
-  const per = plan.vehicles.length > 1 ? plan.vehicles.map((x) => `vehicle ${x.sysid}: ${x.length_m.toFixed(0)} m · ${x.duration_s.toFixed(0)} s · ${x.energy_wh.toFixed(2)} Wh`).join('<br>') : '';
   const el = $('plan-stats');
   el.hidden = false;
-  el.innerHTML = `${per ? `<div class="note">${plan.vehicles.length} vehicles (totals; duration of the slowest)<br>${per}</div>` : ''}
-    <div class="stat"><b data-stat="length">${v.length_m.toFixed(1)} m</b><span>path length</span></div>
-    <div class="stat"><b data-stat="duration">${v.duration_s.toFixed(1)} s</b><span>duration</span></div>
-    <div class="stat"><b data-stat="energy">${v.energy_wh.toFixed(2)} Wh</b><span>energy</span></div>
-    <div class="stat"><b data-stat="power">${v.mean_power_w.toFixed(0)} W</b><span>mean power</span></div>
-    <div class="note">${plan.planner} · solved in ${plan.solve_time_s.toFixed(2)} s. Flown through the companion this path is
-    streamed as setpoints; as a plain MAVLink (AUTO) mission the autopilot flies straight legs between the waypoints.</div>`;
+  const many = plan.vehicles.length > 1;
+  const head = many ? `<div class="note" data-stat="totals">${plan.vehicles.length} vehicles:
+    <b data-stat="energy">${f(plan.vehicles.reduce((a, v) => a + v.energy_wh, 0), 2, 'Wh')}</b> in all,
+    <b data-stat="duration">${f(Math.max(...plan.vehicles.map(flightS)), 1, 's')}</b> the longest
+    · separation ${f(plan.min_separation_m, 1, 'm')}</div>` : '';
+  const measured = shown.measured || {};
+  el.innerHTML = `${head}${plan.vehicles.map((v) => vehicleBlock(plan, v, measured[String(v.sysid)])).join('')}
+    <div class="note">${plan.planner} · ${plan.status} · solved in ${f(plan.solve_time_s, 2, 's')}${plan.min_clearance_m != null ? ` · clearance ${f(plan.min_clearance_m, 1, 'm')}` : ''}.
+    Energy and duration cover the whole flight, arming to touchdown. Through the companion this path is streamed as
+    setpoints; the AUTO column is the same waypoints flown by the autopilot itself (estimated).</div>`;
+  const width = el.clientWidth - 4;
+  for (const v of plan.vehicles) profilePlot(el.querySelector(`[data-profile="${v.sysid}"]`), v.path, v.sysid, width);
+}
+
+function vehicleBlock(plan, v, m) {
+  const s = v.sysid;
+  const ratio = v.auto_energy_wh ? `${(v.energy_wh / v.auto_energy_wh).toFixed(2)}×` : '–';
+  const mRatio = m && m.energy_wh != null ? ` · measured / planned ${(m.energy_wh / v.energy_wh).toFixed(2)}×` : '';
+  const ground = sumPhases(v, 'energy_wh');
+  const phases = (v.phases || []).map((p) => `${p.phase} ${f(p.energy_wh, 2, 'Wh')} · ${f(p.duration_s, 1, 's')}`).join('\n');
+  return `<div class="vplan" data-vplan="${s}">
+    <div class="vplan-head"><i class="sw" style="background:${vehicleColour(s)}"></i><b>vehicle ${s}</b>
+      <span class="muted"><span data-stat="length-${s}">${f(v.length_m, 0, 'm')}</span> · mean ${f(v.mean_power_w, 0, 'W')}</span></div>
+    <table class="cmp">
+      <thead><tr><th></th><th>planned<br><small>${plan.planner}</small></th><th>AUTO<br><small>estimate</small></th><th>measured<br><small>battery</small></th></tr></thead>
+      <tbody>
+        <tr><th>energy</th><td data-stat="energy-${s}">${f(v.energy_wh, 2, 'Wh')}</td><td data-stat="auto-energy-${s}">${f(v.auto_energy_wh, 2, 'Wh')}</td><td data-stat="measured-energy-${s}">${f(m?.energy_wh, 2, 'Wh')}</td></tr>
+        <tr><th>duration</th><td data-stat="duration-${s}">${f(flightS(v), 1, 's')}</td><td data-stat="auto-duration-${s}">${f(v.auto_duration_s, 1, 's')}</td><td data-stat="measured-duration-${s}">${f(m?.duration_s, 1, 's')}</td></tr>
+        <tr><th>cruise</th><td data-stat="cruise-${s}">${f(v.cruise_speed_m_s, 1, 'm/s')}</td><td class="muted">≤ ${f(plan.v_max_m_s ?? null, 0, 'm/s')}</td><td></td></tr>
+      </tbody>
+    </table>
+    <div class="ratio">planned / AUTO <b data-stat="ratio-${s}">${ratio}</b>${mRatio}</div>
+    <div class="note" title="${phases}">trajectory ${f(v.path_energy_wh, 2, 'Wh')} · ${f(v.duration_s, 1, 's')}; take-off, finish and ground ${f(ground, 2, 'Wh')} · ${f(sumPhases(v, 'duration_s'), 1, 's')}</div>
+    <div class="profile" data-profile="${s}"></div>
+  </div>`;
+}
+
+async function runPreview(body) {
+  const plan = await api('POST', `/plans?from_vehicle=${$('m-from-vehicle').checked}`, body);
+  plan.v_max_m_s = body.limits.v_max_m_s;
+  Object.assign(shown, { plan, key: JSON.stringify(body), missionId: null, measured: null });
+  showPath(plan.vehicles, body.limits.v_max_m_s);
+  renderStats(plan);
+  return plan;
 }
 
 function bindActions() {
   $('btn-preview').addEventListener('click', (e) => busy(e.target, async () => {
     try {
-      const body = missionBody();
-      const plan = await api('POST', `/plans?from_vehicle=${$('m-from-vehicle').checked}`, body);
-      showPath(plan.vehicles, body.limits.v_max_m_s);
-      renderStats(plan);
+      await runPreview(missionBody());
       clearErrors('Preview failed');
     } catch (err) { showError('Preview failed', err); }
   }));
@@ -73,13 +132,17 @@ function bindActions() {
   }));
   $('btn-fly').addEventListener('click', (e) => busy(e.target, async () => {
     try {
+      const body = missionBody();
       const m = await saveMission();
       const run = await api('POST', `/missions/${m.id}/start`, { via: 'auto' });
       showInfo('Mission started', `#${m.id} via ${run.via === 'mavlink' ? 'MAVLink (AUTO)' : 'companion'}`);
-      watchProgress(m.id);
+      watchProgress(m.id, run.state);
+      // planned next to measured: the preview of exactly this body, planned now if not on screen
+      if (shown.key !== JSON.stringify(body)) await runPreview(body).catch(() => {});
+      if (shown.key === JSON.stringify(body)) shown.missionId = m.id;
     } catch (err) { showError('Fly failed', err); }
   }));
-  $('btn-clear').addEventListener('click', () => { clearMission(); $('plan-stats').hidden = true; });
+  $('btn-clear').addEventListener('click', () => { clearMission(); $('plan-stats').hidden = true; shown.plan = shown.key = null; });
   for (const [id, action, label] of [['btn-pause', 'pause', 'Pause'], ['btn-resume', 'resume', 'Resume'],
     ['btn-abort', 'abort', 'Abort'], ['btn-home', 'return-home', 'Return home']]) {
     $(id).addEventListener('click', (e) => busy(e.target, async () => {
@@ -106,22 +169,37 @@ function bindActions() {
   }));
 }
 
-function watchProgress(id) {
+// The mission in flight, polled each second: its state and phase in the progress box and in the
+// saved-missions list (live), and once it ends the measured energy next to the planned one.
+function watchProgress(id, state = 'running') {
   clearInterval(progressTimer);
+  activeRun = { id, sysids: [], state };
   const box = $('mission-progress');
   box.hidden = false;
   const tick = async () => {
     try {
       const p = await api('GET', `/missions/${id}/progress`);
+      const changed = p.state !== activeRun.state;
+      activeRun = { id, sysids: p.vehicles.map((x) => x.sysid), state: p.state };
       const v = p.vehicles[0] || {};
       const fr = p.vehicles.map((x) => x.fraction).filter((x) => x != null);
       const pct = fr.length ? Math.round((100 * fr.reduce((a, b) => a + b, 0)) / fr.length) : 0;
       const where = p.via === 'companion' ? `${pct} %${p.message ? ` · ${p.message}` : ''}`
         : `item ${v.current_item ?? '–'} / ${v.items ? v.items - 1 : '–'}`;
+      const meas = Object.entries(p.measured || {}).filter(([k, x]) => /^\d+$/.test(k) && x && x.energy_wh != null)
+        .map(([k, x]) => `vehicle ${k}: <b data-k="measured-${k}">${f(x.energy_wh, 2, 'Wh')}</b> · ${f(x.duration_s, 1, 's')}`).join('<br>');
       box.innerHTML = `<b>Mission #${id}</b> · <span data-k="run-state">${p.state}</span> via ${p.via}
-        · ${where}<div class="bar"><div style="width:${pct}%"></div></div>`;
-      if (['done', 'aborted', 'failed'].includes(p.state)) { clearInterval(progressTimer); refreshLists(); }
-    } catch (err) { clearInterval(progressTimer); showError('Progress unavailable', err); }
+        · ${where}<div class="bar"><div style="width:${pct}%"></div></div>${meas ? `<div class="note">measured (whole flight, battery)<br>${meas}</div>` : ''}`;
+      const li = document.querySelector(`#mission-list [data-mstate="${id}"]`);
+      if (li) { li.textContent = p.state; li.classList.toggle('live', ACTIVE.includes(p.state)); }
+      if (shown.plan && shown.missionId === id && JSON.stringify(p.measured || null) !== JSON.stringify(shown.measured)) {
+        shown.measured = p.measured || null;
+        renderStats(shown.plan);
+      }
+      const over = ['done', 'aborted', 'failed', 'idle', 'interrupted'].includes(p.state);
+      if (over) clearInterval(progressTimer);
+      if (changed || over) refreshLists();
+    } catch (err) { clearInterval(progressTimer); activeRun = null; showError('Progress unavailable', err); }
   };
   tick();
   progressTimer = setInterval(tick, 1000);
@@ -149,7 +227,9 @@ function watchLinks() {
 async function refreshLists() {
   try {
     const missions = await api('GET', '/missions');
-    $('mission-list').innerHTML = missions.slice(0, 20).map((m) => `<li><span class="grow">#${m.id} ${m.name.replace(/</g, '&lt;')} <span class="muted">${m.state}</span></span>
+    const flying = missions.find((m) => ACTIVE.includes(m.state));
+    if (flying && !activeRun) watchProgress(flying.id, flying.state); // e.g. after a reload
+    $('mission-list').innerHTML = missions.slice(0, 20).map((m) => `<li data-mission="${m.id}"><span class="grow">#${m.id} ${m.name.replace(/</g, '&lt;')} <span class="mstate ${ACTIVE.includes(m.state) ? 'live' : ''}" data-mstate="${m.id}">${m.state}</span></span>
       <button class="btn btn-small" data-load="${m.id}">Load</button><button class="icon-btn" data-delm="${m.id}" title="delete">✕</button></li>`).join('') || '<li class="muted">none</li>';
     $('mission-list').querySelectorAll('[data-load]').forEach((b) => b.addEventListener('click', () => {
       const m = missions.find((x) => x.id === Number(b.dataset.load));

@@ -10,6 +10,8 @@ let replayLayer = null;
 const TRAIL_POINTS = 600;
 const COLOURS = ['#7c3aed', '#0891b2', '#db2777', '#65a30d', '#475569', '#c2410c']; // apart from the speed ramp
 
+export const vehicleColour = (sysid) => COLOURS[(Number(sysid) - 1 + COLOURS.length) % COLOURS.length];
+
 const OfflineGrid = L.GridLayer.extend({
   createTile(coords) {
     const tile = document.createElement('canvas');
@@ -60,7 +62,7 @@ export function initMap(config, centre = [44.418163, 26.086555]) {
 export const getMap = () => map;
 
 function vehicleIcon(sysid, heading, armed) {
-  const c = COLOURS[(sysid - 1) % COLOURS.length];
+  const c = vehicleColour(sysid);
   const stroke = armed ? '#ffffff' : '#1f2937';
   const svg = `<svg width="34" height="34" viewBox="-17 -17 34 34" style="transform: rotate(${heading || 0}deg)">
     <path d="M0,-15 L10,11 L0,5 L-10,11 Z" fill="${c}" stroke="${stroke}" stroke-width="2" stroke-linejoin="round"/></svg>`;
@@ -72,7 +74,7 @@ export function updateVehicle(v) {
   let e = vehicles.get(v.sysid);
   const ll = [v.lat, v.lon];
   if (!e) {
-    const c = COLOURS[(v.sysid - 1) % COLOURS.length];
+    const c = vehicleColour(v.sysid);
     const marker = L.marker(ll, { icon: vehicleIcon(v.sysid, v.heading_deg, v.armed), zIndexOffset: 1000, interactive: true })
       .bindTooltip(`${v.sysid}`, { permanent: true, direction: 'right', offset: [12, 0], className: 'veh-label' })
       .addTo(map);

@@ -1,6 +1,6 @@
 // Mission editor: waypoints (click to add, drag to move, edit in the list, delete, reorder),
 // obstacles (rectangles, circles), sensors with their radio range (thesis fig. 1.2).
-import { L, getMap, clearPath } from './map.js';
+import { L, getMap, clearPath, vehicleColour } from './map.js';
 
 const $ = (id) => document.getElementById(id);
 // one route per vehicle (sysid -> waypoints); the list and the markers edit the selected one
@@ -31,6 +31,8 @@ export function initEditor() {
   otherLayer = L.layerGroup().addTo(map);
   wpLine = L.polyline([], { color: '#3b9eff', weight: 2, dashArray: '5 6', interactive: false }).addTo(map);
   $('m-vehicle').addEventListener('change', () => redraw());
+  $('m-planner').addEventListener('change', plannerOptions);
+  plannerOptions();
   document.querySelectorAll('#map-tools .tool').forEach((b) => b.addEventListener('click', () => setTool(b.dataset.tool)));
   map.on('click', (e) => onMapClick(e.latlng));
   $('wp-body').addEventListener('change', onTableEdit);
@@ -73,8 +75,29 @@ function onMapClick(ll) {
   redraw();
 }
 
-function wpIcon(i) {
-  return L.divIcon({ className: '', html: `<div class="wp-icon" data-wp="${i}">${i + 1}</div>`, iconSize: [22, 22], iconAnchor: [11, 11] });
+function wpIcon(i, sysid) {
+  return L.divIcon({ className: '', html: `<div class="wp-icon" data-wp="${i}" data-owner="${sysid}" style="background:${vehicleColour(sysid)}">${i + 1}</div>`, iconSize: [22, 22], iconAnchor: [11, 11] });
+}
+
+// whose route this is: a label at its first waypoint, in the vehicle's colour
+function routeLabel(sysid, w, current) {
+  const html = `<div class="route-label${current ? ' current' : ''}" data-route="${sysid}" style="border-color:${vehicleColour(sysid)}">vehicle ${sysid}</div>`;
+  return L.marker([w.lat, w.lon], { icon: L.divIcon({ className: '', html, iconSize: [70, 18], iconAnchor: [-14, 26] }), interactive: false, keyboard: false });
+}
+
+// the options each planner reads: the others are greyed out and left out of the body
+const POLYNOMIAL = ['minvel', 'minacc', 'minjerk', 'minsnap'];
+const uses = () => {
+  const p = $('m-planner').value;
+  return { corridor: p === 'minenergy' || POLYNOMIAL.includes(p), energy: p === 'minenergy', allocation: POLYNOMIAL.includes(p) };
+};
+function plannerOptions() {
+  const u = uses();
+  for (const [id, on] of [['m-corridor', u.corridor], ['m-wp-radius', u.energy], ['m-budget', u.energy], ['m-allocation', u.allocation]]) {
+    $(id).disabled = !on;
+    $(id).closest('label').classList.toggle('off', !on);
+  }
+  $('m-corridor').placeholder = u.energy ? '2 (default)' : 'none';
 }
 
 function redraw() {
@@ -84,12 +107,16 @@ function redraw() {
   for (const [sysid, route] of state.routes) {
     if (sysid === state.current || !route.length) continue;
     const lls = route.map((w) => [w.lat, w.lon]);
-    L.polyline(lls, { color: '#64748b', weight: 2, dashArray: '3 5', interactive: false }).addTo(otherLayer);
-    route.forEach((w, i) => L.circleMarker([w.lat, w.lon], { radius: 6, color: '#fff', weight: 1, fillColor: '#64748b', fillOpacity: 0.9 })
+    const c = vehicleColour(sysid);
+    L.polyline(lls, { color: c, weight: 2, opacity: 0.6, dashArray: '3 5', interactive: false }).addTo(otherLayer);
+    route.forEach((w, i) => L.circleMarker([w.lat, w.lon], { radius: 6, color: '#fff', weight: 1, fillColor: c, fillOpacity: 0.6, className: `route-${sysid}` })
       .bindTooltip(`vehicle ${sysid} · WP${i + 1}`).addTo(otherLayer));
+    routeLabel(sysid, route[0], false).addTo(otherLayer);
   }
+  if (state.waypoints.length) routeLabel(state.current, state.waypoints[0], true).addTo(wpLayer);
+  wpLine.setStyle({ color: vehicleColour(state.current) });
   state.waypoints.forEach((w, i) => {
-    const m = L.marker([w.lat, w.lon], { icon: wpIcon(i), draggable: true, title: `waypoint ${i + 1}` }).addTo(wpLayer);
+    const m = L.marker([w.lat, w.lon], { icon: wpIcon(i, state.current), draggable: true, title: `vehicle ${state.current} · waypoint ${i + 1}` }).addTo(wpLayer);
     m.on('dragend', () => {
       const ll = m.getLatLng();
       Object.assign(state.waypoints[i], { lat: +ll.lat.toFixed(7), lon: +ll.lng.toFixed(7) });
@@ -114,7 +141,11 @@ function redraw() {
 }
 
 function renderTable() {
-  $('wp-count').textContent = `${state.waypoints.length} · vehicle ${state.current}`;
+  $('wp-count').textContent = String(state.waypoints.length);
+  const owner = $('wp-owner');
+  owner.textContent = `vehicle ${state.current}`;
+  owner.style.background = vehicleColour(state.current);
+  owner.dataset.sysid = state.current;
   const rows = state.waypoints.map((w, i) => `<tr data-i="${i}">
     <td class="num">${i + 1}</td>
     <td><input data-f="lat" type="number" step="0.00001" value="${w.lat}" aria-label="latitude ${i + 1}"></td>
@@ -150,8 +181,12 @@ function onTableButton(e) {
   redraw();
 }
 
+// an empty optional field is left out (the contract's default); anything typed is sent as it
+// is, so the server names what it refuses (NaN and out-of-range included)
+const optional = (id) => ($(id).disabled || $(id).value === '' ? undefined : Number($(id).value));
+
 export function missionBody() {
-  return {
+  const body = {
     name: $('m-name').value || 'mission',
     planner: $('m-planner').value,
     limits: { v_max_m_s: num('m-vmax'), a_max_m_s2: num('m-amax') },
@@ -163,6 +198,11 @@ export function missionBody() {
     obstacles: state.obstacles,
     sensors: state.sensors,
   };
+  const opts = { corridor_m: optional('m-corridor'), waypoint_radius_m: optional('m-wp-radius'),
+    time_budget_s: optional('m-budget'), wind_speed_m_s: optional('m-wind'), wind_from_deg: optional('m-wind-dir') };
+  if (!$('m-allocation').disabled) opts.allocation = $('m-allocation').value;
+  for (const [k, v] of Object.entries(opts)) if (v !== undefined) body[k] = Number.isNaN(v) ? 'NaN' : v;
+  return body;
 }
 
 function routesForBody() {
@@ -180,6 +220,14 @@ export function loadMission(body, id = null) {
   $('m-safety').value = body.safety_distance_m;
   $('m-alt').value = body.altitude_m;
   $('m-finish').value = body.finish;
+  const put = (id, v) => { $(id).value = v ?? ''; };
+  put('m-corridor', body.corridor_m);
+  put('m-wp-radius', body.waypoint_radius_m ?? 1);
+  put('m-budget', body.time_budget_s);
+  put('m-wind', body.wind_speed_m_s || '');
+  put('m-wind-dir', body.wind_from_deg || '');
+  $('m-allocation').value = body.allocation || 'per_segment';
+  plannerOptions();
   state.routes = new Map(body.vehicles.map((v) => [v.sysid, v.waypoints.map((w) => ({ ...w }))]));
   body.vehicles.forEach((v) => ensureVehicleOption(v.sysid));
   $('m-vehicle').value = String(body.vehicles[0].sysid);

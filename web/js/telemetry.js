@@ -1,7 +1,7 @@
 // Live telemetry over the WebSocket: vehicle cards (HUD, mode and arming buttons, progress).
 import { api, auth } from './api.js';
 import { showError, showInfo } from './errors.js';
-import { updateVehicle } from './map.js';
+import { updateVehicle, vehicleColour } from './map.js';
 import { ensureVehicleOption } from './mission.js';
 
 const $ = (id) => document.getElementById(id);
@@ -68,18 +68,69 @@ function onVehicle(v) {
   telemetry.vehicles.set(v.sysid, v);
   updateVehicle(v);
   renderCard(v);
-  if (selected === null) select(v.sysid);
+  if (!prev) autoSelect();
   listeners.forEach((fn) => fn(v));
+}
+
+// Which vehicle the editor's clicks belong to is chosen deliberately, never "whichever was
+// heard first": the one the operator last chose (kept in localStorage), else the lowest sysid
+// heard. Until the operator chooses, a newly heard vehicle may move the choice, but never away
+// from a route that already has waypoints.
+const CHOICE_KEY = 'ecoswarm.vehicle';
+const REMEMBERED_GRACE_MS = 3000;
+let operatorChose = false;
+let firstHeardAt = null;
+let graceTimer = null;
+let programmatic = false;
+
+export function rememberedVehicle() {
+  const n = Number(localStorage.getItem(CHOICE_KEY));
+  return Number.isInteger(n) && n >= 1 && n <= 254 ? n : null;
+}
+
+function autoSelect() {
+  if (operatorChose) return;
+  const heard = [...telemetry.vehicles.keys()].sort((a, b) => a - b);
+  const want = rememberedVehicle();
+  if (firstHeardAt === null) firstHeardAt = performance.now();
+  const waited = performance.now() - firstHeardAt;
+  if (want !== null && !heard.includes(want) && waited < REMEMBERED_GRACE_MS) {
+    clearTimeout(graceTimer); // give the remembered vehicle a moment to be heard
+    graceTimer = setTimeout(autoSelect, REMEMBERED_GRACE_MS - waited + 10);
+    return;
+  }
+  const target = heard.includes(want) ? want : heard[0];
+  if (target === undefined || target === selected) return;
+  if (selected !== null && editorHasRoute()) return;
+  select(target);
+}
+
+const editorHasRoute = () => document.querySelectorAll('#wp-body tr[data-i]').length > 0;
+
+export function chooseVehicle(sysid) { // the operator's choice: remembered across reloads
+  operatorChose = true;
+  localStorage.setItem(CHOICE_KEY, String(sysid));
+  select(sysid);
 }
 
 function select(sysid) {
   selected = sysid;
   cards.forEach((el, id) => el.classList.toggle('selected', id === sysid));
   const sel = $('m-vehicle');
+  ensureVehicleOption(sysid);
   if (sel.value !== String(sysid)) {
     sel.value = String(sysid);
-    sel.dispatchEvent(new Event('change')); // the editor shows this vehicle's route
+    programmatic = true;
+    try { sel.dispatchEvent(new Event('change')); } finally { programmatic = false; } // the editor shows this vehicle's route
   }
+}
+
+export function initSelection() {
+  const want = rememberedVehicle();
+  if (want !== null) { ensureVehicleOption(want); $('m-vehicle').value = String(want); }
+  $('m-vehicle').addEventListener('change', () => {
+    if (!programmatic) chooseVehicle(Number($('m-vehicle').value));
+  });
 }
 
 const fmt = (x, d = 1) => {
@@ -95,7 +146,7 @@ function buildCard(sysid) {
   el.className = 'vcard';
   el.dataset.sysid = sysid;
   el.innerHTML = `
-    <div class="vcard-head"><span class="name">Vehicle ${sysid}</span>
+    <div class="vcard-head"><i class="sw" style="background:${vehicleColour(sysid)}"></i><span class="name">Vehicle ${sysid}</span>
       <span class="pill mode" data-k="mode">–</span><span class="pill" data-k="armed">–</span></div>
     <div class="hud">
       <div class="cell"><span>Altitude</span><b data-k="alt">–</b></div>
@@ -114,7 +165,7 @@ function buildCard(sysid) {
       ${MODE_BUTTONS.map(([label, mode]) => `<button class="btn" data-mode="${mode}">${label}</button>`).join('')}
     </div>
     <div class="vmsg" data-k="msg"></div>`;
-  el.querySelector('.vcard-head').addEventListener('click', () => select(sysid));
+  el.querySelector('.vcard-head').addEventListener('click', () => chooseVehicle(sysid));
   el.querySelectorAll('button[data-cmd]').forEach((b) => b.addEventListener('click', () => {
     const body = { kind: b.dataset.cmd };
     if (body.kind === 'takeoff') body.alt_m = Number($('m-alt').value) || 10;
