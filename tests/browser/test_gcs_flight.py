@@ -73,6 +73,8 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
     assert page.locator(".wp-icon").count() == 4
 
     assert page.locator("#m-planner").input_value() == "minenergy"  # the default planner
+    page.fill("#m-vmax", "10")  # minenergy solves 3 m/s legs in ~10 s here, 10 m/s in ~3 s
+    page.fill("#m-amax", "3")
     page.click("#btn-preview")
     page.wait_for_function(  # the plan, or the GCS's refusal (it stops planning after 30 s)
         "() => !!document.querySelector('#plan-stats:not([hidden]) [data-vplan=\"1\"]')"
@@ -84,7 +86,7 @@ def test_login_plan_fly_return_home(browser, setup, artifacts) -> None:  # noqa:
     assert page.locator("path.plan-path").count() > 10
     stats = preview_stats(page, 1)
     assert 150 < stats["length"] < 1500 and stats["energy"] > 0, stats
-    assert stats["duration"] > 0 and 0 < stats["cruise"] <= 3.0 + 1e-6, stats
+    assert stats["duration"] > 0 and 0 < stats["cruise"] <= 10.0 + 1e-6, stats
     page.wait_for_function(  # the profile plot: a uPlot canvas with the path's points
         "() => Number(document.querySelector('[data-profile=\"1\"]')?.dataset.points) > 10"
         " && !!document.querySelector('[data-profile=\"1\"] canvas')")
