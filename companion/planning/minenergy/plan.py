@@ -59,6 +59,7 @@ from companion.planning.minenergy.trajectory import (
 
 Finish = Literal["hover", "land", "rtl"]
 ORDER_NAMES = {2: "acceleration", 3: "jerk", 4: "snap"}
+POLY_MIN_CORRIDOR_M = 1.0  # narrower: knot insertion needs many rounds; the NLP alone plans
 TAKEOFF_SPEED_M_S = 2.5  # ArduCopter's vertical take-off at WPNAV_SPEED_UP
 LAND_SPEED_M_S = 0.5  # ArduCopter LAND_SPEED (final descent)
 
@@ -265,7 +266,7 @@ def plan_min_energy(waypoints_enu_m: object, limits: EnergyLimits, *, corridor_m
                                max(0.05, limit_s - (time.perf_counter() - t0))))
     except PlanningError as exc:  # a solver that fails leaves the polynomial candidates
         failures.append(exc)
-    if corridor > 0.0:
+    if corridor >= POLY_MIN_CORRIDOR_M:
         found += _polynomial_plans(pts, lim, corridor, model, wind, budget, t_min, path,
                                    obstacles, safety, vertical, failures)
     if not found:
