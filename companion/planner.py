@@ -325,7 +325,7 @@ def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles:
                                  finish=finish if from_ground else "hover")
         except PlanningError as exc:
             raise type(exc)(f"vehicle {sysid}: {exc.message}",
-                            field=_vfield(spec, sysid, exc)) from exc
+                            field=_operator_field(spec, sysid, exc, len(wps))) from exc
         tr = me.trajectory
         ref = SampledReference(tr.t_s, tr.position_m, tr.velocity_m_s, tr.acceleration_m_s2,
                                me.waypoint_times_s)
@@ -361,6 +361,20 @@ def _min_separation(trs: list) -> float:
            for tr in trs]
     return float(min(np.min(np.linalg.norm(a - b, axis=1))
                      for i, a in enumerate(pos) for b in pos[i + 1:]))
+
+
+def _operator_field(spec: MissionSpec, sysid: int, exc: PlanningError, planned: int) -> str:
+    """The operator's field for a minenergy error: its ``waypoints[k]`` index the planned
+    waypoints, which are the operator's last ``planned`` ones (a first waypoint at the start
+    is merged into it)."""
+    import re
+
+    i = next(k for k, v in enumerate(spec.vehicles) if v.sysid == sysid)
+    m = re.fullmatch(r"waypoints\[(\d+)\]", exc.field or "")
+    if m:
+        offset = len(spec.vehicles[i].waypoints) - planned
+        return f"vehicles[{i}].waypoints[{int(m.group(1)) + max(offset, 0)}]"
+    return _vfield(spec, sysid, exc)
 
 
 def _vfield(spec: MissionSpec, sysid: int, exc: PlanningError) -> str:

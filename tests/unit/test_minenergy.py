@@ -86,7 +86,7 @@ def test_250m_square_cruises_fast_and_is_the_least_energy_candidate():
     # level-flight best range is 13.2 m/s, a shallow minimum (14.9 J/m; 15.2 J/m at 15 m/s):
     # capped at 13.2 m/s the corridor plan costs 1.2 % more (longer corners and ramps)
     assert 11.0 <= plan.cruise_speed_m_s <= 15.0
-    assert len(plan.candidates) >= 3
+    assert len(plan.candidates) >= 2
     assert plan.energy_wh == pytest.approx(min(e for _, e, _ in plan.candidates))
 
 
@@ -153,3 +153,12 @@ def test_scenario_file_plans():
                        / "minenergy_square_250m.json")
     r = plan_scenario(sc)
     assert r.planner == "minenergy" and r.cost > 0
+
+
+def test_the_path_speed_nlp_plans_narrow_corridors_and_is_a_candidate_on_request():
+    narrow = plan_min_energy(square(40.0), LIM, corridor_m=0.8)
+    assert narrow.method == "path-speed NLP"
+    check_plan(narrow, corridor=0.8)
+    both = plan_min_energy(square(40.0), LIM, nlp=True)
+    assert "path-speed NLP" in [m for m, _, _ in both.candidates]
+    check_plan(both)

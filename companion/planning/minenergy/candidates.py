@@ -29,7 +29,7 @@ from companion.planning.minenergy.trajectory import SAMPLE_HZ, SampledTrajectory
 from companion.planning.polycorridor import energy_time_scale, plan_in_corridor
 from companion.planning.polynomial import PiecewisePolynomial
 
-CANDIDATE_ORDERS = (2, 3)  # minimum acceleration, minimum jerk (min snap never won: see above)
+CANDIDATE_ORDERS = (2,)  # minimum acceleration: min jerk and min snap never won (docs/energy.md)
 ENERGY_DT_S = 0.05  # sampling of the energy the time-scale search minimises
 
 

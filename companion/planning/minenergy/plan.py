@@ -11,10 +11,11 @@ Path–speed decomposition (ENU, metres, seconds):
    under speed, vertical-speed, acceleration and jerk bounds, rest at both ends, optional budget;
 3. trajectory (``trajectory.py``): quintic time law, 50 Hz samples, a check on a 200 Hz grid
    and a uniform time stretch if any bound is exceeded;
-4. candidates (``candidates.py``): minimum-acceleration and minimum-jerk polynomials through
-   the same points kept in the corridor, timed for least energy; the least-energy candidate
-   that keeps every limit, the corridor and the obstacles' distance is the plan (``method``
-   says which, ``candidates`` lists them all).
+4. candidates (``candidates.py``): minimum-acceleration polynomials through the same points
+   kept in the corridor (limit-tight, and capped at the best-range speed), timed for least
+   energy; the least-energy candidate that keeps every limit, the corridor and the obstacles'
+   distance is the plan (``method`` says which, ``candidates`` lists them all). Steps 2–3 run
+   when no polynomial candidate holds, or on request.
 Energy (Wh) and mean power (W) come from the same power law evaluated on the final samples;
 the vertical take-off and landing parts are reported separately (``vertical_parts``).
 IPOPT returns a local optimum of a non-convex problem; the warm start is the best-range cruise.
@@ -215,8 +216,8 @@ def plan_min_energy(waypoints_enu_m: object, limits: EnergyLimits, *, corridor_m
                     time_budget_s: float | None = None, obstacles: tuple[Obstacle, ...] = (),
                     safety_distance_m: float = 0.0, home_enu_m: object | None = None,
                     finish: Finish = "hover", liftoff_height_m: float = 1.5,
-                    time_limit_s: float = 5.0, model: PowerModel | None = None
-                    ) -> MinEnergyPlan:
+                    time_limit_s: float = 5.0, model: PowerModel | None = None,
+                    nlp: bool = False) -> MinEnergyPlan:
     """Plan the least-energy trajectory through ``waypoints_enu_m`` (K, 2|3) (module docstring).
 
     Without ``home_enu_m`` the flight goes from rest at the first waypoint to rest at the last;
@@ -225,6 +226,9 @@ def plan_min_energy(waypoints_enu_m: object, limits: EnergyLimits, *, corridor_m
     sees. ``time_limit_s`` is IPOPT's CPU time limit (s). Raises InvalidInput (bad numbers),
     InsideObstacle (a waypoint within the safety distance of an obstacle), Infeasible (time
     budget below the minimum time, an obstacle near the path), SolverTimeout, SolverFailure.
+    The path–speed NLP runs when no corridor polynomial holds (``POLY_MIN_CORRIDOR_M``,
+    obstacles, knots that do not converge) or when ``nlp`` asks for it: on every mission we
+    measured a corridor polynomial cost less, and the NLP costs seconds (candidates.py).
     """
     t0 = time.perf_counter()
     w = _points(waypoints_enu_m)
@@ -261,14 +265,15 @@ def plan_min_energy(waypoints_enu_m: object, limits: EnergyLimits, *, corridor_m
     vertical = _vertical_parts(model, h0, finish, home)
     found: list[MinEnergyPlan] = []
     failures: list[PlanningError] = []
-    try:
-        found.append(_nlp_plan(path, st, pts, lim, model, wind, budget, t_min, vertical,
-                               max(0.05, limit_s - (time.perf_counter() - t0))))
-    except PlanningError as exc:  # a solver that fails leaves the polynomial candidates
-        failures.append(exc)
     if corridor >= POLY_MIN_CORRIDOR_M:
         found += _polynomial_plans(pts, lim, corridor, model, wind, budget, t_min, path,
                                    obstacles, safety, vertical, failures)
+    if not found or nlp:
+        try:
+            found.append(_nlp_plan(path, st, pts, lim, model, wind, budget, t_min, vertical,
+                                   max(0.05, limit_s - (time.perf_counter() - t0))))
+        except PlanningError as exc:
+            failures.append(exc)
     if not found:
         raise failures[0]
     best = min(found, key=lambda p: p.energy_wh)
