@@ -144,7 +144,10 @@ class CompanionProcess:
         cmd = [sys.executable, "-m", "ecoswarm.cli", "companion", "--autopilot", sitl_url,
                "--api", f"127.0.0.1:{self.port}", "--state-dir", str(workdir / "state"),
                "--speedup", str(speedup)]
-        env = dict(os.environ, PYTHONUNBUFFERED="1", ECOSWARM_COMPANION_API_TOKEN=self.token)
+        # the link timeout is in companion (vehicle) time: at 5x its 3 s are 0.6 s of wall time,
+        # which a loaded 2-core host stalls for; 3 s of wall time stays a lost link
+        env = dict(os.environ, PYTHONUNBUFFERED="1", ECOSWARM_COMPANION_API_TOKEN=self.token,
+                   ECOSWARM_COMPANION_LINK_TIMEOUT_S=str(3.0 * max(1.0, speedup)))
         with open(self.log_path, "wb") as log:
             self.proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO,
                                          env=env, start_new_session=True)
