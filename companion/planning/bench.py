@@ -16,6 +16,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from companion.planning.errors import PlanningError
 from companion.planning.formation import formation_scenario, with_options
 from companion.planning.scenario import Scenario, load_scenario, plan_scenario
@@ -148,6 +150,39 @@ def bench_formation(runs: int, optacc_limit_s: float, sizes: list[int]) -> None:
         print(f"{n:>3} {irrt}  {opt}")
 
 
+def survey_waypoints(count: int, length_m: float = 80.0, spacing_m: float = 15.0) -> np.ndarray:
+    """A zig-zag survey of ``count`` waypoints (rows of ``length_m``, ``spacing_m`` apart), ENU
+    at 10 m."""
+    rows = []
+    for r in range(count // 2):
+        xs = (0.0, length_m) if r % 2 == 0 else (length_m, 0.0)
+        rows += [(xs[0], r * spacing_m, 10.0), (xs[1], r * spacing_m, 10.0)]
+    return np.array(rows)
+
+
+def bench_minenergy(runs: int) -> None:
+    """minenergy solve time (median, wall and CPU) for surveys of 10 and 50 waypoints, from
+    the ground and landing (goal: <= 1 s and <= 5 s)."""
+    from companion.planning.minenergy import EnergyLimits, plan_min_energy
+
+    print(f"\nminenergy, zig-zag surveys from the ground to a landing, v_max 15, a_max 4, median "
+          f"of {runs}")
+    print(f"{'waypoints':>9} {'median s':>8} {'cpu s':>6} {'goal s':>6} {'energy Wh':>9} "
+          f"{'flight s':>8}  method")
+    for count, goal in ((10, 1.0), (50, 5.0)):
+        w = survey_waypoints(count)
+        walls, cpus = [], []
+        for _ in range(runs):
+            t0, c0 = time.perf_counter(), time.process_time()
+            plan = plan_min_energy(w, EnergyLimits(15.0, 4.0), home_enu_m=np.zeros(3),
+                                   finish="land")
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+        print(f"{count:>9} {statistics.median(walls):>8.3f} {statistics.median(cpus):>6.3f} "
+              f"{goal:>6.1f} {plan.total_energy_wh:>9.3f} {plan.duration_s:>8.1f}  "
+              f"{plan.method}")
+
+
 def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="ecoswarm bench plan", description=__doc__.splitlines()[0])
     p.add_argument("--runs", type=int, default=5, help="runs per median (default 5)")
@@ -157,13 +192,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="SCIP time limit of the OPTACC references of the IRRTOPT* cost ratios")
     p.add_argument("--sizes", type=int, nargs="+", default=[2, 4, 10])
     p.add_argument("--skip", nargs="*", default=[],
-                   choices=["optacc", "irrtopt", "formation", "minsnap"])
+                   choices=["optacc", "irrtopt", "formation", "minsnap", "minenergy"])
     args = p.parse_args(argv)
     costs = bench_optacc(args.runs) if "optacc" not in args.skip else {}
     if "irrtopt" not in args.skip:
         bench_irrtopt(args.runs, costs, args.reference_limit)
     if "formation" not in args.skip:
         bench_formation(args.runs, args.optacc_limit, args.sizes)
+    if "minenergy" not in args.skip:
+        bench_minenergy(args.runs)
     if "minsnap" not in args.skip:
         print()
         try:
