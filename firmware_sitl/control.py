@@ -24,15 +24,17 @@ reference is a ground velocity: the autopilot does not know the wind, its PD tak
 and the motor lag, tau_m j_d (j_d the reference jerk). The thesis's model has neither drag nor
 motor lag; ours has both, and without these terms the soft `linie` altitude gains (K_pz = 1.4)
 leave ~5 cm of error on the line and a 15 m/s cruise lags metres behind its reference.
+
+The arithmetic is compiled with numba (firmware_sitl/kernels.py, bit for bit the same IEEE
+operations); these functions keep the dataclass API. The vehicle's 4 ms step calls the fused
+kernel (``kernels.position_rotor_step``) that runs this cascade and the rotors in one call.
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
-from firmware_sitl.aero import drag_accel_ned_euler
-from firmware_sitl.airframe import GRAVITY_M_S2
+from firmware_sitl import kernels
 from firmware_sitl.estimator import NavEstimate
 from firmware_sitl.gains import GainSet
 
@@ -82,18 +84,12 @@ def commanded_acceleration(est: NavEstimate, target: PositionTarget, g: GainSet,
     """PD on position and velocity plus feed-forward, NED m/s^2 (Alg. 2, module docstring)."""
     p, v = est.position_ned_m, est.velocity_ned_m_s
     pd, vd, ad = target.position_ned_m, target.velocity_ned_m_s, target.acceleration_ned_m_s2
-    jd, tau = target.jerk_ned_m_s3, lim.motor_lag_s
+    jd = target.jerk_ned_m_s3
     kx, ky, kz = lim.drag_per_mass_1_m
-    if (vd[0] != 0.0 or vd[1] != 0.0 or vd[2] != 0.0) and (kx > 0.0 or ky > 0.0 or kz > 0.0):
-        dn, de, dd = drag_accel_ned_euler(vd[0], vd[1], vd[2], est.roll_rad, est.pitch_rad,
-                                          est.yaw_rad, kx, ky, kz)
-    else:
-        dn = de = dd = 0.0
-    return (
-        ad[0] - dn + tau * jd[0] + g.kd_x * (vd[0] - v[0]) + g.kp_x * (pd[0] - p[0]),
-        ad[1] - de + tau * jd[1] + g.kd_y * (vd[1] - v[1]) + g.kp_y * (pd[1] - p[1]),
-        ad[2] - dd + tau * jd[2] + g.kd_z * (vd[2] - v[2]) + g.kp_z * (pd[2] - p[2]),
-    )
+    return kernels.commanded_acceleration(
+        p[0], p[1], p[2], v[0], v[1], v[2], est.roll_rad, est.pitch_rad, est.yaw_rad, pd[0],
+        pd[1], pd[2], vd[0], vd[1], vd[2], ad[0], ad[1], ad[2], jd[0], jd[1], jd[2], g.kp_x,
+        g.kd_x, g.kp_y, g.kd_y, g.kp_z, g.kd_z, lim.motor_lag_s, kx, ky, kz)
 
 
 def attitude_for_acceleration(est: NavEstimate, accel_ned: tuple[float, float, float],
@@ -101,20 +97,9 @@ def attitude_for_acceleration(est: NavEstimate, accel_ned: tuple[float, float, f
                               lim: ControlLimits) -> AttitudeTarget:
     """Roll, pitch and thrust that produce a commanded NED acceleration (eq. 4.1, Alg. 2)."""
     an, ae, ad = accel_ned
-    h = math.hypot(an, ae)
-    if h > lim.max_horizontal_accel_m_s2:
-        s = lim.max_horizontal_accel_m_s2 / h
-        an, ae = an * s, ae * s
-    c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
-    roll = (ae * c - an * s) / GRAVITY_M_S2
-    pitch = -(an * c + ae * s) / GRAVITY_M_S2
-    tilt = math.hypot(roll, pitch)
-    if tilt > lim.max_tilt_rad:
-        k = lim.max_tilt_rad / tilt
-        roll, pitch = roll * k, pitch * k
-    thrust = lim.mass_kg * (GRAVITY_M_S2 - ad) / max(0.5, math.cos(est.roll_rad)
-                                                      * math.cos(est.pitch_rad))
-    thrust = min(lim.max_thrust_n, max(lim.min_thrust_n, thrust))
+    roll, pitch, thrust = kernels.attitude_for_acceleration(
+        an, ae, ad, est.roll_rad, est.pitch_rad, est.yaw_rad, lim.mass_kg, lim.max_tilt_rad,
+        lim.max_horizontal_accel_m_s2, lim.min_thrust_n, lim.max_thrust_n)
     return AttitudeTarget(roll, pitch, yaw_rad, yaw_rate_rad_s, thrust)
 
 
@@ -126,26 +111,22 @@ def position_loop(est: NavEstimate, target: PositionTarget, g: GainSet,
     jn, je, _ = target.jerk_ned_m_s3
     if jn == 0.0 and je == 0.0 and target.yaw_accel_rad_s2 == 0.0:
         return att
-    c, s = math.cos(est.yaw_rad), math.sin(est.yaw_rad)
+    roll_rate, pitch_rate = kernels.tilt_rates(est.yaw_rad, jn, je)
     return AttitudeTarget(att.roll_rad, att.pitch_rad, att.yaw_rad, att.yaw_rate_rad_s,
-                          att.thrust_n, (je * c - jn * s) / GRAVITY_M_S2,
-                          -(jn * c + je * s) / GRAVITY_M_S2, target.yaw_accel_rad_s2)
+                          att.thrust_n, roll_rate, pitch_rate, target.yaw_accel_rad_s2)
 
 
 def attitude_loop(est: NavEstimate, target: AttitudeTarget, g: GainSet,
                   lim: ControlLimits) -> tuple[float, float, float]:
-    """Inner loop: body torques (N m, FRD) from the attitude error (eq. 4.2 / 4.8).
+    """Inner loop: body torques (N m, FRD) from the attitude error (eq. 4.2 / 4.8), with
+    the yaw error wrapped to [-pi, pi] (math.remainder).
 
     The commanded rates are fed forward (zero unless the reference carries jerk or yaw rate).
     """
     ixx, iyy, izz = lim.inertia_kg_m2
     p, q, r = est.rates_frd_rad_s
-    yaw_err = math.remainder(target.yaw_rad - est.yaw_rad, math.tau)
-    return (
-        ixx * (g.kp_roll * (target.roll_rad - est.roll_rad)
-               + g.kd_roll * (target.roll_rate_rad_s - p)),
-        iyy * (g.kp_pitch * (target.pitch_rad - est.pitch_rad)
-               + g.kd_pitch * (target.pitch_rate_rad_s - q)),
-        izz * (target.yaw_accel_rad_s2 + g.kp_yaw * yaw_err
-               + g.kd_yaw * (target.yaw_rate_rad_s - r)),
-    )
+    return kernels.attitude_loop(
+        est.roll_rad, est.pitch_rad, est.yaw_rad, p, q, r, target.roll_rad, target.pitch_rad,
+        target.yaw_rad, target.yaw_rate_rad_s, target.roll_rate_rad_s, target.pitch_rate_rad_s,
+        target.yaw_accel_rad_s2, g.kp_roll, g.kd_roll, g.kp_pitch, g.kd_pitch, g.kp_yaw,
+        g.kd_yaw, ixx, iyy, izz)

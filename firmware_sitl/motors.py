@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from firmware_sitl import kernels
 from firmware_sitl.airframe import Airframe
 
 
@@ -49,31 +50,14 @@ def mix(thrust_n: float, torque_nm: tuple[float, float, float],
     every multicopter mixer does), then each rotor is clamped to [T_min, T_max].
     """
     tx, ty, tz = torque_nm
-    base = thrust_n * 0.25
-    half_l = 0.5 / rc.arm_m
-    roll, pitch = tx * half_l, ty * half_l
-    yaw = tz * 0.25 / rc.torque_to_thrust_m
-    t_min, t_max = rc.thrust_min_n, rc.thrust_max_n
-    # yaw headroom left after collective + roll/pitch
-    lo = min(base + pitch, base - pitch) - t_min
-    hi = t_max - max(base + roll, base - roll)
-    lo2 = min(base + roll, base - roll) - t_min
-    hi2 = t_max - max(base + pitch, base - pitch)
-    room = max(0.0, min(lo, hi, lo2, hi2))
-    yaw = max(-room, min(room, yaw))
-    t1 = base + pitch - yaw
-    t2 = base + roll + yaw
-    t3 = base - pitch - yaw
-    t4 = base - roll + yaw
-    return (min(t_max, max(t_min, t1)), min(t_max, max(t_min, t2)),
-            min(t_max, max(t_min, t3)), min(t_max, max(t_min, t4)))
+    return kernels.mix(thrust_n, tx, ty, tz, rc.arm_m, rc.torque_to_thrust_m, rc.thrust_min_n,
+                       rc.thrust_max_n)
 
 
 def speeds_for_thrusts(thrusts_n: tuple[float, ...], rc: RotorConstants) -> tuple[float, ...]:
     """Commanded rotor speeds (rad/s) that give the thrusts in steady state: sqrt(T / k_F)."""
     t1, t2, t3, t4 = thrusts_n
-    k = 1.0 / rc.k_f
-    return (math.sqrt(t1 * k), math.sqrt(t2 * k), math.sqrt(t3 * k), math.sqrt(t4 * k))
+    return kernels.speeds_for_thrusts(t1, t2, t3, t4, rc.k_f)
 
 
 def lag_factor(rc: RotorConstants, dt_s: float) -> float:
@@ -86,18 +70,14 @@ def lag(speeds: tuple[float, ...], commanded: tuple[float, ...],
     """First-order motor response toward the commanded speeds (``factor`` from lag_factor)."""
     w1, w2, w3, w4 = speeds
     c1, c2, c3, c4 = commanded
-    return (w1 + factor * (c1 - w1), w2 + factor * (c2 - w2), w3 + factor * (c3 - w3),
-            w4 + factor * (c4 - w4))
+    return kernels.lag(w1, w2, w3, w4, c1, c2, c3, c4, factor)
 
 
 def wrench(speeds: tuple[float, ...], rc: RotorConstants) -> tuple[float, tuple[float, ...]]:
     """Collective thrust (N) and body torques (N m, FRD) from actual rotor speeds (rad/s)."""
-    t1, t2, t3, t4 = (rc.k_f * w * w for w in speeds)
-    return t1 + t2 + t3 + t4, (
-        rc.arm_m * (t2 - t4),
-        rc.arm_m * (t1 - t3),
-        rc.torque_to_thrust_m * (t2 + t4 - t1 - t3),
-    )
+    w1, w2, w3, w4 = speeds
+    f, tx, ty, tz = kernels.wrench(w1, w2, w3, w4, rc.k_f, rc.arm_m, rc.torque_to_thrust_m)
+    return f, (tx, ty, tz)
 
 
 def pwm_us(speed_rad_s: float, rc: RotorConstants) -> int:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 import pymap3d
 
-from firmware_sitl import motors, rigid_body
+from firmware_sitl import kernels, motors, rigid_body
 from firmware_sitl.airframe import GRAVITY_M_S2, load_airframe
 from firmware_sitl.commands import CommandsMixin
 from firmware_sitl.control import (
@@ -76,6 +76,7 @@ class Vehicle(CommandsMixin):
         self.body = rigid_body.BodyConstants.of(af)
         self.rotors = motors.RotorConstants.of(af)
         self._lag = motors.lag_factor(self.rotors, self.STEP_S)
+        self._kconst = None  # (gains, limits, rotors, lag, array): _kernel_constants
         self._thrust_sum = [0.0, 0.0, 0.0, 0.0]  # N s / step, since the last battery update
         self.power_model = PowerModel.of(af)
         self.wind = Wind(cfg.seed)
@@ -164,9 +165,7 @@ class Vehicle(CommandsMixin):
             self._set_home_point(self.ned_to_geodetic(est.position_ned_m))
         # modes -> setpoint -> PD cascade -> rotors
         sp = self.modes.update(t, est, self.sticks, dt)
-        commanded = self._rotor_commands(sp, est)
-        self.rotor_speeds = speeds = motors.lag(self.rotor_speeds, commanded, self._lag)
-        thrust, torque = motors.wrench(speeds, self.rotors)
+        speeds, thrust, torque = self._rotor_step(sp, est)
         kf = self.rotors.k_f
         self.rotor_thrusts = (kf * speeds[0] ** 2, kf * speeds[1] ** 2, kf * speeds[2] ** 2,
                               kf * speeds[3] ** 2)
@@ -217,7 +216,60 @@ class Vehicle(CommandsMixin):
             self._last_baro_s = t
         return self.estimator.estimate()
 
+    def _rotor_step(self, sp, est: NavEstimate) -> tuple[tuple[float, ...], float,
+                                                           tuple[float, float, float]]:
+        """Setpoint -> PD cascade -> mixer -> motor lag -> wrench in one compiled call
+        (firmware_sitl/kernels.py); sets ``rotor_speeds`` and ``thrust_cmd_n``, returns the
+        speeds, the collective thrust and the body torques."""
+        k = self._kernel_constants()
+        w1, w2, w3, w4 = self.rotor_speeds
+        if not self.armed or sp is None:
+            rc = self.rotors
+            if self.armed:
+                self.thrust_cmd_n, c = 4 * rc.thrust_min_n, rc.omega_min_rad_s
+            else:
+                self.thrust_cmd_n, c = 0.0, 0.0
+            w1, w2, w3, w4, f, tx, ty, tz = kernels.fixed_rotor_step(c, k, w1, w2, w3, w4)
+            self.rotor_speeds = speeds = (w1, w2, w3, w4)
+            return speeds, f, (tx, ty, tz)
+        p, v, (rp, rq, rr) = est.position_ned_m, est.velocity_ned_m_s, est.rates_frd_rad_s
+        roll, pitch, yaw = est.roll_rad, est.pitch_rad, est.yaw_rad
+        if type(sp) is PositionTarget:
+            pd, vd, ad, jd = (sp.position_ned_m, sp.velocity_ned_m_s, sp.acceleration_ned_m_s2,
+                              sp.jerk_ned_m_s3)
+            ok, thrust_cmd, w1, w2, w3, w4, f, tx, ty, tz = kernels.position_rotor_step(
+                p[0], p[1], p[2], v[0], v[1], v[2], roll, pitch, yaw, rp, rq, rr, pd[0], pd[1],
+                pd[2], vd[0], vd[1], vd[2], ad[0], ad[1], ad[2], sp.yaw_rad, sp.yaw_rate_rad_s,
+                jd[0], jd[1], jd[2], sp.yaw_accel_rad_s2, k, w1, w2, w3, w4)
+        elif type(sp) is AltHoldSetpoint:
+            ok, thrust_cmd, w1, w2, w3, w4, f, tx, ty, tz = kernels.alt_hold_rotor_step(
+                p[2], v[2], roll, pitch, yaw, rp, rq, rr, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
+                sp.yaw_rate_rad_s, sp.v_down_m_s, sp.down_m, k, w1, w2, w3, w4)
+        else:
+            ok, thrust_cmd, w1, w2, w3, w4, f, tx, ty, tz = kernels.attitude_rotor_step(
+                roll, pitch, yaw, rp, rq, rr, sp.roll_rad, sp.pitch_rad, sp.yaw_rad,
+                sp.yaw_rate_rad_s, sp.thrust_n, sp.roll_rate_rad_s, sp.pitch_rate_rad_s,
+                sp.yaw_accel_rad_s2, k, w1, w2, w3, w4)
+        if ok:
+            self.thrust_cmd_n = thrust_cmd
+        else:  # last guard: a NaN or inf never reaches the motors (the speeds were held)
+            self.emit(Severity.CRITICAL, "Controller produced a non-finite output: motors held")
+        self.rotor_speeds = speeds = (w1, w2, w3, w4)
+        return speeds, f, (tx, ty, tz)
+
+    def _kernel_constants(self):
+        """The gains, limits and rotor constants as the kernels' array, rebuilt when any of
+        ``gains``, ``limits``, ``rotors`` or the lag factor is replaced."""
+        c = self._kconst
+        if c is None or c[0] is not self.gains or c[1] is not self.limits \
+                or c[2] is not self.rotors or c[3] != self._lag:
+            g, lim, rc, f = self.gains, self.limits, self.rotors, self._lag
+            self._kconst = c = (g, lim, rc, f, kernels.pack_constants(g, lim, rc, f))
+        return c[4]
+
     def _rotor_commands(self, sp, est: NavEstimate) -> tuple[float, ...]:
+        """The commanded rotor speeds for a setpoint through the dataclass API (control.py,
+        motors.py): the reference the fused ``_rotor_step`` is checked against in the tests."""
         rc = self.rotors
         if not self.armed:
             self.thrust_cmd_n = 0.0
