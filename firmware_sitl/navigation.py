@@ -27,6 +27,18 @@ class SpeedLimits:
     accel_m_s2: float
 
 
+def line_speed_m_s(u: Vec3, horizontal_m_s: float, up_m_s: float, down_m_s: float) -> float:
+    """Largest speed (m/s) along the unit NED direction ``u`` whose horizontal, climb and
+    descent components stay within their limits."""
+    horiz = math.hypot(u[0], u[1])
+    caps = [horizontal_m_s / horiz if horiz > 1e-9 else math.inf]
+    if u[2] < -1e-9:
+        caps.append(up_m_s / -u[2])
+    elif u[2] > 1e-9:
+        caps.append(down_m_s / u[2])
+    return min(caps)
+
+
 class HoldGoal:
     """Hold a point and a heading."""
 
@@ -60,13 +72,7 @@ class LineGoal:
             return
         u = ((end[0] - start[0]) / d, (end[1] - start[1]) / d, (end[2] - start[2]) / d)
         self.u = u
-        horiz = math.hypot(u[0], u[1])
-        caps = [limits.horizontal_m_s / horiz if horiz > 1e-9 else math.inf]
-        if u[2] < -1e-9:
-            caps.append(limits.up_m_s / -u[2])
-        elif u[2] > 1e-9:
-            caps.append(limits.down_m_s / u[2])
-        v = min(caps)
+        v = line_speed_m_s(u, limits.horizontal_m_s, limits.up_m_s, limits.down_m_s)
         a = limits.accel_m_s2
         if d < v * v / a:  # triangular profile
             v = math.sqrt(d * a)

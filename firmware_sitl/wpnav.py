@@ -27,6 +27,7 @@ from dataclasses import dataclass
 
 from firmware_sitl.control import PositionTarget
 from firmware_sitl.estimator import NavEstimate
+from firmware_sitl.navigation import line_speed_m_s
 
 Vec3 = tuple[float, float, float]
 ZERO: Vec3 = (0.0, 0.0, 0.0)
@@ -336,13 +337,7 @@ def leg_speed(path: Path, lim: NavLimits) -> float:
     v = lim.speed_m_s
     if isinstance(path, StraightPath) and d > 1e-9:
         u = ((p1[0] - p0[0]) / d, (p1[1] - p0[1]) / d, (p1[2] - p0[2]) / d)
-        horiz = math.hypot(u[0], u[1])
-        caps = [lim.speed_m_s / horiz if horiz > 1e-9 else math.inf]
-        if u[2] < -1e-9:
-            caps.append(lim.speed_up_m_s / -u[2])
-        elif u[2] > 1e-9:
-            caps.append(lim.speed_down_m_s / u[2])
-        v = min(caps)
+        v = line_speed_m_s(u, lim.speed_m_s, lim.speed_up_m_s, lim.speed_down_m_s)
     elif isinstance(path, HermitePath) and d > 1e-9 and abs(p1[2] - p0[2]) > 1e-9:
         rate = lim.speed_up_m_s if p1[2] < p0[2] else lim.speed_down_m_s
         v = min(v, rate * path.length_m / abs(p1[2] - p0[2]))
