@@ -27,10 +27,11 @@ from companion.planning.minenergy.power import PowerModel
 from companion.planning.minenergy.speed import SpeedLimits
 from companion.planning.minenergy.trajectory import SAMPLE_HZ, SampledTrajectory
 from companion.planning.polycorridor import energy_time_scale, plan_in_corridor
-from companion.planning.polynomial import PiecewisePolynomial
+from companion.planning.polynomial import PiecewisePolynomial, min_derivative_trajectory
 
 CANDIDATE_ORDERS = (2,)  # minimum acceleration: min jerk and min snap never won (docs/energy.md)
 ENERGY_DT_S = 0.05  # sampling of the energy the time-scale search minimises
+STEEP_ROUNDS = 6  # re-timings of the pieces that climb or descend too fast
 
 
 def energy_wh(poly: PiecewisePolynomial, model: PowerModel, wind: np.ndarray) -> float:
@@ -44,6 +45,32 @@ def _vertical_ratio(poly: PiecewisePolynomial, lim: SpeedLimits) -> float:
     t = np.linspace(0.0, poly.duration_s, max(200, int(poly.duration_s * 100)))
     vz = poly.sample(t, 1)[:, 2]
     return max(1.0, float(vz.max()) / lim.climb_max_m_s, float(-vz.min()) / lim.descent_max_m_s)
+
+
+def _slow_steep_pieces(poly: PiecewisePolynomial, knots_m: np.ndarray, order: int,
+                       lim: SpeedLimits) -> PiecewisePolynomial:
+    """Lengthen only the pieces whose climb or descent rate is over its limit (a climb along
+    the first leg, a descent along the last), re-solving through the same knots; a |v| or |a|
+    peak the re-timing moves over its limit is brought back by a small uniform stretch, what
+    is left of the vertical excess by the caller's."""
+    for _ in range(STEEP_ROUNDS):
+        times = poly.segment_times_s
+        ratio = np.ones(times.size)
+        for j in range(times.size):
+            t = poly.knot_times_s[j] + np.linspace(0.0, times[j], 33)
+            vz = poly.sample(t, 1)[:, 2]
+            ratio[j] = max(1.0, float(vz.max()) / lim.climb_max_m_s,
+                           float(-vz.min()) / lim.descent_max_m_s)
+        if ratio.max() <= 1.0 + 1e-3:
+            return poly
+        trial = min_derivative_trajectory(knots_m, times * np.where(ratio > 1.0, ratio * 1.02,
+                                                                    1.0), order)
+        t = np.linspace(0.0, trial.duration_s, max(400, int(trial.duration_s * 50)))
+        _, vel, acc, _ = trial.sample_all(t)
+        over = max(float(np.linalg.norm(vel, axis=1).max()) / lim.v_max_m_s,
+                   float(np.sqrt(np.linalg.norm(acc, axis=1).max() / lim.a_max_m_s2)))
+        poly = trial.scaled(over * 1.01) if over > 1.0 else trial  # re-timing moved a peak
+    return poly
 
 
 def sampled(poly: PiecewisePolynomial) -> SampledTrajectory:
@@ -68,8 +95,9 @@ def polynomial_candidate(points_m: np.ndarray, order: int, lim: SpeedLimits, cor
                          model: PowerModel, wind: np.ndarray, budget_s: float | None,
                          ) -> tuple[PiecewisePolynomial, float, float]:
     """(trajectory, energy Wh, time stretch) of one order; raises PlanningError."""
-    poly = plan_in_corridor(points_m, order, lim.v_max_m_s, lim.a_max_m_s2, corridor_m,
-                            allocation="per_segment").trajectory
+    plan = plan_in_corridor(points_m, order, lim.v_max_m_s, lim.a_max_m_s2, corridor_m,
+                            allocation="per_segment")
+    poly = _slow_steep_pieces(plan.trajectory, plan.knots_m, order, lim)
     vertical = _vertical_ratio(poly, lim)
     climb_stretch = vertical * 1.01 if vertical > 1.0 else 1.0
     poly = poly.scaled(climb_stretch)
