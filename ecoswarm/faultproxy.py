@@ -160,6 +160,7 @@ class _Channel:
         self.stalled: list[bytes] = []
         self.drop_when: Callable[[bytes], bool] | None = None
         self._last_due_s = 0.0
+        self._delayed_due_s = 0.0  # when the last frame held back by a delay goes out
 
     def feed(self, data: bytes, now_s: float, cut: CutMode | None,
              datagram: bool = False) -> None:
@@ -204,8 +205,11 @@ class _Channel:
         delay_s = (f.delay_ms + (self.rng.uniform(0.0, f.jitter_ms) if f.jitter_ms else 0.0)) \
             * 1e-3
         due = max(now_s + delay_s, self._last_due_s)
-        if delay_s > 0 or due > now_s + 1e-3:  # later than it came, by us (not clock noise)
+        # later than it came by a delay, its own or one it queues behind (order is kept); a
+        # late timestamp on a loaded host is not a delay of ours
+        if delay_s > 0 or self._delayed_due_s > now_s + 1e-3:
             self.counts.add("delayed")
+            self._delayed_due_s = due
         self._last_due_s = due
         for _ in range(copies):
             self.out.append((due, raw))

@@ -52,7 +52,8 @@ def _fly_companion(c: Companion, planner: str, v_max: float, a_max: float) -> di
 
 
 def _fly_auto(c: Companion) -> dict:
-    """GUIDED take-off to 3 m, then AUTO through WP2..WP4 (WP1 is the take-off point)."""
+    """GUIDED take-off to 3 m, AUTO through WP2..WP4 (WP1 is the take-off point), LAND: the
+    whole flight, arming to disarm, as the companion's missions are measured."""
     ap = c.service.autopilot(1)
     wps = wp4_waypoints()
     home = ap.summary()
@@ -61,20 +62,20 @@ def _fly_auto(c: Companion) -> dict:
     items += [(m.MAV_CMD_NAV_WAYPOINT, m.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, 0, w["lat"],
                w["lon"], w["alt_m"]) for w in wps[1:]]
     upload_mission(ap, items)
+    e0, t0, b0 = ap.energy_integrated_wh, ap.vehicle_time_s(), ap.energy_wh
     ap.set_mode("GUIDED")
     ap.arm()
     ap.takeoff(3.0)
     wait_for(lambda: abs(ap.summary()["alt_rel_m"] - 3.0) < 0.25, 30.0, "take-off")
     c.service.clock.sleep(1.0)
     ap.latest.pop("MISSION_ITEM_REACHED", None)
-    e0, t0 = ap.energy_integrated_wh, ap.vehicle_time_s()
-    b0 = ap.energy_wh
     ap.set_mode("AUTO")
     last = len(items) - 1
     wait_for(lambda: (r := ap.latest.get("MISSION_ITEM_REACHED")) is not None and
              r.seq == last, 60.0, "last AUTO waypoint")
-    e1, t1, b1 = ap.energy_integrated_wh, ap.vehicle_time_s(), ap.energy_wh
     ap.set_mode("LAND")
+    wait_for(lambda: not ap.armed, 60.0, "landed and disarmed")
+    e1, t1, b1 = ap.energy_integrated_wh, ap.vehicle_time_s(), ap.energy_wh
     return {"planner": "AUTO", "measured_wh": e1 - e0, "battery_wh": b1 - b0,
             "duration_s": t1 - t0}
 
@@ -104,8 +105,9 @@ def test_wp4_companion_vs_auto(sitl_factory) -> None:
         assert r["rms_unstalled_m"] <= 0.2, r  # the companion's own tracking, every flight
         if r["limits"] == [V_MAX, A_MAX]:
             assert r["rms_m"] <= 0.2, r  # the required figure, stalls included
-        # the digital-twin estimate and the SITL's battery agree (hover dominates)
-        assert abs(r["measured_wh"] - r["planned_wh"]) < 0.2 * r["planned_wh"], r
+        # the whole-flight estimate (take-off, trajectory, LAND) and the SITL's battery agree
+        # (measured here: 0.0-0.9 %)
+        assert abs(r["measured_wh"] - r["planned_wh"]) < 0.03 * r["planned_wh"], r
         assert abs(r["battery_wh"] - r["measured_wh"]) < 0.1, r
     fast = {r["planner"]: r for r in runs if r["limits"] == [8.0, 4.0]}
     assert fast["minacc"]["ratio_vs_auto"] <= 0.9, fast

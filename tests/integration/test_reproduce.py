@@ -63,9 +63,12 @@ def test_quick_table_6_1_numbers_are_sane(quick_run):
             assert abs(r["faithful"]["mean_power_w"] - r["thesis_w"]) < 40.0
     by = {(r["objective"], r["a_max_m_s2"]): r for r in rows}
     for objective in ("minacc", "minjerk", "minsnap"):
-        slow, fast = by[(objective, 0.5)], by[(objective, 2.0)]
-        assert fast["faithful"]["mean_power_w"] > slow["faithful"]["mean_power_w"]
+        slow, fast = by[(objective, 0.1)], by[(objective, 2.0)]
+        # Algorithm 3 at a larger a_max flies the same path faster: less energy per flight;
+        # with forward-flight power the faster flight also draws less mean power (WP3's legs
+        # are long enough), where the thesis's hover-only model drew more
         assert fast["faithful"]["energy_wh"] < slow["faithful"]["energy_wh"]
+        assert fast["faithful"]["mean_power_w"] < slow["faithful"]["mean_power_w"]
 
 
 def test_quick_chapter_7_rows_are_sane(quick_run):
