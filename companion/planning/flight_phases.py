@@ -20,6 +20,7 @@ Frames and units: local ENU metres, seconds; heights above the take-off point.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 
@@ -49,8 +50,14 @@ class PhaseEnergy:
         return {"phase": self.name, "energy_wh": self.energy_wh, "duration_s": self.duration_s}
 
 
+@lru_cache(maxsize=1)
+def _defaults() -> ParameterStore:
+    return ParameterStore()
+
+
 def _param(name: str) -> float:
-    return float(ParameterStore()[name])
+    """The SITL's default for ``name`` (the store is built once, not per phase)."""
+    return float(_defaults()[name])
 
 
 def trapezoid(distance_m: float, speed_m_s: float, accel_m_s2: float,

@@ -30,7 +30,7 @@ import httpx
 
 from ecoswarm.energy_bench.missions import Mission
 from ecoswarm.energy_bench.sitl import InProcessSitl
-from ecoswarm.reliability.stack import free_tcp_port
+from ecoswarm.reliability.stack import free_tcp_port, stop_process
 from firmware_sitl.testing import command_long, connect, wait_prearm
 
 REPO = Path(__file__).resolve().parents[2]
@@ -178,13 +178,7 @@ class CompanionProcess:
 
     def close(self) -> None:
         self.http.close()
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
+        stop_process(self.proc)
 
 
 def mission_body(mission: Mission, planner: str, v_max: float, a_max: float) -> dict:

@@ -22,7 +22,14 @@ from pathlib import Path
 import httpx
 
 from companion.api.auth import PUBLIC_ROUTES as COMPANION_PUBLIC
-from ecoswarm.reliability.stack import REPO, StackError, free_tcp_port, free_udp_port, wait_until
+from ecoswarm.reliability.stack import (
+    REPO,
+    StackError,
+    free_tcp_port,
+    free_udp_port,
+    stop_process,
+    wait_until,
+)
 from gcs.api.deps import PUBLIC_ROUTES, VIEWER_POSTS
 from gcs.api.routes.ws import ws_subprotocols
 
@@ -66,13 +73,7 @@ class Process:
         return self.log.read_text(errors="replace")
 
     def stop(self) -> None:
-        if self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(10)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait(10)
+        stop_process(self.proc)
 
     def __enter__(self) -> Process:
         return self

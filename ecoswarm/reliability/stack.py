@@ -48,6 +48,17 @@ def free_tcp_port() -> int:
         return s.getsockname()[1]
 
 
+def stop_process(proc: subprocess.Popen, timeout_s: float = 10.0) -> None:
+    """Terminate ``proc`` if it runs, wait ``timeout_s``, then kill it."""
+    if proc.poll() is None:
+        proc.terminate()
+        try:
+            proc.wait(timeout_s)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait(timeout_s)
+
+
 def free_udp_port() -> int:
     with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as s:
         s.bind(("127.0.0.1", 0))
@@ -186,13 +197,8 @@ class Stack:
     def stop(self) -> None:
         """SIGTERM each part (GCS, companion, SITL), SIGKILL after 10 s."""
         for proc in (self.procs.get("gcs"), self.procs.get("companion")):
-            if proc is not None and proc.poll() is None:
-                proc.terminate()
-                try:
-                    proc.wait(10)
-                except subprocess.TimeoutExpired:
-                    proc.kill()
-                    proc.wait(10)
+            if proc is not None:
+                stop_process(proc)
         if self.sitl is not None:
             self.sitl.stop()
 

@@ -28,6 +28,8 @@ from math import comb
 
 import numpy as np
 
+from companion.planning.polycorridor import distance_to_segment_m
+
 SHAPES = ((0.5, 0.2), (0.6, 0.3), (0.7, 0.55))  # (c₁, c₂), module docstring
 COLLINEAR_RAD = 1e-3  # turns smaller than this need no blend (≈ 1 mm off over 1 m)
 SHRINK = 0.995  # L slightly below the bound: the arc-length table is exact to ~1e-5 m
@@ -239,9 +241,5 @@ def build_path(waypoints_m: np.ndarray, corridor_m: float, waypoint_radius_m: fl
 def polyline_distance_m(points_m: np.ndarray, waypoints_m: np.ndarray) -> np.ndarray:
     """Distance (m) of each point (n, 3) to the polyline through ``waypoints_m`` (K, 3)."""
     p = np.asarray(points_m, dtype=float)
-    best = np.full(len(p), np.inf)
-    for a, b in zip(waypoints_m[:-1], waypoints_m[1:], strict=True):
-        d = b - a
-        lam = np.clip((p - a) @ d / float(d @ d), 0.0, 1.0)
-        best = np.minimum(best, np.linalg.norm(p - a - lam[:, None] * d, axis=1))
-    return best
+    return np.min([distance_to_segment_m(p, a, b)
+                   for a, b in zip(waypoints_m[:-1], waypoints_m[1:], strict=True)], axis=0)
