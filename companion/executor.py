@@ -282,7 +282,8 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
                 mon.trace.append((t_meas, tau, err))
                 if self._replan is None:
                     mon.add_error(t_meas, err)
-                    self._check_deviation(sysid, err)
+                    if not mon.near_stall(t_meas):  # the host held the streamer, not the wind
+                        self._check_deviation(sysid, err, tau)
                 for obs in self._obstacle_shapes:
                     self.min_clear = min(self.min_clear, point_distance(obs, p[:2]))
             if mon.latest is not None:
@@ -300,13 +301,14 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
                                  f"{self.spec.min_separation_m:g} m")
                 self.min_sep = min(self.min_sep, d)
 
-    def _check_deviation(self, sysid: int, err: float) -> None:
+    def _check_deviation(self, sysid: int, err: float, tau_s: float) -> None:
         if err <= self.cfg.replan_deviation_m:
             self._deviating[sysid] = 0
             return
         self._deviating[sysid] = self._deviating.get(sysid, 0) + 1
         if self._deviating[sysid] == 3 and self._replan is None and not self._replan_reason:
-            self._replan_reason = f"sysid {sysid} deviates {err:.2f} m from its trajectory"
+            self._replan_reason = (f"sysid {sysid} deviates {err:.2f} m from its trajectory "
+                                   f"at τ={tau_s:.1f} s")
 
     # -- operator commands ---------------------------------------------------------------------
     def _handle_commands(self, now: float, warp: object) -> str | None:

@@ -91,9 +91,13 @@ class VehicleMonitor:
     def stalls(self) -> int:
         return len(self._stalls)
 
+    def near_stall(self, measured_s: float) -> bool:
+        """Whether vehicle time ``measured_s`` lies in a stall window (or its recovery)."""
+        return any(a <= measured_s <= b for a, b in self._stalls)
+
     def add_error(self, measured_s: float, err_m: float) -> None:
         self.stats.add(err_m)
-        if not any(a <= measured_s <= b for a, b in self._stalls):
+        if not self.near_stall(measured_s):
             self.unstalled.add(err_m)
 
     def reset_log(self) -> None:

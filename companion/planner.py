@@ -457,7 +457,15 @@ def plan_mission(spec: MissionSpec, frame: MissionFrame | None = None,
     else:
         obs = planning_obstacles(obs_specs, frame, 2)
         plans, sep, clear, info = _plan_discrete(spec, routes, obs)
+    if remaining is not None:  # a replan in the air: what is left of the flight
+        plans = [_in_the_air(p) for p in plans]
     return MissionPlan(frame, tuple(plans), sep, clear, info)
+
+
+def _in_the_air(vp: VehiclePlan) -> VehiclePlan:
+    """The plan without the take-off it no longer flies (``energy_wh`` from here)."""
+    left = tuple(ph for ph in vp.phases if ph.name not in flight_phases.TAKEOFF_PHASES)
+    return replace(vp, phases=left, energy_wh=vp.path_energy_wh + flight_phases.total_wh(left))
 
 
 def with_obstacle(spec: MissionSpec, obstacle: ObstacleSpec) -> MissionSpec:

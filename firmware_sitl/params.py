@@ -105,7 +105,11 @@ def _specs() -> list[ParamSpec]:
         s("PILOT_SPEED_UP", 2.5, 0.5, 10.0, "ALT_HOLD/LOITER full-stick climb rate (m/s)"),
         s("LOIT_SPEED", 5.0, 0.5, 20.0, "LOITER full-stick horizontal speed (m/s)"),
         s("ANGLE_MAX", 35.0, 5.0, 70.0, "maximum tilt (deg)"),
-        s("ACC_MAX_XY", 5.0, 0.5, 15.0, "maximum commanded horizontal acceleration (m/s^2)"),
+        # the whole command is limited (reference + PD + drag feed-forward): at 5 m/s² the drag
+        # of a 14 m/s cruise (3.3 m/s²) left too little to follow a 4 m/s² reference; at 7 the
+        # tilt limit binds first (g tan 35° = 6.9 m/s²), as ArduCopter limits by lean angle
+        s("ACC_MAX_XY", 7.0, 0.5, 15.0, "maximum commanded horizontal acceleration, drag "
+          "feed-forward included (m/s^2)"),
         s("TKOFF_ALT_MAX", 120.0, 1.0, 1000.0, "largest take-off altitude accepted (m)"),
         s("DISARM_DELAY", 2.0, 0.0, 127.0, "disarm after landing (s)"),
         s("SIM_GPS_DISABLE", 0, 0, 1, "simulation: 1 makes the GPS report no fix", integer=True),

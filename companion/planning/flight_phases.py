@@ -112,12 +112,16 @@ def hover(seconds: float, height_m: float, name: str) -> PhaseEnergy:
                                      np.zeros((2, 3)), np.zeros((2, 3))), name)
 
 
+TAKEOFF_PHASES = ("arming", "take-off climb", "take-off settle")  # what ``takeoff`` returns
+
+
 def takeoff(height_m: float) -> list[PhaseEnergy]:
     """Arming, the vertical climb to ``height_m`` and the settle before the trajectory."""
     top = np.array([0.0, 0.0, height_m])
     climb = _line_samples(np.zeros(3), top, _param("WPNAV_SPEED_UP"), _param("WPNAV_ACCEL"))
-    return [ground(SPOOL_S, "arming"), _energy(climb, "take-off climb"),
-            hover(TAKEOFF_SETTLE_S, height_m, "take-off settle")]
+    arming, climbing, settle = TAKEOFF_PHASES
+    return [ground(SPOOL_S, arming), _energy(climb, climbing),
+            hover(TAKEOFF_SETTLE_S, height_m, settle)]
 
 
 def descent_samples(height_m: float, dt_s: float = SAMPLE_DT_S) -> TrajectorySamples:

@@ -181,10 +181,14 @@ class CompanionProcess:
         stop_process(self.proc)
 
 
-def mission_body(mission: Mission, planner: str, v_max: float, a_max: float) -> dict:
+def mission_body(mission: Mission, planner: str, v_max: float, a_max: float,
+                 wind_speed_m_s: float = 0.0, wind_from_deg: float = 0.0) -> dict:
+    """The operator's mission as POSTed: finish land, and the wind the operator reports (the
+    SITL's mean wind: an operator reads it off a weather station or the autopilot's estimate)."""
     return {"name": f"bench {mission.name} {planner}", "planner": planner,
             "limits": {"v_max_m_s": v_max, "a_max_m_s2": a_max}, "safety_distance_m": 1.0,
             "altitude_m": mission.points_m[0][2], "finish": "land", "setpoint_rate_hz": 25,
+            "wind_speed_m_s": wind_speed_m_s, "wind_from_deg": wind_from_deg,
             "vehicles": [{"sysid": 1, "waypoints": mission.waypoints()}]}
 
 
@@ -200,11 +204,14 @@ def _refuses_planner(response: httpx.Response) -> bool:
 
 
 def fly_companion(sitl: InProcessSitl, mission: Mission, planner: str, v_max: float,
-                  a_max: float, speedup: float, time_limit_s: float) -> FlightOutcome:
+                  a_max: float, speedup: float, time_limit_s: float,
+                  wind: tuple[float, float] = (0.0, 0.0)) -> FlightOutcome:
+    """Fly through a companion process; ``wind`` (speed m/s, from deg) goes to the planner."""
     with tempfile.TemporaryDirectory(prefix="ecoswarm-energy-") as tmp:
         comp = CompanionProcess(sitl.url, speedup, Path(tmp))
         try:
-            return _fly_companion(sitl, comp, mission, planner, v_max, a_max, time_limit_s)
+            return _fly_companion(sitl, comp, mission_body(mission, planner, v_max, a_max,
+                                                           *wind), time_limit_s)
         except NotAvailable:
             raise
         except FlightError as exc:
@@ -214,16 +221,14 @@ def fly_companion(sitl: InProcessSitl, mission: Mission, planner: str, v_max: fl
             comp.close()
 
 
-def _fly_companion(sitl: InProcessSitl, comp: CompanionProcess, mission: Mission,
-                   planner: str, v_max: float, a_max: float,
+def _fly_companion(sitl: InProcessSitl, comp: CompanionProcess, body: dict,
                    time_limit_s: float) -> FlightOutcome:
     comp.wait_up()
     # the vehicle must be ready (pre-arm, home) before planning: routes start where it is
     _wait_sim(sitl, sitl.time_s + 30.0, lambda: sitl.vehicle.home is not None)
-    body = mission_body(mission, planner, v_max, a_max)
     r = comp.http.post("/plans", json=body)
     if _refuses_planner(r):
-        raise NotAvailable(f"the companion does not accept planner {planner!r}")
+        raise NotAvailable(f"the companion does not accept planner {body['planner']!r}")
     if r.status_code != 200:
         raise FlightError(f"POST /plans {r.status_code}: {r.text[:400]}")
     plan = r.json()
@@ -249,7 +254,7 @@ def _fly_companion(sitl: InProcessSitl, comp: CompanionProcess, mission: Mission
     ok = _wait_sim(sitl, sitl.time_s + time_limit_s, finished, poll_s=0.2)
     out.companion = {k: state.get(k) for k in ("state", "reason", "tracking_rms_m",
                                                "tracking_max_m", "streamer_stalls",
-                                               "replans")}
+                                               "replans", "events")}
     out.companion["measured"] = state.get("measured", {}).get("1", {})
     if not ok:
         out.status, out.reason = "timeout", (f"mission {state.get('state')} and vehicle not "

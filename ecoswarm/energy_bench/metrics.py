@@ -6,7 +6,13 @@
   polyline, which here includes the vertical take-off at the first waypoint and the vertical
   descent at the last (what AUTO and the companion both fly); ``max_off_polyline_xy_m`` is
   the horizontal distance from the waypoints' 2-D polyline (blind to where a planner climbs);
-- ``wp_miss_m``: per waypoint, the closest the true position came to it (3-D);
+  ``max_off_polyline_est_xy_m`` the same for the vehicle's own (GPS-fused) estimate, and
+  ``gps_error_max_m`` the largest horizontal distance of that estimate from the truth: a
+  vehicle that follows its estimate exactly is off the true polyline by up to that much;
+- ``wp_miss_m``: per waypoint, the closest the true position came to it (3-D); for the first
+  (the take-off point: every mission starts at home) and the last (the landing point, finish
+  land) horizontally, since AUTO climbs and descends vertically there and minenergy climbs
+  along the first leg and descends along the last, as the issue asks;
 - ``track_rms_m``: true position against the reference the SITL is tracking (the streamed
   GUIDED setpoint, extrapolated between frames as the SITL does), while it streams.
 """
@@ -33,6 +39,8 @@ class FlightMetrics:
     mean_power_w: float
     max_off_polyline_m: float
     max_off_polyline_xy_m: float
+    max_off_polyline_est_xy_m: float
+    gps_error_max_m: float
     wp_miss_m: tuple[float, ...]
     track_rms_m: float | None
     max_speed_m_s: float
@@ -90,14 +98,20 @@ def flight_metrics(samples: list[Sample], mission: Mission,
     poly = polyline_ned(mission, home_down_m)
     off = distance_to_polyline(pos, poly)
     off_xy = distance_to_polyline(pos[:, :2], poly[1:-1, :2])
+    est = np.array([(s.est_north_m, s.est_east_m) for s in fl])
+    off_est = distance_to_polyline(est, poly[1:-1, :2])
+    gps_err = np.linalg.norm(est - pos[:, :2], axis=1)
     wps = poly[1:-1]
     miss = np.sqrt(((pos[:, None, :] - wps[None]) ** 2).sum(axis=2)).min(axis=0)
+    for k in (0, -1):  # take-off and landing point: horizontally
+        miss[k] = np.linalg.norm(pos[:, :2] - wps[k, :2], axis=1).min()
     errs = [math.dist((s.north_m, s.east_m, s.down_m), s.ref_ned_m) for s in fl
             if s.ref_ned_m is not None and not s.contact]
     rms = math.sqrt(sum(e * e for e in errs) / len(errs)) if errs else None
     disarmed = not samples[-1].armed and samples[-1].landed and landed
     return FlightMetrics(energy, duration, 3600.0 * energy / duration if duration > 0 else 0.0,
-                         float(off.max()), float(off_xy.max()), tuple(float(m) for m in miss),
+                         float(off.max()), float(off_xy.max()), float(np.nanmax(off_est)),
+                         float(np.nanmax(gps_err)), tuple(float(m) for m in miss),
                          rms, float(np.sqrt((vel[:, :2] ** 2).sum(axis=1)).max()), landed,
                          disarmed)
 

@@ -29,7 +29,8 @@ from ecoswarm.energy_bench.run import (
 
 DEFAULT_OUT = Path("artifacts/energy")
 COLUMNS = ("mission", "wind", "planner", "energy (Wh)", "× auto", "× stop5", "duration (s)",
-           "mean P (W)", "max off polyline 3-D / xy (m)", "max WP miss (m)",
+           "mean P (W)", "max off polyline 3-D / xy / xy est (m)", "GPS error max (m)",
+           "max WP miss (m)",
            "track RMS true / est (m)",
            "solve (s)", "planned (Wh)", "landed+disarmed", "status")
 
@@ -54,13 +55,14 @@ def table(rows: list[Flight]) -> str:
         if r.notes:
             status += " (" + "; ".join(r.notes)[:160] + ")"
         off = "—" if r.max_off_polyline_m is None else \
-            f"{r.max_off_polyline_m:.2f} / {r.max_off_polyline_xy_m:.2f}"
+            f"{r.max_off_polyline_m:.2f} / {r.max_off_polyline_xy_m:.2f} / " \
+            f"{_f(r.max_off_polyline_est_xy_m)}"
         est = r.companion.get("tracking_rms_m")
         track = "—" if r.track_rms_m is None else f"{r.track_rms_m:.2f} / {_f(est)}"
         landed = "—" if r.landed is None else ("yes" if r.landed and r.disarmed else "no")
         cells = (r.mission, r.wind, r.planner, _f(r.energy_wh, 3), _ratio(r, auto),
                  _ratio(r, stop5), _f(r.duration_s, 1), _f(r.mean_power_w, 1), off,
-                 _f(r.max_wp_miss_m), track, _f(r.solve_time_s, 3),
+                 _f(r.gps_error_max_m), _f(r.max_wp_miss_m), track, _f(r.solve_time_s, 3),
                  _f(r.planned_wh, 3), landed, status)
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

@@ -67,6 +67,8 @@ class Flight:
     mean_power_w: float | None = None
     max_off_polyline_m: float | None = None
     max_off_polyline_xy_m: float | None = None
+    max_off_polyline_est_xy_m: float | None = None
+    gps_error_max_m: float | None = None
     max_wp_miss_m: float | None = None
     wp_miss_m: list[float] = field(default_factory=list)
     track_rms_m: float | None = None
@@ -116,7 +118,7 @@ def fly_one(mission: Mission, planner: str, wind: Wind, repeat: int, speedup: fl
                 out = fly_auto(sitl, mission, limit)
             else:
                 out = fly_companion(sitl, mission, planner, V_MAX_M_S, A_MAX_M_S2, speedup,
-                                    limit)
+                                    limit, (wind.speed_m_s, wind.from_deg))
             samples = list(sitl.recorder.samples)
             home_down = sitl.vehicle.home_ned()[2]
     except NotAvailable as exc:
@@ -139,6 +141,8 @@ def fly_one(mission: Mission, planner: str, wind: Wind, repeat: int, speedup: fl
             m.mean_power_w
         rec.max_off_polyline_m, rec.max_off_polyline_xy_m = m.max_off_polyline_m, \
             m.max_off_polyline_xy_m
+        rec.max_off_polyline_est_xy_m, rec.gps_error_max_m = m.max_off_polyline_est_xy_m, \
+            m.gps_error_max_m
         rec.wp_miss_m, rec.max_wp_miss_m = list(m.wp_miss_m), m.max_wp_miss_m
         rec.track_rms_m, rec.max_speed_m_s = m.track_rms_m, m.max_speed_m_s
         rec.landed, rec.disarmed = m.landed, m.disarmed
@@ -149,7 +153,8 @@ def fly_one(mission: Mission, planner: str, wind: Wind, repeat: int, speedup: fl
 
 
 NUMERIC = ("energy_wh", "duration_s", "mean_power_w", "max_off_polyline_m",
-           "max_off_polyline_xy_m", "max_wp_miss_m", "track_rms_m", "max_speed_m_s",
+           "max_off_polyline_xy_m", "max_off_polyline_est_xy_m", "gps_error_max_m",
+           "max_wp_miss_m", "track_rms_m", "max_speed_m_s",
            "solve_time_s", "planned_wh", "planned_s")
 
 

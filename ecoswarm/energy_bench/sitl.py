@@ -14,6 +14,7 @@ far exactly.
 
 from __future__ import annotations
 
+import math
 import threading
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -44,6 +45,8 @@ class Sample:
     landed: bool  # the vehicle's land detector
     mode: int
     ref_ned_m: tuple[float, float, float] | None  # streamed GUIDED reference, if any
+    est_north_m: float = math.nan  # the vehicle's own estimate (GPS-fused), NED
+    est_east_m: float = math.nan
 
 
 class Recorder:
@@ -67,9 +70,10 @@ class Recorder:
         goal = v.modes.goal
         if v.modes.mode == FlightMode.GUIDED and isinstance(goal, StreamGoal):
             ref = goal.target(v.time_s, v.est).position_ned_m
+        est = v.est.position_ned_m
         self.samples.append(Sample(v.time_s, x[0], x[1], x[2], x[3], x[4], x[5],
                                    v.battery.state.energy_used_wh, v.armed, v.contact,
-                                   v.landed, int(v.modes.mode), ref))
+                                   v.landed, int(v.modes.mode), ref, est[0], est[1]))
         if v.armed:
             self.armed_once.set()
             if not v.landed:

@@ -36,15 +36,17 @@ def test_distance_to_polyline() -> None:
 
 
 def _sample(t: float, n: float, d: float, e_wh: float, armed: bool, contact: bool,
-            ref: tuple | None = None) -> Sample:
-    return Sample(t, n, 0.0, d, 1.0, 0.0, 0.0, e_wh, armed, contact, contact, 4, ref)
+            ref: tuple | None = None, gps_east_m: float = 0.0) -> Sample:
+    """A tick at (n, 0, d) NED whose estimate is ``gps_east_m`` off to the east."""
+    return Sample(t, n, 0.0, d, 1.0, 0.0, 0.0, e_wh, armed, contact, contact, 4, ref, n,
+                  gps_east_m)
 
 
 def test_flight_metrics_span_arming_to_touchdown() -> None:
     sq = by_name(["square40"])[0]
     samples = [_sample(0.0, 0, 0, 0.01, False, True), _sample(1.0, 0, 0, 0.02, True, True)]
-    samples += [_sample(1.0 + k, 0, -10.0, 0.02 + 0.05 * k, True, False, (0.0, 0.0, -9.0))
-                for k in range(1, 11)]
+    samples += [_sample(1.0 + k, 0, -10.0, 0.02 + 0.05 * k, True, False, (0.0, 0.0, -9.0),
+                        gps_east_m=-0.3 * k) for k in range(1, 11)]
     samples += [_sample(12.0, 0, 0, 0.60, True, True), _sample(14.0, 0, 0, 0.61, False, True)]
     m = flight_metrics(samples, sq, home_down_m=0.0)
     assert m.energy_wh == pytest.approx(0.60 - 0.01)  # the tick before arming to touchdown
@@ -54,6 +56,14 @@ def test_flight_metrics_span_arming_to_touchdown() -> None:
     assert m.max_off_polyline_m == pytest.approx(0.0)
     assert m.wp_miss_m[0] == pytest.approx(0.0) and m.wp_miss_m[1] == pytest.approx(
         math.hypot(40.0, 0.0))
+    # the estimate drifts 3 m west of the truth: off the square's west side by that much
+    assert m.gps_error_max_m == pytest.approx(3.0)
+    assert m.max_off_polyline_est_xy_m == pytest.approx(3.0)
+    # first and last waypoint (take-off, landing point) are judged horizontally
+    late = [_sample(1.0 + k, 30.0, -2.0, 0.02 + 0.05 * k, True, False) for k in range(1, 11)]
+    m = flight_metrics(samples[:2] + late + samples[-2:], sq, home_down_m=0.0)
+    assert m.wp_miss_m[-1] == pytest.approx(0.0)  # over (0, 0) at the ground, not at 10 m
+    assert m.wp_miss_m[1] == pytest.approx(math.hypot(40.0, 10.0))  # the others in 3-D
     assert polyline_ned(sq, -0.5)[1].tolist() == [0.0, 0.0, -10.5]
 
 

@@ -162,3 +162,26 @@ def test_the_path_speed_nlp_plans_narrow_corridors_and_is_a_candidate_on_request
     both = plan_min_energy(square(40.0), LIM, nlp=True)
     assert "path-speed NLP" in [m for m, _, _ in both.candidates]
     check_plan(both)
+
+
+def _tilt_deg(plan, wind) -> float:
+    tr = plan.trajectory
+    f = MODEL.thrust_vector_n(tr.velocity_m_s - wind, tr.acceleration_m_s2)
+    return float(np.degrees(np.max(np.arctan2(np.linalg.norm(f[:, :2], axis=1), f[:, 2]))))
+
+
+def test_the_plan_keeps_the_tilt_limit_in_wind_and_refuses_a_wind_it_cannot_hold():
+    """The SITL's PD clips its command at ANGLE_MAX (35°): the plan keeps 30° (default) so the
+    tracking loop has room; a tighter bound slows the flight where it would tilt more (drag
+    on the airspeed into the wind, accelerations); 20 m/s of wind needs > 30° even hovering."""
+    wind = np.array([-5.0, 0.0, 0.0])  # blowing west: the first leg (east) flies into it
+    for tilt in (30.0, 20.0):
+        plan = plan_min_energy(square(250.0), EnergyLimits(15.0, 4.0, max_tilt_deg=tilt),
+                               wind_enu_m_s=wind)
+        assert _tilt_deg(plan, wind) <= tilt + 0.3
+    loose = plan_min_energy(square(250.0), EnergyLimits(15.0, 4.0, max_tilt_deg=60.0),
+                            wind_enu_m_s=wind)
+    assert _tilt_deg(loose, wind) > 20.3  # the bound is what holds it, not the other limits
+    with pytest.raises(Infeasible) as err:
+        plan_min_energy(square(40.0), LIM, wind_enu_m_s=[-20.0, 0.0, 0.0])
+    assert err.value.field == "wind_speed_m_s" and "tilt" in err.value.message

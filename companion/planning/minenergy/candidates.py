@@ -12,6 +12,8 @@ minimum acceleration in the corridor 1.43 / 2.63 / 4.81 Wh, the NLP 1.86 / 3.28 
 
 ``polynomial_candidate`` plans one order in the corridor, limit-tight (allocation
 "per_segment"), slows it uniformly while the climb or descent rate exceeds its limit, then
+slows it uniformly until the thrust's tilt stays within the limit (drag on the airspeed
+included: a 15 m/s cruise into a 5 m/s wind already tilts 31°), then
 picks the uniform time stretch k ≥ 1 of least energy (``energy_time_scale``; capped by the time
 budget), and samples it like the NLP's output so that ``plan.py`` compares like with like.
 Frames and units: ENU metres, seconds.
@@ -21,6 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from companion.planning.errors import Infeasible
 from companion.planning.geometry import Obstacle, point_distance
 from companion.planning.minenergy.path import polyline_distance_m
 from companion.planning.minenergy.power import PowerModel
@@ -32,6 +35,7 @@ from companion.planning.polynomial import PiecewisePolynomial, min_derivative_tr
 CANDIDATE_ORDERS = (2,)  # minimum acceleration: min jerk and min snap never won (docs/energy.md)
 ENERGY_DT_S = 0.05  # sampling of the energy the time-scale search minimises
 STEEP_ROUNDS = 6  # re-timings of the pieces that climb or descend too fast
+MAX_TILT_STRETCH = 8.0  # slowest uniform stretch tried for the tilt limit
 
 
 def energy_wh(poly: PiecewisePolynomial, model: PowerModel, wind: np.ndarray) -> float:
@@ -73,6 +77,36 @@ def _slow_steep_pieces(poly: PiecewisePolynomial, knots_m: np.ndarray, order: in
     return poly
 
 
+def tilt_rad(vel: np.ndarray, acc: np.ndarray, model: PowerModel, wind: np.ndarray) -> float:
+    """Largest tilt (rad) of the thrust vector the autopilot needs at these ground velocities
+    and accelerations (weight, m a and the body drag on the airspeed, ``thrust_vector_n``)."""
+    f = model.thrust_vector_n(vel - wind, acc)
+    return float(np.max(np.arctan2(np.linalg.norm(f[..., :2], axis=-1), f[..., 2])))
+
+
+def least_tilt_stretch(tilt_at, limit_rad: float) -> float:
+    """Least uniform time stretch k in [1, MAX_TILT_STRETCH] (bisection to 0.5 %) with
+    ``tilt_at(k) ≤ limit_rad``: slower means less drag and less acceleration. Raises
+    Infeasible when even the slowest stretch needs more (a wind the vehicle cannot hold)."""
+    if tilt_at(1.0) <= limit_rad:
+        return 1.0
+    if tilt_at(MAX_TILT_STRETCH) > limit_rad:
+        raise Infeasible(f"the flight needs more than the {np.degrees(limit_rad):.0f}° tilt "
+                         "limit even when slowed down: the wind is too strong for this vehicle",
+                         field="wind_speed_m_s")
+    lo, hi = 1.0, MAX_TILT_STRETCH
+    while hi / lo > 1.005:
+        mid = float(np.sqrt(lo * hi))
+        lo, hi = (lo, mid) if tilt_at(mid) <= limit_rad else (mid, hi)
+    return hi
+
+
+def _poly_tilt(poly: PiecewisePolynomial, model: PowerModel, wind: np.ndarray):
+    t = np.linspace(0.0, 1.0, max(400, int(poly.duration_s * 50)))
+    _, vel, acc, _ = poly.sample_all(t * poly.duration_s)
+    return lambda k: tilt_rad(vel / k, acc / (k * k), model, wind)
+
+
 def sampled(poly: PiecewisePolynomial) -> SampledTrajectory:
     """The polynomial at SAMPLE_HZ (and its end), with its arc length."""
     n = max(2, int(np.ceil(poly.duration_s * SAMPLE_HZ)) + 1)
@@ -104,11 +138,13 @@ def polynomial_candidate(points_m: np.ndarray, order: int, lim: SpeedLimits, cor
     vertical = _vertical_ratio(poly, lim)
     climb_stretch = vertical * 1.01 if vertical > 1.0 else 1.0
     poly = poly.scaled(climb_stretch)
+    tilt = least_tilt_stretch(_poly_tilt(poly, model, wind), lim.max_tilt_rad)
+    poly = poly.scaled(tilt)
     k, e = energy_time_scale(poly, lambda p: energy_wh(p, model, wind))
     if budget_s is not None and poly.duration_s * k > budget_s:
         k = max(1.0, budget_s / poly.duration_s)
         e = energy_wh(poly.scaled(k), model, wind)
-    return poly.scaled(k), e, climb_stretch * k
+    return poly.scaled(k), e, climb_stretch * tilt * k
 
 
 def waypoint_times(tr: SampledTrajectory, points_m: np.ndarray) -> tuple[float, ...]:

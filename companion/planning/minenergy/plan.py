@@ -36,8 +36,10 @@ from companion.planning.minenergy.candidates import (
     CANDIDATE_ORDERS,
     clear_of,
     deviation_m,
+    least_tilt_stretch,
     polynomial_candidate,
     sampled,
+    tilt_rad,
     waypoint_times,
 )
 from companion.planning.minenergy.path import BlendedPath, build_path, polyline_distance_m
@@ -51,6 +53,7 @@ from companion.planning.minenergy.speed import (
     solve_speed,
 )
 from companion.planning.minenergy.trajectory import (
+    CHECK_HZ,
     SAMPLE_HZ,
     SampledTrajectory,
     fit_limits,
@@ -68,17 +71,20 @@ LAND_SPEED_M_S = 0.5  # ArduCopter LAND_SPEED (final descent)
 @dataclass(frozen=True, slots=True)
 class EnergyLimits:
     """Vehicle limits: speed, vertical speeds (m/s; WPNAV_SPEED, _UP, _DN), acceleration norm
-    (m/s²) and jerk norm (m/s³; what the SITL's PD cascade follows)."""
+    (m/s²), jerk norm (m/s³; what the SITL's PD cascade follows) and the planned tilt (deg: the
+    SITL's ANGLE_MAX 35° less 5° the PD needs for its corrections)."""
 
     v_max_m_s: float
     a_max_m_s2: float
     j_max_m_s3: float = 5.0
     climb_max_m_s: float = 2.5
     descent_max_m_s: float = 1.5
+    max_tilt_deg: float = 30.0
 
     def speed_limits(self) -> SpeedLimits:
         return SpeedLimits(self.v_max_m_s, self.a_max_m_s2, self.j_max_m_s3,
-                           self.climb_max_m_s, self.descent_max_m_s)
+                           self.climb_max_m_s, self.descent_max_m_s,
+                           math.radians(self.max_tilt_deg))
 
 
 @dataclass(frozen=True, slots=True)
@@ -238,7 +244,8 @@ def plan_min_energy(waypoints_enu_m: object, limits: EnergyLimits, *, corridor_m
     radius = _positive(waypoint_radius_m, "waypoint_radius_m", allow_zero=True)
     safety = _positive(safety_distance_m, "safety_distance_m", allow_zero=True)
     limit_s = _positive(time_limit_s, "time_limit_s")
-    for name in ("v_max_m_s", "a_max_m_s2", "j_max_m_s3", "climb_max_m_s", "descent_max_m_s"):
+    for name in ("v_max_m_s", "a_max_m_s2", "j_max_m_s3", "climb_max_m_s", "descent_max_m_s",
+                 "max_tilt_deg"):
         _positive(getattr(limits, name), f"limits.{name}")
     budget = None if time_budget_s is None else _positive(time_budget_s, "time_budget_s")
     wind = np.zeros(3) if wind_enu_m_s is None else _vector3(wind_enu_m_s, "wind_enu_m_s")
@@ -289,6 +296,11 @@ def _nlp_plan(path: BlendedPath, st, pts: np.ndarray, lim, model: PowerModel,
     warm = heuristic_profile(st, lim, cruise)
     prof = solve_speed(st, lim, model, warm, wind, budget, limit_s)
     law, stretch = fit_limits(path, time_law(st, prof.b_m2_s2), lim)
+    grid = sample(path, law, CHECK_HZ)
+    tilt = least_tilt_stretch(lambda k: tilt_rad(grid.velocity_m_s / k,
+                                                  grid.acceleration_m_s2 / (k * k), model, wind),
+                              lim.max_tilt_rad)
+    law, stretch = (law.stretched(tilt), stretch * tilt) if tilt > 1.0 else (law, stretch)
     tr = sample(path, law, SAMPLE_HZ)
     energy_j = _energy_j(tr, model, wind)
     fine = path.frame(np.linspace(0.0, path.length_m, max(2, int(path.length_m / 0.05))))[0]

@@ -24,6 +24,7 @@ per (N, budget or not) and reused. IPOPT returns a local optimum of this non-con
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 from functools import lru_cache
@@ -46,13 +47,14 @@ JERK_MARGIN = 0.4  # the C2 time law peaks at ~2.5× the finite-difference jerk 
 @dataclass(frozen=True, slots=True)
 class SpeedLimits:
     """Limits of the speed problem: speed, vertical speeds (m/s), acceleration (m/s²) and jerk
-    (m/s³) norms."""
+    (m/s³) norms, and the thrust's tilt (rad; the corridor polynomials keep it, candidates.py)."""
 
     v_max_m_s: float
     a_max_m_s2: float
     j_max_m_s3: float
     climb_max_m_s: float
     descent_max_m_s: float
+    max_tilt_rad: float = math.radians(30.0)
 
 
 @dataclass(frozen=True, eq=False)
