@@ -308,6 +308,9 @@ def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles:
     from companion.planning.minenergy.plan import EnergyLimits, plan_min_energy
 
     finish = {"land": "land", "rtl": "rtl", "hold": "hover"}[spec.finish]
+    # from the ground the plan ends low over the landing point (rtl: home); a replan in the
+    # air flies what is left of such a plan, which ends there too: the autopilot LANDs there
+    lands = finish in ("land", "rtl")
     corridor = 2.0 if spec.corridor_m is None else spec.corridor_m
     plans, info = [], {"status": "optimal", "solve_time_s": 0.0}
     trs = []
@@ -332,7 +335,7 @@ def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles:
         est = tr.to_energy_samples().fast(wind_m_s=spec.wind_enu_m_s)
         length = float(np.sum(np.linalg.norm(np.diff(tr.position_m, axis=0), axis=1)))
         plans.append(_whole_flight(spec, sysid, ref, me.points_m, length, est,
-                                   lands_at_end=from_ground and finish in ("land", "rtl"),
+                                   lands_at_end=lands,
                                    cruise_m_s=me.cruise_speed_m_s))
         trs.append((sysid, tr))
         info["solve_time_s"] += me.solve_time_s
@@ -342,7 +345,7 @@ def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles:
             "minimum_time_s": me.minimum_time_s}
         if me.solver_status != "optimal":
             info["status"] = me.solver_status
-    info["finish_action"] = "LAND" if from_ground and finish in ("land", "rtl") else None
+    info["finish_action"] = "LAND" if lands else None
     clear = None
     if obstacles:
         clear = min(float(np.min(polyline_clearance(obstacles, tr.position_m[:, :o.dim])))

@@ -17,7 +17,7 @@ from companion.clock import Clock, Periodic
 from companion.geo import MissionFrame, VehicleFrame
 from companion.link import Frame, FrameSplitter, Link
 from companion.mission_store import MissionStore
-from companion.planner import plan_mission
+from companion.planner import plan_mission, replan_from
 from companion.planning.errors import InvalidInput
 from companion.reference import HeldReference
 from companion.router import Router
@@ -180,6 +180,29 @@ def test_wp4_plan_respects_limits_and_estimates_energy() -> None:
     assert v.energy_wh == pytest.approx(v.path_energy_wh + sum(p.energy_wh for p in v.phases))
     path = plan.path(1)
     assert path[-1]["lat"] == pytest.approx(wp4_waypoints()[-1]["lat"], abs=1e-7)
+
+
+@pytest.mark.parametrize("finish", ["land", "rtl"])
+def test_a_replan_in_the_air_keeps_the_descent_and_the_finish(finish: str) -> None:
+    """Replanned halfway, minenergy still ends low over the landing point (rtl: over home,
+    flying the way back itself), the companion still LANDs there, and the new plan's energy
+    is what is left of the flight: no second take-off."""
+    spec = _wp4("minenergy", finish=finish, limits={"v_max_m_s": 15, "a_max_m_s2": 4}).to_spec()
+    plan = plan_mission(spec)
+    v = plan.vehicles[0]
+    tau = 0.5 * v.reference.duration_s
+    here = np.array(v.reference.sample(tau).position_m) + np.array([0.4, -0.3, 0.2])
+    new = replan_from(spec, plan, {1: here}, tau, ())
+    nv = new.vehicles[0]
+    assert plan.info["finish_action"] == new.info["finish_action"] == "LAND"
+    end = np.array(nv.reference.sample(nv.reference.duration_s).position_m)
+    assert end == pytest.approx(v.waypoints_m[-1], abs=1e-6)  # 1.5 m over the landing point
+    assert end[2] == pytest.approx(1.5)
+    names = [p.name for p in nv.phases]
+    assert "arming" not in names and "take-off climb" not in names
+    assert nv.energy_wh == pytest.approx(nv.path_energy_wh + sum(p.energy_wh
+                                                                  for p in nv.phases))
+    assert nv.energy_wh < v.energy_wh
 
 
 def test_discrete_planner_needs_start_and_goal_only() -> None:
