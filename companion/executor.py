@@ -18,26 +18,34 @@ import math
 import queue
 import threading
 from collections.abc import Callable
-from concurrent.futures import Future, ThreadPoolExecutor
 
 import numpy as np
 
 from companion.autopilot import Autopilot, AutopilotError
 from companion.clock import Clock, Periodic, raise_thread_priority
 from companion.geo import VehicleFrame, vec_enu_to_ned
-from companion.mission_store import MissionStore
+from companion.mission_store import MissionLog, MissionStore
 from companion.mission_types import Command, ExecutorSettings, MissionFailure, _Ended
-from companion.monitor import VehicleMonitor
-from companion.outcomes import OutcomeMixin
+from companion.monitor import VehicleMonitor, formation_stats
+from companion.outcomes import (
+    EnergyMeter,
+    FinishContext,
+    finish,
+    left_guided_reason,
+    link_lost_reason,
+    safe_mode,
+)
 from companion.planner import (
     MissionPlan,
     MissionSpec,
+    plan_figures,
     planning_obstacles,
+    replan_from,
 )
 from companion.planning.geometry import point_distance
 from companion.preflight import PreflightError, at_altitude, measure_frame, preflight_problem
-from companion.replanning import ReplanMixin
-from companion.timewarp import TimeWarp
+from companion.replanning import Replanner
+from companion.timewarp import TimeWarp, WarpState
 
 __all__ = ["Command", "ExecutorSettings", "MissionFailure", "MissionRun", "measure_frame",
            "preflight_problem"]
@@ -46,13 +54,18 @@ log = logging.getLogger(__name__)
 EXTRAPOLATION_S = 0.1  # how long an autopilot carries a setpoint on (SITL StreamGoal: 0.1 s)
 
 
-class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
+class MissionRun(threading.Thread):
+    """One mission's flight, on its own thread (module docstring). Its parts are composed, not
+    mixed in: the mission's log (``MissionLog``), the energy meter and the end-of-flight
+    functions (``companion.outcomes``), the replanner (``companion.replanning``)."""
+
     def __init__(self, mission_id: str, spec: MissionSpec, plan: MissionPlan,
                  autopilots: dict[int, Autopilot], clock: Clock, store: MissionStore,
                  settings: ExecutorSettings, gcs_lost: Callable[[], bool]) -> None:
         super().__init__(name=f"mission {mission_id}", daemon=True)
         self.mission_id, self.spec, self.plan = mission_id, spec, plan
-        self.aps, self.clock, self.store, self.cfg = autopilots, clock, store, settings
+        self.aps, self.clock, self.cfg = autopilots, clock, settings
+        self.mission = MissionLog(store, mission_id)
         self.gcs_lost = gcs_lost
         self.commands: queue.Queue[Command] = queue.Queue()
         self.monitors = {s: VehicleMonitor() for s in autopilots}
@@ -62,30 +75,41 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
         self._obstacle_shapes = planning_obstacles(self.obstacles, plan.frame, 2)
         self.min_sep = math.inf
         self.min_clear = math.inf
-        self.energy_start: dict[int, tuple[float | None, float, float]] = {}  # at arming
-        self.energy_path: dict[int, float | None] = {}  # battery Wh at the trajectory's end
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan")
-        self._replan: Future | None = None
-        self._replan_reason = ""
+        self.energy = EnergyMeter()
+        self.replanner = Replanner(settings, self.mission, self._plan_from,
+                                   self._current_positions)
+        self.loop: Periodic | None = None
         self._paused_by_operator = False
-        self._deviating: dict[int, int] = {}
         self._last_persist = -1e9
         self.stop_event = threading.Event()
 
     # -- helpers -------------------------------------------------------------------------------
     def _update(self, event: str | None = None, persist: bool = True, **changes: object) -> None:
-        self.store.update(self.mission_id, event=event, persist=persist, **changes)
-        if event:
-            log.info("mission %s: %s", self.mission_id, event)
+        self.mission.update(event, persist, **changes)
 
-    def _safe_mode(self, mode: str, only_connected: bool = True) -> None:
-        for ap in self.aps.values():
-            if only_connected and not ap.connected:
-                continue
-            try:
-                ap.set_mode(mode)
-            except AutopilotError as exc:
-                self._update(event=f"sysid {ap.sysid}: {mode} failed: {exc}")
+    def _safe_mode(self, mode: str) -> None:
+        safe_mode(self.aps, mode, self.mission)
+
+    def _end(self, state: str, reason: str) -> str:
+        """Stop measuring and record how the flight ended (``state``: failed | aborted)."""
+        self._measure_end()
+        self._update(event=reason, state=state, reason=reason)
+        return state
+
+    def _stats(self) -> dict:
+        return formation_stats(self.monitors.values(), self.min_sep, self.min_clear)
+
+    def _measure_end(self) -> None:
+        self._update(measured=self.energy.figures(self.aps, self.monitors, self.clock,
+                                                  self.loop), **self._stats())
+
+    def _persist_progress(self, now: float, tau_s: float) -> None:
+        persist = now - self._last_persist >= 1.0
+        if persist:
+            self._last_persist = now
+        progress = min(1.0, max(0.0, tau_s / self.plan.duration_s)) if \
+            self.plan.duration_s > 0 else 1.0
+        self._update(persist=persist, progress=progress, **self._stats())
 
     # -- the state machine -----------------------------------------------------------------
     def run(self) -> None:
@@ -95,7 +119,9 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
             self._takeoff()
             outcome = self._track()
             if outcome == "completed":
-                self._finish()
+                finish(FinishContext(self.spec.finish, self.plan, self.aps, self.frames,
+                                     self.yaw_ned, self.clock, self.cfg, self.mission,
+                                     self._measure_end))
         except _Ended:
             pass
         except (MissionFailure, PreflightError, AutopilotError) as exc:
@@ -109,7 +135,7 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
             for s, ap in self.aps.items():
                 if self.monitors[s].on_sample in ap.position_listeners:
                     ap.position_listeners.remove(self.monitors[s].on_sample)
-            self._pool.shutdown(wait=False, cancel_futures=True)
+            self.replanner.shutdown()
 
     def _preflight(self) -> None:
         for sysid, ap in self.aps.items():
@@ -127,8 +153,7 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
         alt = {s: float(self.plan.vehicle(s).waypoints_m[0, 2]) for s in self.aps}
         for sysid, ap in self.aps.items():
             # the measured energy covers the whole flight: from here (arming) to touchdown
-            self.energy_start[sysid] = (ap.energy_wh, ap.energy_integrated_wh,
-                                        ap.vehicle_time_s() or self.clock.now_s())
+            self.energy.arm(sysid, ap, self.clock)
             if ap.armed and ap.landed is False:
                 ap.set_mode("GUIDED")  # already flying: fly from where it is
                 continue
@@ -155,7 +180,7 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
         for sysid, ap in self.aps.items():
             self.frames[sysid] = measure_frame(ap, self.plan)
             att = ap.latest.get("ATTITUDE")
-            self.yaw_ned[sysid] = float(att.yaw) if att is not None else 0.0  # type: ignore
+            self.yaw_ned[sysid] = float(getattr(att, "yaw", 0.0))
 
     def _check_commands_before_tracking(self) -> None:
         try:
@@ -203,7 +228,7 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
                 self._update(event="companion stopped in flight: LOITER", state="failed",
                              reason="companion stopped in flight: vehicles in LOITER")
                 return "failed"
-            late = loop.late_s[-1]
+            late = loop.late_s[-1] if loop.late_s else 0.0
             vts = self._vehicle_times(EXTRAPOLATION_S + late)
             if late > 2.0 * loop.period_s:
                 for s, mon in self.monitors.items():
@@ -217,21 +242,24 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
             w = warp.state(now)
             for sysid, ap in self.aps.items():
                 if not ap.connected:
-                    return self._link_lost(sysid)
+                    return self._end("failed", link_lost_reason(self.aps, sysid, self.mission))
                 if ap.mode != "GUIDED":
-                    return self._left_guided(sysid, ap)
+                    return self._end("failed", left_guided_reason(self.aps, sysid,
+                                                                  self.mission))
                 self._stream(sysid, ap, vts[sysid], w)
             self._monitor(vts)
             if self.gcs_lost():
-                outcome = self._gcs_lost(now)
+                outcome = self._gcs_lost()
                 if outcome:
                     return outcome
-            if self._replan is not None:
-                self._poll_replan(now, warp)
+            if self.replanner.busy:
+                plan = self.replanner.poll(now, warp)
+                if plan is not None:
+                    self._start_plan(plan, now, warp)
             elif w.tau_s >= self.plan.duration_s and w.rate == 1.0:
                 end_since = now if end_since is None else end_since
                 if now - end_since >= self.cfg.settle_s:
-                    self.energy_path = {s: ap.energy_wh for s, ap in self.aps.items()}
+                    self.energy.trajectory_done(self.aps)
                     return "completed"
             self._persist_progress(self.clock.now_s(), w.tau_s)
 
@@ -255,17 +283,17 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
         step = min(now[s] - prev[s] for s in now)
         return min(max(step, 0.0), period_s + EXTRAPOLATION_S)  # period_s includes lateness
 
-    def _stream(self, sysid: int, ap: Autopilot, vt: float, w: object) -> None:
+    def _stream(self, sysid: int, ap: Autopilot, vt: float, w: WarpState) -> None:
         ref = self.plan.vehicle(sysid).reference
-        s = ref.sample(w.tau_s)  # type: ignore[attr-defined]
-        r, rd = w.rate, w.rate_dot_1_s  # type: ignore[attr-defined]
+        s = ref.sample(w.tau_s)
+        r, rd = w.rate, w.rate_dot_1_s
         vel = tuple(c * r for c in s.velocity_m_s)
         acc = tuple(a * r * r + v * rd for a, v in zip(s.acceleration_m_s2, s.velocity_m_s,
                                                        strict=True))
         frame = self.frames[sysid]
         ap.setpoint(int(self.clock.now_s() * 1000), frame.to_ned(s.position_m),
                     vec_enu_to_ned(vel), vec_enu_to_ned(acc), self.yaw_ned[sysid])
-        self.monitors[sysid].log(vt, w.tau_s)  # type: ignore[attr-defined]
+        self.monitors[sysid].log(vt, w.tau_s)
 
     def _monitor(self, vts: dict[int, float]) -> None:
         latest: dict[int, np.ndarray] = {}
@@ -280,10 +308,10 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
                 p = np.array(frame.to_enu(smp.position_ned_m))
                 err = float(np.linalg.norm(p - np.array(ref.sample(tau).position_m)))
                 mon.trace.append((t_meas, tau, err))
-                if self._replan is None:
+                if not self.replanner.busy:
                     mon.add_error(t_meas, err)
                     if not mon.near_stall(t_meas):  # the host held the streamer, not the wind
-                        self._check_deviation(sysid, err, tau)
+                        self.replanner.check_deviation(sysid, err, tau)
                 for obs in self._obstacle_shapes:
                     self.min_clear = min(self.min_clear, point_distance(obs, p[:2]))
             if mon.latest is not None:
@@ -301,49 +329,68 @@ class MissionRun(ReplanMixin, OutcomeMixin, threading.Thread):
                                  f"{self.spec.min_separation_m:g} m")
                 self.min_sep = min(self.min_sep, d)
 
-    def _check_deviation(self, sysid: int, err: float, tau_s: float) -> None:
-        if err <= self.cfg.replan_deviation_m:
-            self._deviating[sysid] = 0
-            return
-        self._deviating[sysid] = self._deviating.get(sysid, 0) + 1
-        if self._deviating[sysid] == 3 and self._replan is None and not self._replan_reason:
-            self._replan_reason = (f"sysid {sysid} deviates {err:.2f} m from its trajectory "
-                                   f"at τ={tau_s:.1f} s")
-
     # -- operator commands ---------------------------------------------------------------------
-    def _handle_commands(self, now: float, warp: object) -> str | None:
-        if self._replan_reason and self._replan is None:
-            self._start_replan(now, warp, self._replan_reason)
+    def _handle_commands(self, now: float, warp: TimeWarp) -> str | None:
+        if self.replanner.pending and not self.replanner.busy:
+            self.replanner.start(now, warp, self._ramp_s(now, warp))
         try:
             cmd = self.commands.get_nowait()
         except queue.Empty:
             return None
-        w = warp.state(now)  # type: ignore[attr-defined]
+        w = warp.state(now)
         if cmd.kind == "pause":
             self._paused_by_operator = True
-            warp.ramp_to(now, 0.0, self._ramp_s(now, warp))  # type: ignore[attr-defined]
+            warp.ramp_to(now, 0.0, self._ramp_s(now, warp))
             self._update(event=f"paused at τ={w.tau_s:.2f} s", state="paused")
         elif cmd.kind == "resume":
             self._paused_by_operator = False
-            if self._replan is None:
-                warp.ramp_to(now, 1.0, max(0.5, 1.5 * self.spec.v_max_m_s /  # type: ignore
+            if not self.replanner.busy:
+                warp.ramp_to(now, 1.0, max(0.5, 1.5 * self.spec.v_max_m_s /
                                            self.spec.a_max_m_s2))
             self._update(event=f"resumed at τ={w.tau_s:.2f} s", state="flying")
-        elif cmd.kind == "abort":
-            self._safe_mode("LOITER")
+        elif cmd.kind in ("abort", "return_home"):
+            mode, said = ("LOITER", "abort") if cmd.kind == "abort" else ("RTL", "return home")
+            self._safe_mode(mode)
             self._measure_end()
-            self._update(event="operator abort: LOITER", state="aborted",
-                         reason="operator abort: vehicles in LOITER")
-            return "aborted"
-        elif cmd.kind == "return_home":
-            self._safe_mode("RTL")
-            self._measure_end()
-            self._update(event="operator return home: RTL", state="aborted",
-                         reason="operator return home: vehicles in RTL")
+            self._update(event=f"operator {said}: {mode}", state="aborted",
+                         reason=f"operator {said}: vehicles in {mode}")
             return "aborted"
         elif cmd.kind == "obstacle" and cmd.obstacle is not None:
             self.obstacles = self.obstacles + (cmd.obstacle,)
             self._obstacle_shapes = planning_obstacles(self.obstacles, self.plan.frame, 2)
-            self._start_replan(now, warp, "obstacle added in flight")
+            self.replanner.request("obstacle added in flight")
+            if not self.replanner.busy:
+                self.replanner.start(now, warp, self._ramp_s(now, warp))
         return None
+
+    def _gcs_lost(self) -> str | None:
+        if self.cfg.gcs_loss_action == "continue":
+            if not any("GCS link lost" in e for e in self.mission.record.events[-5:]):
+                self._update(event="GCS link lost: continuing (gcs_loss_action=continue)")
+            return None
+        self._safe_mode("RTL")
+        return self._end("aborted", "GCS link lost: returning home (gcs_loss_action=rtl, as "
+                                    "the thesis does)")
+
+    # -- replanning (companion.replanning runs the stop and the planning) ------------------
+    def _ramp_s(self, now: float, warp: TimeWarp) -> float:
+        """How long a smooth stop from the current speed takes at a_max (s)."""
+        tau = warp.state(now).tau_s
+        speed = max(float(np.linalg.norm(self.plan.vehicle(s).reference.sample(
+            tau).velocity_m_s)) for s in self.aps)
+        return max(0.5, 1.5 * speed / self.spec.a_max_m_s2)
+
+    def _plan_from(self, here: dict[int, np.ndarray], tau_s: float) -> MissionPlan:
+        return replan_from(self.spec, self.plan, here, tau_s, self.obstacles)
+
+    def _start_plan(self, plan: MissionPlan, now: float, warp: TimeWarp) -> None:
+        """Fly ``plan`` from its start, every vehicle at one common time."""
+        self.plan = plan
+        for mon in self.monitors.values():
+            mon.reset_log()
+        warp.restart(now)
+        if self._paused_by_operator:
+            warp.ramp_to(now, 0.0, 0.0)
+        self._update(event=f"replanned: {plan.duration_s:.1f} s to go", phase="tracking",
+                     vehicles=tuple(plan_figures(plan)))
 

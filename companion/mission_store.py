@@ -138,3 +138,21 @@ class MissionStore:
             if persist:
                 self._write(rec)
         return rec
+
+
+class MissionLog:
+    """One mission's record as its flight writes it: ``update`` changes fields and appends an
+    event (also to the companion's log); ``record`` reads it back."""
+
+    def __init__(self, store: MissionStore, mission_id: str) -> None:
+        self._store, self.mission_id = store, mission_id
+
+    def update(self, event: str | None = None, persist: bool = True,
+               **changes: object) -> None:
+        self._store.update(self.mission_id, event=event, persist=persist, **changes)
+        if event:
+            log.info("mission %s: %s", self.mission_id, event)
+
+    @property
+    def record(self) -> MissionRecord:
+        return self._store.get(self.mission_id)

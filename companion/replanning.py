@@ -1,67 +1,87 @@
 """Replanning in flight: stop the formation smoothly, plan from where it is, restart it.
 
-Mixed into ``companion.executor.MissionRun`` (uses its plan, spec, store, warp and monitors).
-The stop is a pause of the common time warp; the plan runs in a worker thread while the
-stream holds the vehicles; the new plan starts every vehicle at one new common time.
+``Replanner`` is a small state machine owned by ``companion.executor.MissionRun``: idle →
+stopping (the common time warp ramps to rest along the paths) → planning (a worker thread plans
+from the vehicles' positions while the stream holds them) → idle with a new plan, which the
+run starts for every vehicle at one new common time. It is given what it needs — the settings,
+the mission's log, a planning function and a way to read positions — and nothing else.
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+
 import numpy as np
 
-from companion.mission_types import MissionFailure
-from companion.planner import MissionPlan, plan_figures, replan_from
+from companion.mission_store import MissionLog
+from companion.mission_types import ExecutorSettings, MissionFailure
+from companion.planner import MissionPlan
 from companion.planning.errors import PlanningError
+from companion.timewarp import TimeWarp
+
+PlanFrom = Callable[[dict[int, np.ndarray], float], MissionPlan]  # (positions, τ) -> plan
 
 
-class ReplanMixin:
-    def _ramp_s(self, now: float, warp: object) -> float:
-        w = warp.state(now)  # type: ignore[attr-defined]
-        speed = max(float(np.linalg.norm(self.plan.vehicle(s).reference.sample(
-            w.tau_s).velocity_m_s)) for s in self.aps)
-        return max(0.5, 1.5 * speed / self.spec.a_max_m_s2)
+class Replanner:
+    def __init__(self, cfg: ExecutorSettings, mission: MissionLog, plan_from: PlanFrom,
+                 positions: Callable[[], dict[int, np.ndarray]]) -> None:
+        self._cfg, self._mission = cfg, mission
+        self._plan_from, self._positions = plan_from, positions
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="replan")
+        self._future: Future[MissionPlan] | None = None
+        self._stopping = False
+        self.reason = ""  # of the replan under way
+        self.pending = ""  # a replan asked for, started on the next tick
+        self._deviating: dict[int, int] = {}
 
-    # -- replanning ----------------------------------------------------------------------------
-    def _start_replan(self, now: float, warp: object, reason: str) -> None:
-        rec = self.store.get(self.mission_id)
-        if rec.replans >= self.cfg.max_replans:
-            raise MissionFailure(f"{reason}, but {rec.replans} replans already made")
-        self._replan_reason = reason
-        warp.ramp_to(now, 0.0, self._ramp_s(now, warp))  # type: ignore[attr-defined]
-        self._update(event=f"replanning: {reason}", phase="replanning", replans=rec.replans + 1)
-        self._replan = self._pool.submit(lambda: None)  # placeholder until stopped
+    @property
+    def busy(self) -> bool:
+        """Stopping or planning: tracking figures and deviation checks pause meanwhile."""
+        return self._stopping or self._future is not None
 
-    def _poll_replan(self, now: float, warp: object) -> None:
-        fut = self._replan
-        assert fut is not None
-        if getattr(fut, "_ecoswarm_planning", False) is False:
-            if not warp.stopped(now):  # type: ignore[attr-defined]
-                return
-            tau = warp.state(now).tau_s  # type: ignore[attr-defined]
-            here = self._current_positions()
-            fut = self._pool.submit(self._plan_from, here, tau)
-            fut._ecoswarm_planning = True  # type: ignore[attr-defined]
-            self._replan = fut
+    def request(self, reason: str) -> None:
+        self.pending = reason
+
+    def check_deviation(self, sysid: int, err_m: float, tau_s: float) -> None:
+        """Three samples in a row farther than ``replan_deviation_m``: ask for a replan."""
+        if err_m <= self._cfg.replan_deviation_m:
+            self._deviating[sysid] = 0
             return
-        if not fut.done():
-            return
-        self._replan = None
+        self._deviating[sysid] = self._deviating.get(sysid, 0) + 1
+        if self._deviating[sysid] == 3 and not self.busy and not self.pending:
+            self.pending = (f"sysid {sysid} deviates {err_m:.2f} m from its trajectory "
+                            f"at τ={tau_s:.1f} s")
+
+    def start(self, now: float, warp: TimeWarp, ramp_s: float) -> None:
+        """Begin the pending replan: ramp the time warp to rest over ``ramp_s``."""
+        reason, self.pending = self.pending, ""
+        replans = self._mission.record.replans
+        if replans >= self._cfg.max_replans:
+            raise MissionFailure(f"{reason}, but {replans} replans already made")
+        self.reason, self._stopping = reason, True
+        warp.ramp_to(now, 0.0, ramp_s)
+        self._mission.update(event=f"replanning: {reason}", phase="replanning",
+                             replans=replans + 1)
+
+    def poll(self, now: float, warp: TimeWarp) -> MissionPlan | None:
+        """Advance the replan; the new plan once it is ready (the caller starts it)."""
+        if self._stopping:
+            if warp.stopped(now):
+                self._stopping = False
+                self._future = self._pool.submit(self._plan_from, self._positions(),
+                                                 warp.state(now).tau_s)
+            return None
+        if self._future is None or not self._future.done():
+            return None
+        fut, self._future = self._future, None
         try:
             plan = fut.result()
         except PlanningError as exc:
-            raise MissionFailure(f"replanning ({self._replan_reason}) failed: "
-                                 f"{exc.message}") from exc
-        self.plan = plan
-        self._replan_reason = ""
+            raise MissionFailure(f"replanning ({self.reason}) failed: {exc.message}") from exc
+        self.reason = ""
         self._deviating.clear()
-        for mon in self.monitors.values():
-            mon.reset_log()
-        warp.restart(now)  # type: ignore[attr-defined]
-        if self._paused_by_operator:
-            warp.ramp_to(now, 0.0, 0.0)  # type: ignore[attr-defined]
-        self._update(event=f"replanned: {plan.duration_s:.1f} s to go", phase="tracking",
-                     vehicles=tuple(plan_figures(plan)))
+        return plan
 
-    def _plan_from(self, here: dict[int, np.ndarray], tau_s: float) -> MissionPlan:
-        return replan_from(self.spec, self.plan, here, tau_s, self.obstacles)
-
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
