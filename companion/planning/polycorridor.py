@@ -20,6 +20,7 @@ Frames and units: local ENU metres, seconds, as ``companion.planning.timing``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -67,11 +68,17 @@ def _piece_deviation(traj: PiecewisePolynomial, waypoints: np.ndarray,
     return out
 
 
+Retime = Callable[[PiecewisePolynomial, np.ndarray], PiecewisePolynomial]
+
+
 def plan_in_corridor(waypoints: np.ndarray, order: int, v_max_m_s: float, a_max_m_s2: float,
                      corridor_m: float, allocation: Allocation = "per_segment",
-                     ) -> CorridorPlan:
+                     retime: Retime | None = None) -> CorridorPlan:
     """Minimum-derivative trajectory through ``waypoints`` (K, 1..3) that stays within
-    ``corridor_m`` of each leg (module docstring). Raises InvalidInput / Infeasible."""
+    ``corridor_m`` of each leg (module docstring). ``retime(trajectory, knots)``, if given,
+    re-times each round's trajectory through the same knots before the corridor is checked
+    (minenergy lengthens the pieces that climb or descend too fast), so knots go where the
+    re-timed trajectory strays. Raises InvalidInput / Infeasible."""
     corridor = float(corridor_m)
     if not np.isfinite(corridor) or corridor <= 0.0:
         raise InvalidInput(f"corridor_m must be finite and > 0, got {corridor_m!r}",
@@ -84,6 +91,8 @@ def plan_in_corridor(waypoints: np.ndarray, order: int, v_max_m_s: float, a_max_
     arc = leg_start.copy()
     for rounds in range(MAX_KNOT_ROUNDS + 1):
         traj = plan_min_derivative(knots, order, v_max_m_s, a_max_m_s2, allocation=allocation)
+        if retime is not None:
+            traj = retime(traj, knots)
         leg_of_piece = np.clip(np.searchsorted(leg_start, arc[:-1], side="right") - 1, 0,
                                leg_length.size - 1)
         deviation = _piece_deviation(traj, wps, leg_of_piece)

@@ -105,6 +105,21 @@ def test_l_and_3d_climb_with_takeoff_and_landing():
     assert np.linalg.norm(rtl.trajectory.position_m[-1] - [0, 0, 1.5]) < 1e-6
 
 
+def test_a_steep_first_and_last_leg_slow_only_themselves():
+    """The bench's climb3d: from 1.5 m over home up 15.5 m along the first 60 m leg, down
+    22.5 m along the last (descent ≤ 1.5 m/s). Only those legs are lengthened — the middle
+    leg still cruises — and the re-timed pieces stay in the corridor (knots are inserted
+    where they would stray): 40 s planned, where stretching the whole flight took 73 s."""
+    pts = np.array([(60.0, 0.0, 17.0), (60.0, 60.0, 24.0), (0.0, 60.0, 30.0)])
+    plan = plan_min_energy(pts, LIM, home_enu_m=[0, 0, 0], finish="land")
+    check_plan(plan)
+    assert plan.duration_s < 50.0
+    tr = plan.trajectory
+    middle = (tr.position_m[:, 0] > 59.0) & (tr.position_m[:, 1] > 10) & \
+        (tr.position_m[:, 1] < 50)
+    assert np.max(np.linalg.norm(tr.velocity_m_s[middle], axis=1)) > 8.0
+
+
 def test_zigzag_survey_20_points_solves():
     pts = [[x, 0.0 if k % 2 == 0 else 40.0] for k, x in enumerate(np.arange(20) * 10.0)]
     t0 = time.perf_counter()

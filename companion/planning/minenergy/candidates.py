@@ -130,12 +130,10 @@ def polynomial_candidate(points_m: np.ndarray, order: int, lim: SpeedLimits, cor
                          ) -> tuple[PiecewisePolynomial, float, float]:
     """(trajectory, energy Wh, time stretch) of one order; raises PlanningError."""
     plan = plan_in_corridor(points_m, order, lim.v_max_m_s, lim.a_max_m_s2, corridor_m,
-                            allocation="per_segment")
-    poly = _slow_steep_pieces(plan.trajectory, plan.knots_m, order, lim)
-    t = np.linspace(0.0, poly.duration_s, max(400, int(poly.duration_s * 50)))
-    if np.max(polyline_distance_m(poly.sample(t)[:, :3], points_m)) > corridor_m:
-        poly = plan.trajectory  # re-timed pieces left the corridor: stretch uniformly instead
-    vertical = _vertical_ratio(poly, lim)
+                            allocation="per_segment",
+                            retime=lambda p, knots: _slow_steep_pieces(p, knots, order, lim))
+    poly = plan.trajectory
+    vertical = _vertical_ratio(poly, lim)  # what the re-timing left over: a uniform stretch
     climb_stretch = vertical * 1.01 if vertical > 1.0 else 1.0
     poly = poly.scaled(climb_stretch)
     tilt = least_tilt_stretch(_poly_tilt(poly, model, wind), lim.max_tilt_rad)
