@@ -311,7 +311,7 @@ class MissionRun(threading.Thread):
                 if not self.replanner.busy:
                     mon.add_error(t_meas, err)
                     if not mon.near_stall(t_meas):  # the host held the streamer, not the wind
-                        self.replanner.check_deviation(sysid, err, tau)
+                        self.replanner.check_deviation(sysid, err, t_meas, tau)
                 for obs in self._obstacle_shapes:
                     self.min_clear = min(self.min_clear, point_distance(obs, p[:2]))
             if mon.latest is not None:

@@ -15,6 +15,7 @@ class MissionFailure(RuntimeError):
 class ExecutorSettings:
     gcs_loss_action: str = "rtl"  # "rtl" | "continue"
     replan_deviation_m: float = 1.5
+    replan_after_s: float = 1.0  # ... for this long (vehicle time) before a replan
     max_replans: int = 5
     takeoff_timeout_s: float = 40.0
     min_battery_pct: float = 30.0

@@ -33,7 +33,7 @@ class Replanner:
         self._stopping = False
         self.reason = ""  # of the replan under way
         self.pending = ""  # a replan asked for, started on the next tick
-        self._deviating: dict[int, int] = {}
+        self._deviating: dict[int, tuple[float, int]] = {}  # since (vehicle s), samples
 
     @property
     def busy(self) -> bool:
@@ -43,13 +43,18 @@ class Replanner:
     def request(self, reason: str) -> None:
         self.pending = reason
 
-    def check_deviation(self, sysid: int, err_m: float, tau_s: float) -> None:
-        """Three samples in a row farther than ``replan_deviation_m``: ask for a replan."""
+    def check_deviation(self, sysid: int, err_m: float, measured_s: float,
+                        tau_s: float) -> None:
+        """Samples farther than ``replan_deviation_m`` from the reference, three or more in a
+        row over ``replan_after_s`` of vehicle time (a transient the PD takes back, e.g.
+        after the host held the stream, is not worth a stop): ask for a replan."""
         if err_m <= self._cfg.replan_deviation_m:
-            self._deviating[sysid] = 0
+            self._deviating.pop(sysid, None)
             return
-        self._deviating[sysid] = self._deviating.get(sysid, 0) + 1
-        if self._deviating[sysid] == 3 and not self.busy and not self.pending:
+        since, count = self._deviating.get(sysid, (measured_s, 0))
+        self._deviating[sysid] = (since, count + 1)
+        if count + 1 >= 3 and measured_s - since >= self._cfg.replan_after_s and \
+                not self.busy and not self.pending:
             self.pending = (f"sysid {sysid} deviates {err_m:.2f} m from its trajectory "
                             f"at τ={tau_s:.1f} s")
 

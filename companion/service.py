@@ -64,7 +64,8 @@ class CompanionService:
                                        daemon=True)
         self.exec_settings = ExecutorSettings(
             gcs_loss_action=settings.gcs_loss_action,
-            replan_deviation_m=settings.replan_deviation_m, max_replans=settings.max_replans,
+            replan_deviation_m=settings.replan_deviation_m,
+            replan_after_s=settings.replan_after_s, max_replans=settings.max_replans,
             takeoff_timeout_s=settings.takeoff_timeout_s, min_battery_pct=settings.min_battery_pct)
 
     # -- lifecycle -----------------------------------------------------------------------------

@@ -39,6 +39,8 @@ class CompanionSettings(BaseSettings):
     gcs_timeout_s: float = Field(5.0, gt=0, description="GCS heartbeat silence = link lost")
     link_timeout_s: float = Field(3.0, gt=0, description="autopilot heartbeat silence = lost")
     replan_deviation_m: float = Field(1.5, gt=0)
+    replan_after_s: float = Field(1.0, ge=0, description="a deviation beyond "
+                                  "replan_deviation_m must last this long (vehicle s)")
     max_replans: int = Field(5, ge=0)
     min_battery_pct: float = Field(30.0, ge=0, le=100)
     takeoff_timeout_s: float = Field(40.0, gt=0)

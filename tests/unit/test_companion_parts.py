@@ -239,3 +239,29 @@ def test_store_marks_interrupted_flights_failed(tmp_path) -> None:
     assert ra.state == "failed" and ra.previous_state == "flying" and ra.progress == 0.4
     assert "restarted" in ra.reason and rb.state == "done"
     assert MissionStore(tmp_path).get(a.id).state == "failed"  # persisted, stays so
+
+
+def test_a_deviation_replans_only_when_it_lasts() -> None:
+    """Beyond replan_deviation_m for 0.5 s (a transient the PD takes back) no replan; for
+    1.2 s a replan is asked for, naming the vehicle, the distance and τ; the stop then ramps
+    the time warp and counts the replan in the record."""
+    from companion.mission_store import MissionLog
+    from companion.mission_types import ExecutorSettings
+    from companion.replanning import Replanner
+
+    store = MissionStore(None)
+    rec = store.create("m", {}, ())
+    rp = Replanner(ExecutorSettings(), MissionLog(store, rec.id), lambda here, tau: None,
+                   lambda: {})
+    for k in range(13):  # 25 Hz for 0.48 s, then back within the threshold
+        rp.check_deviation(1, 2.0, 10.0 + 0.04 * k, 5.0)
+    rp.check_deviation(1, 0.3, 10.56, 5.0)
+    assert rp.pending == ""
+    for k in range(31):
+        rp.check_deviation(1, 2.0, 20.0 + 0.04 * k, 7.0 + 0.04 * k)
+    assert rp.pending.startswith("sysid 1 deviates 2.00 m") and "τ=8.0 s" in rp.pending
+    warp = TimeWarp(0.0)
+    rp.start(1.0, warp, 2.0)
+    assert rp.busy and store.get(rec.id).replans == 1 and not warp.stopped(2.0)
+    assert warp.stopped(3.5)
+    rp.shutdown()
