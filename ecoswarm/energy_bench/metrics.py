@@ -42,6 +42,7 @@ class FlightMetrics:
     max_off_polyline_est_xy_m: float
     gps_error_max_m: float
     wp_miss_m: tuple[float, ...]
+    wp_miss_est_m: tuple[float, ...]  # the same for the vehicle's estimate
     track_rms_m: float | None
     max_speed_m_s: float
     landed: bool  # touchdown seen (true contact, then the land detector)
@@ -85,6 +86,15 @@ def distance_to_polyline(p: np.ndarray, vertices: np.ndarray) -> np.ndarray:
     return np.sqrt(((p[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
 
 
+def _waypoint_miss(pos: np.ndarray, wps: np.ndarray) -> np.ndarray:
+    """Closest approach (m) of positions (N, 3) to each waypoint; to the first (take-off) and
+    the last (landing) point horizontally (module docstring)."""
+    miss = np.sqrt(((pos[:, None, :] - wps[None]) ** 2).sum(axis=2)).min(axis=0)
+    for k in (0, -1):
+        miss[k] = np.linalg.norm(pos[:, :2] - wps[k, :2], axis=1).min()
+    return miss
+
+
 def flight_metrics(samples: list[Sample], mission: Mission,
                    home_down_m: float) -> FlightMetrics:
     arm, touch, landed = _flight_span(samples)
@@ -98,13 +108,11 @@ def flight_metrics(samples: list[Sample], mission: Mission,
     poly = polyline_ned(mission, home_down_m)
     off = distance_to_polyline(pos, poly)
     off_xy = distance_to_polyline(pos[:, :2], poly[1:-1, :2])
-    est = np.array([(s.est_north_m, s.est_east_m) for s in fl])
-    off_est = distance_to_polyline(est, poly[1:-1, :2])
-    gps_err = np.linalg.norm(est - pos[:, :2], axis=1)
+    est = np.array([(s.est_north_m, s.est_east_m, s.est_down_m) for s in fl])
+    off_est = distance_to_polyline(est[:, :2], poly[1:-1, :2])
+    gps_err = np.linalg.norm(est[:, :2] - pos[:, :2], axis=1)
     wps = poly[1:-1]
-    miss = np.sqrt(((pos[:, None, :] - wps[None]) ** 2).sum(axis=2)).min(axis=0)
-    for k in (0, -1):  # take-off and landing point: horizontally
-        miss[k] = np.linalg.norm(pos[:, :2] - wps[k, :2], axis=1).min()
+    miss, miss_est = _waypoint_miss(pos, wps), _waypoint_miss(est, wps)
     errs = [math.dist((s.north_m, s.east_m, s.down_m), s.ref_ned_m) for s in fl
             if s.ref_ned_m is not None and not s.contact]
     rms = math.sqrt(sum(e * e for e in errs) / len(errs)) if errs else None
@@ -112,6 +120,7 @@ def flight_metrics(samples: list[Sample], mission: Mission,
     return FlightMetrics(energy, duration, 3600.0 * energy / duration if duration > 0 else 0.0,
                          float(off.max()), float(off_xy.max()), float(np.nanmax(off_est)),
                          float(np.nanmax(gps_err)), tuple(float(m) for m in miss),
+                         tuple(float(m) for m in miss_est),
                          rms, float(np.sqrt((vel[:, :2] ** 2).sum(axis=1)).max()), landed,
                          disarmed)
 

@@ -30,7 +30,7 @@ from ecoswarm.energy_bench.run import (
 DEFAULT_OUT = Path("artifacts/energy")
 COLUMNS = ("mission", "wind", "planner", "energy (Wh)", "× auto", "× stop5", "duration (s)",
            "mean P (W)", "max off polyline 3-D / xy / xy est (m)", "GPS error max (m)",
-           "max WP miss (m)",
+           "max WP miss true / est (m)",
            "track RMS true / est (m)",
            "solve (s)", "planned (Wh)", "landed+disarmed", "status")
 
@@ -62,7 +62,8 @@ def table(rows: list[Flight]) -> str:
         landed = "—" if r.landed is None else ("yes" if r.landed and r.disarmed else "no")
         cells = (r.mission, r.wind, r.planner, _f(r.energy_wh, 3), _ratio(r, auto),
                  _ratio(r, stop5), _f(r.duration_s, 1), _f(r.mean_power_w, 1), off,
-                 _f(r.gps_error_max_m), _f(r.max_wp_miss_m), track, _f(r.solve_time_s, 3),
+                 _f(r.gps_error_max_m), f"{_f(r.max_wp_miss_m)} / {_f(r.max_wp_miss_est_m)}",
+                 track, _f(r.solve_time_s, 3),
                  _f(r.planned_wh, 3), landed, status)
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines)

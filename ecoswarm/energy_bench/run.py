@@ -71,6 +71,7 @@ class Flight:
     gps_error_max_m: float | None = None
     max_wp_miss_m: float | None = None
     wp_miss_m: list[float] = field(default_factory=list)
+    max_wp_miss_est_m: float | None = None
     track_rms_m: float | None = None
     max_speed_m_s: float | None = None
     solve_time_s: float | None = None
@@ -144,6 +145,7 @@ def fly_one(mission: Mission, planner: str, wind: Wind, repeat: int, speedup: fl
         rec.max_off_polyline_est_xy_m, rec.gps_error_max_m = m.max_off_polyline_est_xy_m, \
             m.gps_error_max_m
         rec.wp_miss_m, rec.max_wp_miss_m = list(m.wp_miss_m), m.max_wp_miss_m
+        rec.max_wp_miss_est_m = max(m.wp_miss_est_m)
         rec.track_rms_m, rec.max_speed_m_s = m.track_rms_m, m.max_speed_m_s
         rec.landed, rec.disarmed = m.landed, m.disarmed
         if keep_profile:
@@ -154,7 +156,7 @@ def fly_one(mission: Mission, planner: str, wind: Wind, repeat: int, speedup: fl
 
 NUMERIC = ("energy_wh", "duration_s", "mean_power_w", "max_off_polyline_m",
            "max_off_polyline_xy_m", "max_off_polyline_est_xy_m", "gps_error_max_m",
-           "max_wp_miss_m", "track_rms_m", "max_speed_m_s",
+           "max_wp_miss_m", "max_wp_miss_est_m", "track_rms_m", "max_speed_m_s",
            "solve_time_s", "planned_wh", "planned_s")
 
 

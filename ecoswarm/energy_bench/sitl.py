@@ -47,6 +47,7 @@ class Sample:
     ref_ned_m: tuple[float, float, float] | None  # streamed GUIDED reference, if any
     est_north_m: float = math.nan  # the vehicle's own estimate (GPS-fused), NED
     est_east_m: float = math.nan
+    est_down_m: float = math.nan
 
 
 class Recorder:
@@ -73,7 +74,7 @@ class Recorder:
         est = v.est.position_ned_m
         self.samples.append(Sample(v.time_s, x[0], x[1], x[2], x[3], x[4], x[5],
                                    v.battery.state.energy_used_wh, v.armed, v.contact,
-                                   v.landed, int(v.modes.mode), ref, est[0], est[1]))
+                                   v.landed, int(v.modes.mode), ref, *est))
         if v.armed:
             self.armed_once.set()
             if not v.landed:

@@ -39,7 +39,7 @@ def _sample(t: float, n: float, d: float, e_wh: float, armed: bool, contact: boo
             ref: tuple | None = None, gps_east_m: float = 0.0) -> Sample:
     """A tick at (n, 0, d) NED whose estimate is ``gps_east_m`` off to the east."""
     return Sample(t, n, 0.0, d, 1.0, 0.0, 0.0, e_wh, armed, contact, contact, 4, ref, n,
-                  gps_east_m)
+                  gps_east_m, d)
 
 
 def test_flight_metrics_span_arming_to_touchdown() -> None:
@@ -59,6 +59,7 @@ def test_flight_metrics_span_arming_to_touchdown() -> None:
     # the estimate drifts 3 m west of the truth: off the square's west side by that much
     assert m.gps_error_max_m == pytest.approx(3.0)
     assert m.max_off_polyline_est_xy_m == pytest.approx(3.0)
+    assert m.wp_miss_est_m[1] == pytest.approx(40.3)  # the estimate 0.3 m further west
     # first and last waypoint (take-off, landing point) are judged horizontally
     late = [_sample(1.0 + k, 30.0, -2.0, 0.02 + 0.05 * k, True, False) for k in range(1, 11)]
     m = flight_metrics(samples[:2] + late + samples[-2:], sq, home_down_m=0.0)
