@@ -27,19 +27,14 @@ from companion.planning.energy import EnergyEstimate, TrajectorySamples
 from companion.planning.errors import Infeasible, InvalidInput, PlanningError
 from companion.planning.flight_phases import PhaseEnergy
 from companion.planning.geometry import Box, Circle, Cylinder, polyline_clearance
+from companion.planning.registry import plan_scenario, planners_of_kind
 from companion.planning.result import SUBSTEPS, VehicleTrajectory
-from companion.planning.scenario import (
-    DISCRETE_PLANNERS,
-    POLYNOMIAL_PLANNERS,
-    Limits,
-    Options,
-    Scenario,
-    VehicleSpec,
-    plan_scenario,
-)
+from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec
 from companion.reference import HeldReference, PolynomialReference, Reference, SampledReference
 
-ENERGY_PLANNERS = ("minenergy",)
+ENERGY_PLANNERS = planners_of_kind("energy")
+POLYNOMIAL_PLANNERS = planners_of_kind("polynomial")
+DISCRETE_PLANNERS = planners_of_kind("discrete")
 PLANNERS = ENERGY_PLANNERS + POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS
 Z_FLOOR_M, Z_CEILING_M = -100.0, 10_000.0  # vertical extent of 2-D obstacles in 3-D plans
 PATH_DT_S = 0.5

@@ -6,8 +6,9 @@ the mission as the planner's typed ``MissionSpec``. ``plan``: the one planning e
 companion's ``plan_mission`` path) and its reported figures. The companion's HTTP API, the GCS
 (preview, forwarding to the companion, mission files) all go through here.
 
-Adding a planner: its name in ``companion.planner.PLANNERS`` (the schema's ``Planner`` literal
-is derived from it). Adding a planner option: a field on ``MissionIn`` (bounds, default,
+Adding a planner: its module registers it (``companion.planning.registry``);
+``companion.planner.PLANNERS`` and the schema's ``Planner`` literal are derived from the
+registry. Adding a planner option: a field on ``MissionIn`` (bounds, default,
 description) and a field of the same name on ``companion.planner.MissionSpec``; ``to_spec``
 copies same-named fields, and a unit test fails when one side lacks the other.
 """

@@ -20,7 +20,8 @@ import numpy as np
 
 from companion.planning.errors import PlanningError
 from companion.planning.formation import formation_scenario, with_options
-from companion.planning.scenario import Scenario, load_scenario, plan_scenario
+from companion.planning.registry import load_scenario, plan_scenario, with_planner
+from companion.planning.scenario import Scenario
 
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 THESIS_FILES = {1.0: "thesis_fig7_1_dt1.json", 0.5: "thesis_fig7_1_dt0_5.json",
@@ -100,14 +101,14 @@ def bench_irrtopt(runs: int, optacc_costs: dict[float, float], reference_limit_s
         sc = load_scenario(EXAMPLES / THESIS_FILES[dt])
         for planner in ("irrtoptacc", "irrtoptdacc", "irrtoptddacc"):
             ref = optacc_costs.get(dt) if planner == "irrtoptacc" else None
-            _irrt_row(f"1 UAV thesis dt={dt} {planner}", sc.with_planner(planner), runs, ref)
+            _irrt_row(f"1 UAV thesis dt={dt} {planner}", with_planner(sc, planner), runs, ref)
     for label, sc in (("2 UAV formation+obstacles dt=0.5",
                        formation_scenario(2, "optacc", obstacles=True)),
                       ("2 UAV fig7.5 file dt=0.5",
-                       load_scenario(EXAMPLES / "thesis_fig7_5_two_uavs_obstacles.json")
-                       .with_planner("optacc"))):
+                       with_planner(load_scenario(
+                           EXAMPLES / "thesis_fig7_5_two_uavs_obstacles.json"), "optacc"))):
         ref, proven = _optacc_reference(sc, reference_limit_s)
-        _irrt_row(label, sc.with_planner("irrtoptacc"), runs, ref, proven)
+        _irrt_row(label, with_planner(sc, "irrtoptacc"), runs, ref, proven)
 
 
 def _optacc_reference(sc: Scenario, limit_s: float) -> tuple[float | None, bool]:

@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from companion.planning.errors import PlanningError
-from companion.planning.scenario import PLANNERS, load_scenario, plan_scenario
+from companion.planning.registry import PLANNERS, load_scenario, plan_scenario, with_planner
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -39,7 +39,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         sc = load_scenario(args.scenario)
         if args.planner:
-            sc = sc.with_planner(args.planner)
+            sc = with_planner(sc, args.planner)
         result = plan_scenario(sc)
     except PlanningError as exc:
         return _error(exc)

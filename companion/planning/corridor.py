@@ -32,7 +32,7 @@ from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver
 from scipy import sparse
 
 from companion.planning.errors import Infeasible, SolverFailure, SolverTimeout
-from companion.planning.milp import objective_expression, objective_value
+from companion.planning.objectives import objective_expression, objective_value
 
 
 @dataclass

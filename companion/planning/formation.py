@@ -282,3 +282,4 @@ def formation_scenario(n: int, planner: str, *, obstacles: bool = True, dt_s: fl
 def with_options(sc: Scenario, **kw) -> Scenario:
     """Copy of ``sc`` with some ``Options`` fields replaced."""
     return replace(sc, options=replace(sc.options, **kw))
+

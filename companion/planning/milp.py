@@ -33,8 +33,10 @@ import cvxpy as cp
 import numpy as np
 
 from companion.planning.checks import check_all
-from companion.planning.errors import Infeasible, SolverFailure, SolverTimeout
+from companion.planning.errors import Infeasible, PlanningError, SolverFailure, SolverTimeout
+from companion.planning.formation import plan_irrtopt
 from companion.planning.geometry import halfspaces, polyline_clearance
+from companion.planning.objectives import epigraph_objective, objective_value
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
 from companion.planning.scenario import Scenario
 from companion.planning.scip import quiet_stderr, solve_scip
@@ -98,44 +100,6 @@ def step_regions(sc: Scenario, start: np.ndarray, goal: np.ndarray) -> list[Step
 def _pair_bounds(ri: StepRegion, rj: StepRegion, n: np.ndarray) -> tuple[float, float]:
     """Bounds on n·(r_i − r_j) over the two regions."""
     return ri.max_dot(n) - rj.min_dot(n), ri.min_dot(n) - rj.max_dot(n)
-
-
-def objective_value(u: np.ndarray, planner: str) -> float:
-    """Numeric value of the variant's objective for inputs u (n, D), u = 0 outside."""
-    order = 2 if planner.endswith("ddacc") else 1 if planner.endswith("dacc") else 0
-    up = np.vstack([np.zeros((1, u.shape[1])), u, np.zeros((1, u.shape[1]))])
-    w = np.diff(up, n=order, axis=0) if order else u
-    return float(np.sum(w * w))
-
-
-def objective_expression(u: cp.Variable, planner: str) -> cp.Expression:
-    if planner.endswith("ddacc"):
-        z = cp.Constant(np.zeros((1, u.shape[1])))
-        up = cp.vstack([z, u, z])
-        return cp.sum_squares(up[2:] - 2 * up[1:-1] + up[:-2])
-    if planner.endswith("dacc"):
-        z = cp.Constant(np.zeros((1, u.shape[1])))
-        up = cp.vstack([z, u, z])
-        return cp.sum_squares(up[1:] - up[:-1])
-    return cp.sum_squares(u)
-
-
-def epigraph_objective(u: cp.Variable, planner: str, cons: list) -> cp.Expression:
-    """The objective as Σ_k t_k with one small cone t_k ≥ ‖w_k‖² per term w_k (u_k, or its
-    differences) instead of one big cone: SCIP separates the small ones per step (measured a
-    little faster). Same optimum as ``objective_expression``."""
-    z = cp.Constant(np.zeros((1, u.shape[1])))
-    if planner.endswith("ddacc"):
-        up = cp.vstack([z, u, z])
-        w = up[2:] - 2 * up[1:-1] + up[:-2]
-    elif planner.endswith("dacc"):
-        up = cp.vstack([z, u, z])
-        w = up[1:] - up[:-1]
-    else:
-        w = u
-    t = cp.Variable(w.shape[0], nonneg=True)
-    cons.append(cp.sum(cp.square(w), axis=1) <= t)
-    return cp.sum(t)
 
 
 def _bezier_coefficients(dt: float, substeps: int) -> list[list[tuple[float, float]]]:
@@ -333,9 +297,6 @@ def warm_start(sc: Scenario, m: OptaccModel) -> dict | None:
     disjunction, the convex problem with those faces fixed is solved by Clarabel. None when
     any step fails (it is only a hint). Used for formations, where SCIP's own heuristics find
     poor incumbents late."""
-    from companion.planning.errors import PlanningError
-    from companion.planning.formation import plan_irrtopt
-
     try:
         res = plan_irrtopt(replace(sc, planner="irrtoptacc"))
     except PlanningError:
@@ -403,3 +364,4 @@ def plan_optacc(sc: Scenario) -> PlanResult:
                  "nodes": int(model.getNNodes())})
     return PlanResult(status, sc.planner, discrete_cost([u.value for u in us]), elapsed, trs,
                       gap=gap, min_separation_m=min_sep, min_clearance_m=clear, info=info)
+

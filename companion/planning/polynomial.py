@@ -315,11 +315,3 @@ def _solve_interior_derivatives(points: np.ndarray, times: np.ndarray, order: in
     solution = scaled_rhs if single else solveh_banded(band, scaled_rhs, check_finite=False)
     return (solution * scale[:, None]).reshape(-1, free, points.shape[1])
 
-
-def __getattr__(name: str) -> object:
-    """Re-export the timing API here lazily (``timing`` imports this module)."""
-    if name in ("allocate_times_algorithm3", "plan_min_derivative"):
-        from companion.planning import timing
-
-        return getattr(timing, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -1,6 +1,6 @@
 """Scenario adapter for the minimum-derivative planners (minvel..minsnap, thesis ch. 6).
 
-The trajectory comes from ``companion.planning.polynomial.plan_min_derivative`` (another module's
+The trajectory comes from ``companion.planning.timing.plan_min_derivative`` (another module's
 API); here it is only sampled on the δt grid for the result, densely for the checks, and checked
 against the scenario's limits, obstacles and separation like every other planner's output.
 ``horizon_s`` is an upper bound on the duration for these planners; the obstacles are not
@@ -16,8 +16,11 @@ import numpy as np
 from companion.planning.checks import check_all
 from companion.planning.errors import Infeasible
 from companion.planning.geometry import polyline_clearance
+from companion.planning.planner_entry import PlannerEntry
+from companion.planning.polynomial import PLANNER_ORDERS
 from companion.planning.result import SUBSTEPS, PlanResult, VehicleTrajectory
-from companion.planning.scenario import Scenario
+from companion.planning.scenario import Requirements, Scenario
+from companion.planning.timing import plan_min_derivative
 
 
 def _grid(duration_s: float, dt_s: float) -> np.ndarray:
@@ -27,8 +30,6 @@ def _grid(duration_s: float, dt_s: float) -> np.ndarray:
 
 def plan_polynomial(sc: Scenario) -> PlanResult:
     """Plan each vehicle with ``plan_min_derivative`` and return the δt-sampled, checked result."""
-    from companion.planning.polynomial import PLANNER_ORDERS, plan_min_derivative
-
     t0 = time.perf_counter()
     order = PLANNER_ORDERS[sc.planner]
     polys = [plan_min_derivative(v.waypoints, order, sc.limits.v_max_m_s, sc.limits.a_max_m_s2)
@@ -59,3 +60,7 @@ def plan_polynomial(sc: Scenario) -> PlanResult:
                       min_separation_m=min_sep, min_clearance_m=clear,
                       info={"duration_s": duration, "order": order,
                             "cost_note": "sum of |a|^2 on the dt samples"})
+
+
+PLANNER_ENTRIES = tuple(PlannerEntry(name, "polynomial", Requirements(), plan_polynomial)
+                        for name in PLANNER_ORDERS)

@@ -117,9 +117,9 @@ def run_case(case: Ch7Case, faithful: bool) -> Ch7Row:
     """Plan one case through the dispatcher and estimate each vehicle's energy."""
     thesis = THESIS_CH7.get((case.figure, case.planner), "")
     try:
-        from companion.planning.scenario import load_scenario, plan_scenario
+        from companion.planning.registry import load_scenario, plan_scenario, with_planner
 
-        sc = load_scenario(EXAMPLES / case.scenario_file).with_planner(case.planner)
+        sc = with_planner(load_scenario(EXAMPLES / case.scenario_file), case.planner)
         if sc.dt_s != case.dt_s:
             sc = replace(sc, dt_s=case.dt_s)
         t0 = time.perf_counter()
@@ -237,7 +237,7 @@ def plot_ch7(rows: list[Ch7Row], out_dir: Path) -> list[Path]:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from companion.planning.scenario import load_scenario
+    from companion.planning.registry import load_scenario
 
     written = []
     groups = {

@@ -1,15 +1,18 @@
-"""Scenario schema (docs/scenario-schema.md): typed dataclasses, JSON load/validate, dispatcher.
+"""Scenario schema (docs/scenario-schema.md): typed dataclasses and their JSON load/validate.
 
 Frame: local Cartesian around a home point, x = east, y = north, z = up, metres; GPS is converted
 to this frame at the edges (GCS / companion), never here. Every rule violation raises a typed
-``PlanningError`` whose ``field`` names the JSON path at fault.
+``PlanningError`` whose ``field`` names the JSON path at fault. Which planners exist and what
+each needs of a scenario (``Requirements``) is the registry's (``companion.planning.registry``);
+the functions here take that table as an argument and know no planner by name.
 """
 
 from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass, replace
+from collections.abc import Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -18,10 +21,14 @@ import numpy as np
 from companion.planning.errors import Infeasible, InsideObstacle, InvalidInput
 from companion.planning.geometry import Box, Circle, Cylinder, Obstacle, point_inside_inflated
 
-DISCRETE_PLANNERS = ("optacc", "optdacc", "optddacc", "irrtoptacc", "irrtoptdacc", "irrtoptddacc")
-POLYNOMIAL_PLANNERS = ("minvel", "minacc", "minjerk", "minsnap")
-ENERGY_PLANNERS = ("minenergy",)
-PLANNERS = POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS + ENERGY_PLANNERS
+
+@dataclass(frozen=True)
+class Requirements:
+    """What a planner needs of a scenario beyond the schema, checked by ``validate``."""
+
+    start_to_goal_only: bool = False  # exactly two points per vehicle (no via waypoints)
+    max_steps: int | None = None  # most δt steps over the horizon (a grid-based planner)
+    reachable_in_horizon: bool = False  # start → goal reachable rest to rest in horizon_s
 
 
 @dataclass(frozen=True)
@@ -98,11 +105,6 @@ class Scenario:
     @property
     def n_steps(self) -> int:
         return int(round(self.horizon_s / self.dt_s))
-
-    def with_planner(self, planner: str) -> Scenario:
-        if planner not in PLANNERS:
-            raise InvalidInput(f"unknown planner {planner!r}; one of {PLANNERS}", field="planner")
-        return replace(self, planner=planner)
 
 
 def _finite(x: float) -> bool:
@@ -183,13 +185,15 @@ def _vehicle(v: Any, i: int) -> VehicleSpec:
     return VehicleSpec(str(v["id"]), arr, tuple(names))
 
 
-def scenario_from_dict(d: Any) -> Scenario:
-    """Validate a parsed JSON scenario and build a ``Scenario``; raises typed errors."""
+def scenario_from_dict(d: Any, planners: Mapping[str, Requirements]) -> Scenario:
+    """Validate a parsed JSON scenario and build a ``Scenario``; ``planners`` names the known
+    planners and what each requires. Raises typed errors."""
     if not isinstance(d, dict):
         raise InvalidInput("scenario must be a JSON object", field="")
     planner = d.get("planner")
-    if planner not in PLANNERS:
-        raise InvalidInput(f"planner must be one of {PLANNERS}, got {planner!r}", field="planner")
+    if not isinstance(planner, str) or planner not in planners:
+        raise InvalidInput(f"planner must be one of {tuple(planners)}, got {planner!r}",
+                           field="planner")
     dt, horizon = _num(d, "dt_s", ""), _num(d, "horizon_s", "")
     lim = d.get("limits")
     if not isinstance(lim, dict):
@@ -219,7 +223,7 @@ def scenario_from_dict(d: Any) -> Scenario:
                              else _num(opts, k, "options.")) for k in opts})
     sc = Scenario(planner, dt, horizon, limits, safety, obstacles, vehicles, sep, options,
                   str(d.get("name", "")), _energy_mission(d))
-    validate(sc)
+    validate(sc, planners[planner])
     return sc
 
 
@@ -234,8 +238,8 @@ def _energy_mission(d: dict) -> EnergyMission:
         _num(d, "time_budget_s", "") if "time_budget_s" in d else None)
 
 
-def load_scenario(path: str | Path) -> Scenario:
-    """Read and validate a scenario JSON file."""
+def load_scenario(path: str | Path, planners: Mapping[str, Requirements]) -> Scenario:
+    """Read and validate a scenario JSON file (``planners`` as for ``scenario_from_dict``)."""
     try:
         text = Path(path).read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
@@ -246,7 +250,7 @@ def load_scenario(path: str | Path) -> Scenario:
         raise InvalidInput(f"not valid JSON: {exc}", field=None) from exc
     except RecursionError:
         raise InvalidInput("not valid JSON: nested too deeply", field=None) from None
-    return scenario_from_dict(d)
+    return scenario_from_dict(d, planners)
 
 
 def _obstacle_to_dict(o: Obstacle) -> dict[str, Any]:
@@ -293,8 +297,9 @@ def rest_to_rest_reach_m(t_s: float, v_max: float, a_max: float) -> float:
     return v_max * t_s - v_max * v_max / a_max
 
 
-def validate(sc: Scenario) -> None:
-    """Cross-field checks: dimensions, grid, obstacles vs points, reachability within horizon."""
+def validate(sc: Scenario, requires: Requirements) -> None:
+    """Cross-field checks: dimensions, grid, obstacles vs points, and what the planner
+    ``requires`` (start → goal only, a bounded grid, reachability within the horizon)."""
     dim = sc.dim
     for i, v in enumerate(sc.vehicles):
         if v.waypoints.shape[1] != dim:
@@ -306,8 +311,9 @@ def validate(sc: Scenario) -> None:
     n = sc.horizon_s / sc.dt_s
     if not math.isfinite(n) or abs(n - round(n)) > 1e-6 or round(n) < 2:
         raise InvalidInput("horizon_s must be a multiple (≥ 2) of dt_s", field="dt_s")
-    if sc.planner in DISCRETE_PLANNERS and round(n) > 2000:
-        raise InvalidInput("more than 2000 steps: choose a larger dt_s", field="dt_s")
+    if requires.max_steps is not None and round(n) > requires.max_steps:
+        raise InvalidInput(f"more than {requires.max_steps} steps: choose a larger dt_s",
+                           field="dt_s")
     for i, v in enumerate(sc.vehicles):
         for k, p in enumerate(v.waypoints):
             for j, o in enumerate(sc.obstacles):
@@ -316,10 +322,10 @@ def validate(sc: Scenario) -> None:
                         f"vehicles[{i}]"
                     raise InsideObstacle(f"point {k} of vehicle {v.id} lies within the safety "
                                          f"distance of obstacle {j}", field=name)
-        if sc.planner in DISCRETE_PLANNERS:
-            if len(v.waypoints) != 2:
-                raise InvalidInput("OPT*/IRRTOPT* plan start to goal only: give start and goal",
-                                   field=f"vehicles[{i}].waypoints")
+        if requires.start_to_goal_only and len(v.waypoints) != 2:
+            raise InvalidInput(f"{sc.planner} plans start to goal only: give start and goal",
+                               field=f"vehicles[{i}].waypoints")
+        if requires.reachable_in_horizon:
             dist = float(np.linalg.norm(v.goal - v.start))
             reach = rest_to_rest_reach_m(sc.horizon_s, sc.limits.v_max_m_s, sc.limits.a_max_m_s2)
             if dist > reach:
@@ -336,18 +342,3 @@ def validate(sc: Scenario) -> None:
                                          " start or end closer than separation_m",
                                          field="separation_m")
 
-
-def plan_scenario(sc: Scenario):
-    """Dispatch to the planner named by ``sc.planner``; returns a checked ``PlanResult``."""
-    validate(sc)
-    if sc.planner in ("optacc", "optdacc", "optddacc"):
-        from companion.planning.milp import plan_optacc
-        return plan_optacc(sc)
-    if sc.planner.startswith("irrtopt"):
-        from companion.planning.formation import plan_irrtopt
-        return plan_irrtopt(sc)
-    if sc.planner in ENERGY_PLANNERS:
-        from companion.planning.minenergy.scenario_plan import plan_minenergy
-        return plan_minenergy(sc)
-    from companion.planning.polyplan import plan_polynomial
-    return plan_polynomial(sc)

@@ -367,7 +367,8 @@ def _scenario_finite(sc: Any) -> None:
 
 def check_scenario_dict(doc: Any) -> None:
     from companion.planning.errors import PlanningError
-    from companion.planning.scenario import scenario_from_dict, scenario_to_dict
+    from companion.planning.registry import scenario_from_dict
+    from companion.planning.scenario import scenario_to_dict
 
     try:
         sc = scenario_from_dict(doc)
@@ -380,7 +381,7 @@ def check_scenario_dict(doc: Any) -> None:
 
 def check_scenario_text(text: str) -> None:
     from companion.planning.errors import PlanningError
-    from companion.planning.scenario import load_scenario
+    from companion.planning.registry import load_scenario
 
     with tempfile.NamedTemporaryFile("wb", suffix=".json", delete=False) as f:
         f.write(text.encode("utf-8", "surrogateescape"))  # "\udcff": a byte that is not UTF-8

@@ -12,7 +12,7 @@ from companion.planning import corridor
 from companion.planning.corridor import get_problem, solve_corridor
 from companion.planning.formation import plan_irrtopt
 from companion.planning.milp import plan_optacc
-from companion.planning.scenario import load_scenario
+from companion.planning.registry import load_scenario, with_planner
 
 pytestmark = pytest.mark.unit
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -70,7 +70,7 @@ def test_corridor_bounds_hold_and_parameters_are_reused():
 def test_irrtoptacc_cost_within_ten_percent_of_optacc_on_the_thesis_scene():
     sc = load_scenario(EXAMPLES / "thesis_fig7_1_dt0_5.json")
     opt = plan_optacc(sc)
-    irrt = plan_irrtopt(sc.with_planner("irrtoptacc"))
+    irrt = plan_irrtopt(with_planner(sc, "irrtoptacc"))
     assert irrt.cost <= 1.10 * opt.cost
     assert irrt.min_clearance_m >= sc.safety_distance_m - 1e-6
 
@@ -78,7 +78,7 @@ def test_irrtoptacc_cost_within_ten_percent_of_optacc_on_the_thesis_scene():
 def test_irrtopt_3d_scene_keeps_the_safety_distance_between_samples():
     from companion.planning.geometry import point_distance
 
-    sc = load_scenario(EXAMPLES / "scene3d_box_cylinder.json").with_planner("irrtoptacc")
+    sc = with_planner(load_scenario(EXAMPLES / "scene3d_box_cylinder.json"), "irrtoptacc")
     res = plan_irrtopt(sc)
     tr = res.vehicles[0]
     for k in range(len(tr.t_s) - 1):

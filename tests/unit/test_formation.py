@@ -10,7 +10,7 @@ import pytest
 
 from companion.planning.formation import formation_scenario, plan_irrtopt
 from companion.planning.milp import plan_optacc
-from companion.planning.scenario import load_scenario
+from companion.planning.registry import load_scenario, with_planner
 
 pytestmark = pytest.mark.unit
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
@@ -33,7 +33,7 @@ def test_two_crossing_vehicles_keep_separation_in_both_families():
     sc = load_scenario(EXAMPLES / "thesis_fig7_4_two_uavs.json")
     sc = replace(sc, dt_s=1.0)
     opt = plan_optacc(sc)
-    irrt = plan_irrtopt(sc.with_planner("irrtoptacc"))
+    irrt = plan_irrtopt(with_planner(sc, "irrtoptacc"))
     for res in (opt, irrt):
         assert _min_distance(res) >= sc.separation_m - 1e-4
     assert opt.status == "optimal"

@@ -11,7 +11,7 @@ import pytest
 from companion.planning.errors import Infeasible
 from companion.planning.geometry import halfspaces, point_distance
 from companion.planning.milp import plan_optacc
-from companion.planning.scenario import scenario_from_dict
+from companion.planning.registry import scenario_from_dict
 
 pytestmark = pytest.mark.unit
 

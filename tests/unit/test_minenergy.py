@@ -50,7 +50,7 @@ def constant_vmax_energy_wh(plan) -> float:
 
 
 def minsnap_energy_wh(w: np.ndarray) -> float:
-    from companion.planning.polynomial import plan_min_derivative
+    from companion.planning.timing import plan_min_derivative
 
     poly = plan_min_derivative(w, 4, LIM.v_max_m_s, LIM.a_max_m_s2)
     t = np.linspace(0.0, poly.duration_s, int(poly.duration_s * 50) + 1)
@@ -162,7 +162,7 @@ def test_bad_inputs_raise_typed_errors():
 def test_scenario_file_plans():
     from pathlib import Path
 
-    from companion.planning.scenario import load_scenario, plan_scenario
+    from companion.planning.registry import load_scenario, plan_scenario
 
     sc = load_scenario(Path(__file__).resolve().parents[2] / "examples"
                        / "minenergy_square_250m.json")

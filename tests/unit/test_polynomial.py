@@ -16,10 +16,9 @@ from companion.planning.errors import InvalidInput
 from companion.planning.polynomial import (
     PLANNER_ORDERS,
     PiecewisePolynomial,
-    allocate_times_algorithm3,
     min_derivative_trajectory,
-    plan_min_derivative,
 )
+from companion.planning.timing import allocate_times_algorithm3, plan_min_derivative
 
 pytestmark = pytest.mark.unit
 

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from companion.planning.errors import Infeasible, InsideObstacle, InvalidInput
-from companion.planning.scenario import load_scenario, plan_scenario, scenario_from_dict
+from companion.planning.registry import load_scenario, plan_scenario, scenario_from_dict
 
 pytestmark = pytest.mark.unit
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"

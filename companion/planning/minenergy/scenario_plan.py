@@ -12,8 +12,9 @@ from companion.planning.errors import Infeasible
 from companion.planning.geometry import polyline_clearance
 from companion.planning.minenergy.plan import EnergyLimits, plan_min_energy
 from companion.planning.minenergy.trajectory import SampledTrajectory
+from companion.planning.planner_entry import PlannerEntry
 from companion.planning.result import SUBSTEPS, PlanResult, VehicleTrajectory
-from companion.planning.scenario import Scenario
+from companion.planning.scenario import Requirements, Scenario
 
 
 def _resample(tr: SampledTrajectory, t: np.ndarray, dim: int) -> list[np.ndarray]:
@@ -64,3 +65,6 @@ def plan_minenergy(sc: Scenario) -> PlanResult:
                       else "feasible", sc.planner, energy, sum(p.solve_time_s for p in plans),
                       trs_t, gap=None, min_separation_m=min_sep, min_clearance_m=clear,
                       info=info)
+
+
+PLANNER_ENTRIES = (PlannerEntry("minenergy", "energy", Requirements(), plan_minenergy),)
