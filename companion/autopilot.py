@@ -20,7 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.clock import Clock
 from companion.router import COMPANION_COMPID, Router
-from ecoswarm.signing import configure_outgoing, refresh_timestamp
+from ecoswarm_common.signing import configure_outgoing, refresh_timestamp
 
 M = mavlink2
 # ignore YAW_RATE (2048) only: position, velocity, acceleration (FORCE bit clear) and yaw used

@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 
 from companion.link import LinkError
-from ecoswarm.keys import KeyStoreError
+from ecoswarm_common.keys import KeyStoreError
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -72,7 +72,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=args.log_level.upper(), stream=sys.stderr,
                         format="%(asctime)s %(name)s %(levelname)s: %(message)s")
-    from ecoswarm.log_redact import install_on_root, uvicorn_log_config
+    from ecoswarm_common.log_redact import install_on_root, uvicorn_log_config
 
     install_on_root()  # no token in a log line, whatever logs it
     from pydantic import ValidationError

@@ -10,7 +10,7 @@ import uvicorn
 
 from companion.api import create_app
 from companion.service import CompanionService
-from ecoswarm.log_redact import uvicorn_log_config
+from ecoswarm_common.log_redact import uvicorn_log_config
 
 
 def free_port(host: str = "127.0.0.1") -> int:

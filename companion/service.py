@@ -27,7 +27,7 @@ from companion.planner import MissionPlan, MissionSpec, ObstacleSpec, mission_fr
 from companion.router import Router
 from companion.settings import CompanionSettings
 from companion.signing_gate import SigningGate
-from ecoswarm.keys import KeyStore
+from ecoswarm_common.keys import KeyStore
 
 log = logging.getLogger(__name__)
 M = mavlink2

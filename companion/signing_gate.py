@@ -14,7 +14,7 @@ import threading
 from dataclasses import dataclass
 
 from companion.link import Frame
-from ecoswarm.signing import (
+from ecoswarm_common.signing import (
     BAD_SIGNATURE,
     UNSIGNED,
     UNSIGNED_ALLOWED,

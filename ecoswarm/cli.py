@@ -18,7 +18,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "gcs": ("gcs.cli", "run the browser ground control station"),
     "demo": ("ecoswarm.demo", "start SITL vehicles, companion and GCS on localhost"),
     "bench": ("ecoswarm.bench", "benchmarks that print their figures (sitl, plan, ...)"),
-    "keys": ("ecoswarm.keys", "MAVLink signing keys, one per vehicle (new, rotate, list)"),
+    "keys": ("ecoswarm_common.keys", "MAVLink signing keys, one per vehicle (new, rotate, list)"),
     "faultproxy": ("ecoswarm.faultproxy", "a lossy MAVLink link (drop, duplicate, delay, cut)"),
 }
 

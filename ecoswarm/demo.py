@@ -50,7 +50,7 @@ def parts(instances: int, speedup: float, gcs_port: int,
 
 def _signing_keys(instances: int) -> Path:
     """The demo's key store, a key per vehicle generated on first run (fingerprints shown)."""
-    from ecoswarm.keys import ensure_keys
+    from ecoswarm_common.keys import ensure_keys
 
     fingerprints = ensure_keys(DEMO_KEYS, list(range(1, instances + 1)))
     print("signing keys in " + str(DEMO_KEYS) + ": "

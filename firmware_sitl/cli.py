@@ -19,7 +19,7 @@ from pathlib import Path
 
 import pymap3d
 
-from ecoswarm.keys import KeyStore
+from ecoswarm_common.keys import KeyStore
 from firmware_sitl.mavlink.endpoint import VehicleEndpoint
 from firmware_sitl.mavlink.server import SitlServer
 from firmware_sitl.mavlink.signing import SigningError, parse_key

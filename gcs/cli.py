@@ -40,7 +40,7 @@ def main(argv: list[str] | None = None) -> int:
                  if v is not None}
     settings = Settings(**overrides)
     if settings.signing_keys is not None:
-        from ecoswarm.keys import KeyStore, KeyStoreError
+        from ecoswarm_common.keys import KeyStore, KeyStoreError
 
         try:
             keys = KeyStore(settings.signing_keys).list()
@@ -52,7 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     import uvicorn
     from sqlalchemy.engine import make_url
 
-    from ecoswarm.log_redact import uvicorn_log_config
+    from ecoswarm_common.log_redact import uvicorn_log_config
     from gcs.app import create_app
 
     print(f"ecoswarm gcs on http://{settings.host}:{settings.port}/  links: "

@@ -67,7 +67,7 @@ class GcsFigures:
 def _gcs_figures(root: Path, quick: bool) -> GcsFigures:
     """One GCS at DEBUG with signing keys, a CORS origin and a companion token: the operator
     flow with secrets, the route walk, CORS, the lock-out; then its log and audit grepped."""
-    from ecoswarm.keys import KeyStore
+    from ecoswarm_common.keys import KeyStore
 
     keys = root / "keys"
     KeyStore(keys).generate(1)

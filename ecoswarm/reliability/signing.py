@@ -21,7 +21,7 @@ from ecoswarm.reliability.signing_scenario import (
     encoder,
     run_scenario,
 )
-from ecoswarm.signing import SignatureChecker, is_signed, refresh_timestamp
+from ecoswarm_common.signing import SignatureChecker, is_signed, refresh_timestamp
 
 BATCH = 200  # frames per timed batch
 

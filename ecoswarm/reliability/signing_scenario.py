@@ -29,9 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ecoswarm.faultproxy import TO_TARGET, FaultProxy
-from ecoswarm.keys import ensure_keys
 from ecoswarm.reliability.stack import Stack, StackError, wait_until
-from ecoswarm.signing import configure_outgoing, refresh_timestamp
+from ecoswarm_common.keys import ensure_keys
+from ecoswarm_common.signing import configure_outgoing, refresh_timestamp
 from firmware_sitl.testing import start_sitl
 
 os.environ.setdefault("MAVLINK20", "1")

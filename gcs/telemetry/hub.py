@@ -19,8 +19,8 @@ from pathlib import Path
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from ecoswarm.keys import KeyStore
-from ecoswarm.signing import REASONS, fingerprint
+from ecoswarm_common.keys import KeyStore
+from ecoswarm_common.signing import REASONS, fingerprint
 from gcs.telemetry.link import MavLink
 from gcs.telemetry.state import VehicleState
 

@@ -22,7 +22,7 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from ecoswarm.signing import FreshMAVLink, SignatureChecker, configure_outgoing, is_signed
+from ecoswarm_common.signing import FreshMAVLink, SignatureChecker, configure_outgoing, is_signed
 
 log = logging.getLogger(__name__)
 RECONNECT_S = 1.0

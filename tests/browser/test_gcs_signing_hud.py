@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from page_steps import first_log_in
 
-from ecoswarm.keys import KeyStore
+from ecoswarm_common.keys import KeyStore
 
 pytestmark = pytest.mark.browser
 

@@ -12,7 +12,6 @@ from pathlib import Path
 import httpx
 import pytest
 
-from ecoswarm.keys import KeyStore
 from ecoswarm.reliability.security_probes import (
     audit_rows,
     exercise,
@@ -22,6 +21,7 @@ from ecoswarm.reliability.security_probes import (
     start_gcs,
     walk_companion,
 )
+from ecoswarm_common.keys import KeyStore
 
 pytestmark = pytest.mark.integration
 

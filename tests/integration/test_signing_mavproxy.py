@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 from pymavlink import mavutil
 
-from ecoswarm.keys import KeyStore
+from ecoswarm_common.keys import KeyStore
 from firmware_sitl.testing import MavProxy
 
 pytestmark = pytest.mark.integration

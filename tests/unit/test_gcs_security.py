@@ -425,7 +425,7 @@ def test_log_filter_masks_tokens_and_keeps_uvicorn_access_lines_formattable() ->
 
     from uvicorn.logging import AccessFormatter
 
-    from ecoswarm.log_redact import RedactSecrets, redact
+    from ecoswarm_common.log_redact import RedactSecrets, redact
 
     for line, kept in (("< authorization: Bearer abc.DEF-1_x", "< authorization: Bearer ***"),
                        ("< sec-websocket-protocol: ecoswarm.telemetry, bearer.tok-1_X",

@@ -8,7 +8,7 @@ from pathlib import Path
 import pytest
 from fastapi.testclient import TestClient
 
-from ecoswarm.keys import KeyStore
+from ecoswarm_common.keys import KeyStore
 from gcs.app import create_app
 from gcs.core.config import Settings
 

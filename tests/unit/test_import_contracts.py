@@ -23,9 +23,14 @@ pytestmark = pytest.mark.unit
 ROOT = Path(__file__).resolve().parents[2]
 PYPROJECT = ROOT / "pyproject.toml"
 
-# module written into the copy -> the import in it that a contract forbids
+# module written into the copy -> the module it imports, which a contract forbids
 WRONG_IMPORTS = {
-    "companion/planning/_wrong_cycle.py": "from companion.planning import registry",
+    "firmware_sitl/_wrong.py": "companion.planner",  # the SITL knows no companion
+    "firmware_sitl/mavlink/_wrong.py": "gcs.app",  # nor any GCS
+    "companion/_wrong.py": "gcs.telemetry.hub",  # the companion knows no GCS
+    "ecoswarm_common/_wrong.py": "firmware_sitl.transport",  # the bottom knows no service
+    "gcs/_wrong.py": "ecoswarm.faultproxy",  # services know no harness
+    "companion/planning/_wrong_cycle.py": "companion.planning.registry",
 }
 # and the import that closes a circle: scenario (types) back up to the registry
 CYCLE_EDIT = ("companion/planning/scenario.py", "import companion.planning._wrong_cycle")
@@ -53,8 +58,8 @@ def test_a_forbidden_import_breaks_the_contracts(tmp_path: Path) -> None:
     for package in _root_packages():
         shutil.copytree(ROOT / package, tmp_path / package,
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-    for module, line in WRONG_IMPORTS.items():
-        (tmp_path / module).write_text(f'"""A deliberately wrong import."""\n{line}\n')
+    for module, imported in WRONG_IMPORTS.items():
+        (tmp_path / module).write_text(f'"""A deliberately wrong import."""\nimport {imported}\n')
     path, line = CYCLE_EDIT
     target = tmp_path / path
     target.write_text(target.read_text() + f"\n{line}  # deliberately wrong\n")
@@ -62,7 +67,12 @@ def test_a_forbidden_import_breaks_the_contracts(tmp_path: Path) -> None:
     run = _lint_imports(tmp_path)
     out = run.stdout + run.stderr
     assert run.returncode != 0, out
+    assert "arrows point down BROKEN" in out, out
     assert "no import circles in companion.planning BROKEN" in out, out
+    for module, imported in WRONG_IMPORTS.items():
+        if "cycle" not in module:
+            importer = module.removesuffix(".py").replace("/", ".")
+            assert f"{importer} -> {imported} (l.2)" in out, out
 
 
 def _planning_modules() -> list[str]:

@@ -14,8 +14,8 @@ from companion.router import Router
 from companion.signing_gate import SigningGate
 from companion.testing import LoopTransport
 from ecoswarm import keys as keys_cli
-from ecoswarm.keys import KeyStore, KeyStoreError
-from ecoswarm.signing import (
+from ecoswarm_common.keys import KeyStore, KeyStoreError
+from ecoswarm_common.signing import (
     SignatureChecker,
     configure_outgoing,
     fingerprint,

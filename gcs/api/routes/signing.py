@@ -14,7 +14,7 @@ from fastapi import APIRouter, Body, Path
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, ConfigDict
 
-from ecoswarm.keys import KeyStore, KeyStoreError
+from ecoswarm_common.keys import KeyStore, KeyStoreError
 from gcs.api.deps import AdminUser, HubDep, SessionsDep, SettingsDep, ViewerUser
 from gcs.audit import record
 from gcs.core.config import Settings

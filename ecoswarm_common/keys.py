@@ -21,7 +21,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ecoswarm.signing import SigningError, fingerprint, passphrase_key
+from ecoswarm_common.signing import SigningError, fingerprint, passphrase_key
 
 KEY_FILE = re.compile(r"^sysid(\d{1,3})\.key$")
 KEY_MODE = 0o600
