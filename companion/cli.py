@@ -17,8 +17,8 @@ import signal
 import sys
 from pathlib import Path
 
-from companion.link import LinkError
 from ecoswarm_common.keys import KeyStoreError
+from ecoswarm_common.link_uri import LinkError
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,11 +1,13 @@
 """MAVLink links by URI: byte transports, frame splitting and one reader thread per link.
 
-URIs (the companion is the *client* of an autopilot, as MAVProxy and mavlink-router are)::
+URIs (grammar: ``ecoswarm_common.link_uri``; the companion is the *client* of an autopilot, as
+MAVProxy and mavlink-router are)::
 
     tcp:HOST:PORT            connect to a TCP server (the SITL, ArduPilot SITL); reconnects
+                             (``tcpout:`` is the same)
     udp:HOST:PORT            send to HOST:PORT (a GCS on 14550); replies are read
     udpin:HOST:PORT          listen; replies go to every peer heard in the last 30 s
-    serial:/dev/ttyX:BAUD    a serial device through pyserial
+    serial:/dev/ttyX:BAUD    a serial device through pyserial (57600 baud if left out)
 
 Frames are split here without decoding, so that the router forwards every frame byte for byte
 (signature, sequence number and unknown message ids included). Frames whose id the dialect
@@ -25,16 +27,17 @@ from dataclasses import dataclass
 
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from ecoswarm_common.link_uri import LinkError, parse_link_uri
+from ecoswarm_common.sockets import listening_socket
+
 log = logging.getLogger(__name__)
 M = mavlink2
 STX_V1, STX_V2 = 0xFE, 0xFD
 UDPIN_PEER_EXPIRY_S = 30.0
 RECONNECT_S = 0.5
 MAX_FRAME_BYTES = 280
-
-
-class LinkError(OSError):
-    """A URI that cannot be parsed or opened; the message names the URI."""
+SCHEMES = ("tcp", "tcpout", "udp", "udpout", "udpin", "serial")
+SERIAL_BAUD = 57600
 
 
 @dataclass(frozen=True, slots=True)
@@ -200,13 +203,8 @@ class UdpOut(Transport):
 
 class UdpIn(Transport):
     def __init__(self, host: str, port: int) -> None:
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            self._sock.bind((host, port))
-        except OSError as exc:
-            self._sock.close()
-            raise LinkError(f"udpin:{host}:{port}: cannot bind: {exc.strerror}") from exc
+        self._sock = listening_socket(f"udpin:{host}:{port}", host, port, stream=False,
+                                      blocking=True)
         self.port = self._sock.getsockname()[1]
         self.uri = f"udpin:{host}:{self.port}"
         self._peers: dict[tuple[str, int], float] = {}
@@ -270,30 +268,16 @@ class Serial(Transport):
         self._dev.close()
 
 
-def _host_port(uri: str, rest: str) -> tuple[str, int]:
-    host, sep, port = rest.rpartition(":")
-    if not sep or not port.isdigit() or int(port) > 65535:
-        raise LinkError(f"{uri}: expected HOST:PORT")
-    return host or "127.0.0.1", int(port)
-
-
 def open_transport(uri: str) -> Transport:
-    """Open the transport a URI names (module docstring)."""
-    scheme, sep, rest = uri.partition(":")
-    if not sep:
-        raise LinkError(f"{uri!r}: expected SCHEME:ADDRESS (tcp:, udp:, udpin:, serial:)")
-    if scheme in ("tcp", "tcpout"):
-        return TcpClient(*_host_port(uri, rest))
-    if scheme in ("udp", "udpout"):
-        return UdpOut(*_host_port(uri, rest))
-    if scheme == "udpin":
-        return UdpIn(*_host_port(uri, rest))
-    if scheme == "serial":
-        device, sep, baud = rest.rpartition(":")
-        if not sep or not baud.isdigit():
-            device, baud = rest, "57600"
-        return Serial(device, int(baud))
-    raise LinkError(f"{uri!r}: unknown scheme {scheme!r} (tcp:, udp:, udpin:, serial:)")
+    """Open the transport a URI names (module docstring); LinkError if it cannot."""
+    link = parse_link_uri(uri, SCHEMES)
+    if link.scheme in ("tcp", "tcpout"):
+        return TcpClient(*link.address)
+    if link.scheme in ("udp", "udpout"):
+        return UdpOut(*link.address)
+    if link.scheme == "udpin":
+        return UdpIn(*link.address)
+    return Serial(link.device, link.baud or SERIAL_BAUD)
 
 
 # -- a link: transport + reader thread ---------------------------------------------------------

@@ -51,6 +51,8 @@ from collections.abc import Callable
 from dataclasses import dataclass, field, fields
 
 from companion.link import FrameSplitter
+from ecoswarm_common.link_uri import LinkError, parse_host_port
+from ecoswarm_common.sockets import listening_socket
 
 TO_TARGET, TO_CLIENT = "to_target", "to_client"
 DIRECTIONS = (TO_TARGET, TO_CLIENT)
@@ -61,10 +63,6 @@ TCP_BUFFER_BYTES = 1 << 20  # a client that does not read loses frames beyond th
 
 class FaultConfigError(ValueError):
     """A fault setting or address out of range; the message names the setting and value."""
-
-
-class FaultProxyError(OSError):
-    """The proxy cannot listen where it was asked to; the message names the address."""
 
 
 class CutMode(enum.Enum):
@@ -247,8 +245,9 @@ class _TcpPair:
 
 
 class FaultProxy:
-    """The proxy (module docstring). Build with :meth:`udp` or :meth:`tcp`; ``start()`` or
-    ``with``; ``stats()`` any time; ``stop()`` closes every socket."""
+    """The proxy (module docstring). Build with :meth:`udp` or :meth:`tcp` (``LinkError`` if it
+    cannot listen); ``start()`` or ``with``; ``stats()`` any time; ``stop()`` closes every
+    socket."""
 
     def __init__(self, kind: str, target: tuple[str, int], listen: tuple[str, int],
                  to_target: Faults, to_client: Faults, seed: int,
@@ -280,7 +279,8 @@ class FaultProxy:
         self._t0 = time.monotonic()
         self._pairs: list[_TcpPair] = []
         self._udp_clients: dict[tuple[str, int], float] = {}
-        self._listen = self._bind(listen)
+        self._listen = listening_socket(f"{kind}:{listen[0]}:{listen[1]}", *listen,
+                                        stream=kind == "tcp", reuse_address=kind == "tcp")
         self.address: tuple[str, int] = self._listen.getsockname()[:2]
         if kind == "udp":
             self._upstream = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
@@ -392,22 +392,6 @@ class FaultProxy:
         return self._cut_now is not None
 
     # -- internals ---------------------------------------------------------------------------
-    def _bind(self, listen: tuple[str, int]) -> socket.socket:
-        kind = socket.SOCK_DGRAM if self.kind == "udp" else socket.SOCK_STREAM
-        sock = socket.socket(socket.AF_INET, kind)
-        if self.kind == "tcp":
-            sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            sock.bind(listen)
-            if self.kind == "tcp":
-                sock.listen(8)
-        except OSError as exc:
-            sock.close()
-            raise FaultProxyError(f"{self.kind}:{listen[0]}:{listen[1]}: cannot listen: "
-                                  f"{exc.strerror or exc}") from exc
-        sock.setblocking(False)
-        return sock
-
     def _channel(self, direction: str) -> _Channel:
         ch = _Channel(self.faults[direction], self._rng[direction], self._counts[direction])
         ch.drop_when = self._drop_when[direction]
@@ -563,14 +547,6 @@ def _check_address(name: str, addr: object) -> None:
         raise FaultConfigError(f"{name}={addr!r}: expected (host, port) with port 0-65535")
 
 
-def parse_address(text: str, name: str = "address") -> tuple[str, int]:
-    """``HOST:PORT`` (or ``:PORT`` for 127.0.0.1) as a tuple; FaultConfigError otherwise."""
-    host, sep, port = text.rpartition(":")
-    if not sep or not port.isdigit() or int(port) > 65535:
-        raise FaultConfigError(f"{name} {text!r}: expected HOST:PORT")
-    return host or "127.0.0.1", int(port)
-
-
 def parse_outage(text: str) -> Outage:
     """``START_S+DURATION_S``, e.g. ``10+3`` (cut from 10 s to 13 s after start)."""
     start, sep, duration = text.partition("+")
@@ -618,11 +594,12 @@ def main(argv: list[str] | None = None) -> int:
         up = faults if args.direction in ("both", TO_TARGET) else clean
         down = faults if args.direction in ("both", TO_CLIENT) else clean
         build = FaultProxy.udp if args.udp else FaultProxy.tcp
-        proxy = build(parse_address(args.target, "--target"),
-                      parse_address(args.listen, "--listen"), to_target=up, to_client=down,
+        proxy = build(parse_host_port(args.target, f"--target {args.target!r}"),
+                      parse_host_port(args.listen, f"--listen {args.listen!r}"),
+                      to_target=up, to_client=down,
                       seed=args.seed, outages=tuple(parse_outage(o) for o in args.outage),
                       cut_mode=CutMode(args.cut_mode))
-    except (FaultConfigError, FaultProxyError) as exc:
+    except (FaultConfigError, LinkError) as exc:
         print(f"ecoswarm faultproxy: {exc}", file=sys.stderr)
         return 2
     print(f"fault proxy {proxy.uri} -> {args.target} (seed {args.seed}); Ctrl-C stops",

@@ -20,10 +20,11 @@ from pathlib import Path
 import pymap3d
 
 from ecoswarm_common.keys import KeyStore
+from ecoswarm_common.link_uri import LinkError
 from firmware_sitl.mavlink.endpoint import VehicleEndpoint
 from firmware_sitl.mavlink.server import SitlServer
 from firmware_sitl.mavlink.signing import SigningError, parse_key
-from firmware_sitl.transport import Port, TransportError, open_port
+from firmware_sitl.transport import Port, open_port
 from firmware_sitl.types import GeoPoint
 
 DEFAULT_HOME = "44.418163,26.086555,80"  # thesis GPS-hold point, ~80 m AMSL
@@ -184,7 +185,7 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     try:
         endpoints = _build(args)
-    except (CliError, TransportError, SigningError, OSError) as exc:
+    except (CliError, LinkError, SigningError, OSError) as exc:
         print(f"ecoswarm sitl: {exc}", file=sys.stderr)
         return 2
     server = SitlServer(endpoints, speedup=args.speedup if args.speedup > 0 else None)

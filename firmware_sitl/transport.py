@@ -6,12 +6,12 @@ non-blocking: :meth:`Port.poll` moves whatever bytes are waiting into the links'
 accepts new peers, :meth:`Link.write` never waits (a peer that does not read loses frames,
 the vehicle keeps flying).
 
-URIs::
+URIs (grammar and ``LinkError``: ``ecoswarm_common.link_uri``)::
 
     tcp:HOST:PORT            TCP server, several clients at once (PORT 0: any free port)
     udp:HOST:PORT            UDP out to a GCS; replies to the same socket are read
     udpin:HOST:PORT          UDP listen; every sender address is a link
-    serial:/dev/ttyX:BAUD    serial device through pyserial
+    serial:/dev/ttyX:BAUD    serial device through pyserial (115200 baud if left out)
     loop:NAME                in-memory loopback; the other end is ``loopback_client(NAME)``
 """
 
@@ -23,16 +23,17 @@ import socket
 import time
 from collections import deque
 
+from ecoswarm_common.link_uri import LinkError, parse_link_uri
+from ecoswarm_common.sockets import listening_socket
+
 MAX_BACKLOG_BYTES = 1 << 20  # a link that falls this far behind drops new frames
 MAX_READ_BYTES = 1 << 16  # read at most this much per link per poll: a flood cannot stall
 MAX_DATAGRAMS = 64  # UDP datagrams per poll
 UDPIN_PEER_EXPIRY_S = 30.0  # wall seconds of silence before a udpin peer is forgotten
 UDPIN_MAX_PEERS = 16
 TCP_MAX_CLIENTS = 32
-
-
-class TransportError(OSError):
-    """A URI that cannot be parsed or opened; the message names the URI."""
+SCHEMES = ("tcp", "udp", "udpout", "udpin", "serial", "loop")
+SERIAL_BAUD = 115200
 
 
 class Link:
@@ -127,15 +128,7 @@ class TcpServerPort(Port):
     """A TCP server; each accepted client is a link, dropped when it disconnects."""
 
     def __init__(self, host: str, port: int) -> None:
-        self._server = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
-        self._server.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            self._server.bind((host, port))
-        except OSError as exc:
-            self._server.close()
-            raise TransportError(f"tcp:{host}:{port}: cannot bind: {exc.strerror}") from exc
-        self._server.listen(8)
-        self._server.setblocking(False)
+        self._server = listening_socket(f"tcp:{host}:{port}", host, port, stream=True)
         self.host, self.port = self._server.getsockname()[:2]
         self.uri = f"tcp:{self.host}:{self.port}"
         self._clients: list[_SocketLink] = []
@@ -245,14 +238,7 @@ class UdpInPort(Port):
     """Listen on a UDP address; every sender becomes a link (forgotten after silence)."""
 
     def __init__(self, host: str, port: int) -> None:
-        self._sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-        self._sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            self._sock.bind((host, port))
-        except OSError as exc:
-            self._sock.close()
-            raise TransportError(f"udpin:{host}:{port}: cannot bind: {exc.strerror}") from exc
-        self._sock.setblocking(False)
+        self._sock = listening_socket(f"udpin:{host}:{port}", host, port, stream=False)
         self.host, self.port = self._sock.getsockname()[:2]
         self.uri = f"udpin:{self.host}:{self.port}"
         self._peers: dict[tuple[str, int], _UdpPeerLink] = {}
@@ -312,7 +298,7 @@ class SerialPort(Port):
         try:
             self._dev = serial.Serial(device, baud, timeout=0, write_timeout=0)
         except (serial.SerialException, ValueError) as exc:
-            raise TransportError(f"serial:{device}:{baud}: {exc}") from exc
+            raise LinkError(f"serial:{device}:{baud}: {exc}") from exc
         self.uri = f"serial:{device}:{baud}"
         self._link = _SerialLink(f"serial {device}", self._dev)
 
@@ -378,34 +364,19 @@ def loopback_client(name: str) -> LoopbackLink:
     try:
         return _LOOPBACKS[name]
     except KeyError:
-        raise TransportError(f"loop:{name}: no such loopback port is open") from None
+        raise LinkError(f"loop:{name}: no such loopback port is open") from None
 
 
 # -- dispatch -----------------------------------------------------------------------------------
-def _host_port(uri: str, rest: str) -> tuple[str, int]:
-    host, sep, port = rest.rpartition(":")
-    if not sep or not port.isdigit() or int(port) > 65535:
-        raise TransportError(f"{uri}: expected HOST:PORT")
-    return host or "127.0.0.1", int(port)
-
-
 def open_port(uri: str) -> Port:
-    """Open the port a URI names (see the module docstring)."""
-    scheme, sep, rest = uri.partition(":")
-    if not sep:
-        raise TransportError(
-            f"{uri!r}: expected SCHEME:ADDRESS (tcp:, udp:, udpin:, serial:, loop:)")
-    if scheme == "tcp":
-        return TcpServerPort(*_host_port(uri, rest))
-    if scheme in ("udp", "udpout"):
-        return UdpOutPort(*_host_port(uri, rest))
-    if scheme == "udpin":
-        return UdpInPort(*_host_port(uri, rest))
-    if scheme == "serial":
-        device, sep, baud = rest.rpartition(":")
-        if not sep or not baud.isdigit():
-            device, baud = rest, "115200"
-        return SerialPort(device, int(baud))
-    if scheme == "loop":
-        return LoopbackPort(rest)
-    raise TransportError(f"{uri!r}: unknown scheme {scheme!r}")
+    """Open the port a URI names (see the module docstring); LinkError if it cannot."""
+    link = parse_link_uri(uri, SCHEMES)
+    if link.scheme == "tcp":
+        return TcpServerPort(*link.address)
+    if link.scheme in ("udp", "udpout"):
+        return UdpOutPort(*link.address)
+    if link.scheme == "udpin":
+        return UdpInPort(*link.address)
+    if link.scheme == "serial":
+        return SerialPort(link.device, link.baud or SERIAL_BAUD)
+    return LoopbackPort(link.device)

@@ -1,5 +1,6 @@
 """One MAVLink link as an asyncio task: TCP client (``tcp:HOST:PORT``, reconnecting) or UDP
-listener (``udpin:HOST:PORT``, replies to the last sender). No threads, no blocking reads.
+listener (``udpin:HOST:PORT``, replies to the last sender). No threads, no blocking reads. The
+URI grammar and ``LinkError`` are ``ecoswarm_common.link_uri``'s.
 
 Every frame received or sent goes to ``on_frame(sysid, raw_bytes, incoming)`` (for the tlogs);
 every decoded message to ``on_message(link, msg)``.
@@ -22,22 +23,12 @@ from collections.abc import Callable
 
 from pymavlink.dialects.v20 import ardupilotmega as M
 
+from ecoswarm_common.link_uri import parse_link_uri
 from ecoswarm_common.signing import FreshMAVLink, SignatureChecker, configure_outgoing, is_signed
 
 log = logging.getLogger(__name__)
 RECONNECT_S = 1.0
-
-
-class LinkError(RuntimeError):
-    pass
-
-
-def parse_uri(uri: str) -> tuple[str, str, int]:
-    scheme, _, rest = uri.partition(":")
-    host, _, port = rest.rpartition(":")
-    if scheme not in ("tcp", "udpin") or not host or not port.isdigit():
-        raise LinkError(f"link {uri!r}: expected tcp:HOST:PORT or udpin:HOST:PORT")
-    return scheme, host, int(port)
+SCHEMES = ("tcp", "udpin")
 
 
 class _Writer:
@@ -84,7 +75,8 @@ class MavLink:
                  on_rejected: Callable[[int, str], None] | None = None) -> None:
         self.heartbeat_period_s = 1.0 / heartbeat_hz
         self.uri = uri
-        self.scheme, self.host, self.port = parse_uri(uri)
+        link = parse_link_uri(uri, SCHEMES)  # LinkError if malformed
+        self.scheme, self.host, self.port = link.scheme, link.host, link.port
         self.on_message = on_message
         self.on_frame = on_frame
         keys = keys or {}

@@ -20,13 +20,12 @@ from ecoswarm.faultproxy import (
     CutMode,
     FaultConfigError,
     FaultProxy,
-    FaultProxyError,
     Faults,
     Outage,
     main,
-    parse_address,
     parse_outage,
 )
+from ecoswarm_common.link_uri import LinkError, parse_host_port
 
 pytestmark = pytest.mark.integration  # real sockets
 
@@ -334,8 +333,8 @@ def test_bad_faults_name_the_setting(kwargs: dict, word: str) -> None:
 def test_bad_addresses_outages_and_busy_ports() -> None:
     with pytest.raises(FaultConfigError, match="target"):
         FaultProxy.udp(("127.0.0.1", 70000))
-    with pytest.raises(FaultConfigError, match="expected HOST:PORT"):
-        parse_address("localhost")
+    with pytest.raises(LinkError, match="expected HOST:PORT"):
+        parse_host_port("localhost", "--target 'localhost'")
     with pytest.raises(FaultConfigError, match="outage"):
         parse_outage("ten")
     with pytest.raises(FaultConfigError, match="duration_s"):
@@ -348,7 +347,7 @@ def test_bad_addresses_outages_and_busy_ports() -> None:
     busy.bind(("127.0.0.1", 0))
     busy.listen(1)
     try:
-        with pytest.raises(FaultProxyError, match="cannot listen"):
+        with pytest.raises(LinkError, match="cannot listen"):
             FaultProxy.tcp(("127.0.0.1", 1), listen=busy.getsockname())
     finally:
         busy.close()

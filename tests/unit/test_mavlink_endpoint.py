@@ -8,10 +8,11 @@ import random
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
+from ecoswarm_common.link_uri import LinkError
 from firmware_sitl.mavlink import endpoint as ep_mod
 from firmware_sitl.mavlink.endpoint import VehicleEndpoint
 from firmware_sitl.mavlink.server import SitlServer
-from firmware_sitl.transport import LoopbackPort, TransportError, loopback_client, open_port
+from firmware_sitl.transport import LoopbackPort, loopback_client, open_port
 from firmware_sitl.types import FlightMode
 
 pytestmark = pytest.mark.unit
@@ -138,9 +139,9 @@ def test_garbage_never_escapes_and_heartbeat_continues(rig) -> None:
 
 def test_open_port_dispatch_errors() -> None:
     for uri in ("nonsense", "ftp:x", "tcp:127.0.0.1", "udp:host:notaport"):
-        with pytest.raises(TransportError):
+        with pytest.raises(LinkError):
             open_port(uri)
-    with pytest.raises(TransportError):
+    with pytest.raises(LinkError):
         loopback_client("never-opened")
     port = open_port("loop:dispatch")
     assert isinstance(port, LoopbackPort) and port.uri == "loop:dispatch"
