@@ -8,7 +8,7 @@ from companion.autopilot import Autopilot
 from companion.geo import VehicleFrame
 
 if TYPE_CHECKING:
-    from companion.executor import ExecutorSettings
+    from companion.mission_types import ExecutorSettings
     from companion.planner import MissionPlan
 
 
