@@ -30,65 +30,17 @@ import subprocess
 import sys
 import tempfile
 import time
-from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
 import pymap3d
 
 from ecoswarm.reliability import Section
+from ecoswarm.reliability.soak_types import ProcSample, Sample, SoakConfig, SoakResult, flying
 from ecoswarm.reliability.stack import REPO, Stack, StackError, wait_until
 from firmware_sitl.testing import start_sitl
 
 SPACING_M = 5.0  # vehicle i starts i x 5 m east of the first
-
-
-@dataclass(frozen=True, slots=True)
-class SoakConfig:
-    """What to run: durations are simulated seconds unless they say wall."""
-
-    vehicles: int = 10
-    clients: int = 50
-    client_procs: int = 2
-    sim_duration_s: float = 3600.0
-    window_s: float = 600.0  # simulated seconds per reported window
-    sample_period_s: float = 10.0  # wall
-    speedup: float | None = None  # None: from a short measurement
-    ws_rate_hz_wall: float = 10.0  # position stream per vehicle, Hz of wall time
-    leg_m: float = 60.0  # side of each vehicle's square circuit
-    v_max_m_s: float = 5.0
-    battery_mah: int = 60000
-
-
-@dataclass(frozen=True, slots=True)
-class ProcSample:
-    """One process (or the sum over the client processes) at one instant."""
-
-    rss_mb: float  # VmRSS
-    cpu_s: float  # user + system since start
-    fds: int  # open file descriptors
-
-
-@dataclass(frozen=True, slots=True)
-class Sample:
-    wall_s: float  # time.monotonic()
-    sim_s: float  # the vehicles' simulated time since the flight window opened (min over all)
-    procs: dict[str, ProcSample]
-    db_mb: float  # SQLite main file
-    wal_mb: float  # its write-ahead log
-    tlog_mb: float  # all flight logs
-    vehicles: tuple[dict, ...]  # GET /vehicles
-
-
-@dataclass(frozen=True, slots=True)
-class SoakResult:
-    config: SoakConfig
-    speedup_measured: float  # flat-out SITL factor, 10 vehicles, no telemetry
-    speedup_set: float
-    samples: tuple[Sample, ...]
-    clients: tuple[dict, ...]  # soak_clients summaries
-    start_wall_s: float  # wall seconds from launch until the flight window opened
-    problems: tuple[str, ...]  # processes that died, client errors
 
 
 def read_proc(pid: int) -> ProcSample | None:
@@ -157,12 +109,6 @@ def mission_body(cfg: SoakConfig, homes: dict[int, tuple[float, float, float]]) 
         vehicles.append({"sysid": sysid, "waypoints": wps})
     return {"name": "soak", "altitude_m": 10.0, "finish": "rtl", "vehicles": vehicles,
             "limits": {"v_max_m_s": cfg.v_max_m_s, "a_max_m_s2": 2.0}}
-
-
-def flying(v: dict) -> bool:
-    """A vehicle snapshot (GCS REST) that is flying its mission: armed, AUTO, past take-off."""
-    return (v["armed"] and v["mode"] == "AUTO" and (v["mission_seq"] or 0) >= 3
-            and (v["relative_alt_m"] or 0.0) > 2.0)
 
 
 def _start_flight(api: httpx.Client, cfg: SoakConfig) -> int:

@@ -12,8 +12,8 @@ import statistics
 from dataclasses import dataclass
 
 from ecoswarm.reliability import Section
-from ecoswarm.reliability.soak import Sample, SoakResult, flying
 from ecoswarm.reliability.soak_clients import Histogram
+from ecoswarm.reliability.soak_types import Sample, SoakResult, flying
 
 # -- figures -----------------------------------------------------------------------------------
 

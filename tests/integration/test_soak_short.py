@@ -7,7 +7,8 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ecoswarm.reliability.soak import SoakConfig, flying, soak
+from ecoswarm.reliability.soak import soak
+from ecoswarm.reliability.soak_types import SoakConfig, flying
 from ecoswarm.reliability.soak_clients import ClientStats, Histogram, record
 from ecoswarm.reliability.soak_report import distances_m, render
 
