@@ -8,9 +8,9 @@ from __future__ import annotations
 from pathlib import Path
 
 from ecoswarm.reliability.soak import soak
-from ecoswarm.reliability.soak_types import SoakConfig, flying
 from ecoswarm.reliability.soak_clients import ClientStats, Histogram, record
 from ecoswarm.reliability.soak_report import distances_m, render
+from ecoswarm.reliability.soak_types import SoakConfig, flying
 
 
 def test_client_bookkeeping_counts_gaps_duplicates_and_windows() -> None:
