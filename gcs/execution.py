@@ -181,9 +181,12 @@ class Executor:
             vs.append({"sysid": s, "current_item": None, "items": None,
                        "fraction": m.get("progress"), "mode": st.mode if st else None,
                        "armed": st.armed if st else None})
+        # the formation figures the companion monitored in flight, for the operator
+        flown = {k: m.get(k) for k in ("min_separation_m", "min_clearance_m", "tracking_rms_m",
+                                       "tracking_max_m", "replans")}
         return {"mission_id": run.mission_id, "state": run.state, "via": run.via,
                 "message": run.message if m else why, "vehicles": vs,
-                "measured": m.get("measured") or {}}
+                "measured": m.get("measured") or {}, **flown}
 
     def _mavlink_progress(self, run: Run) -> dict:
         mission_id = run.mission_id

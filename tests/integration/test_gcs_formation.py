@@ -244,6 +244,7 @@ def test_crossing_pair_flown_through_gcs_keeps_the_set_separation(stack: dict) -
     # the flown minimum between the two measured positions, monitored by the companion
     assert record["min_separation_m"] is not None, record
     assert record["min_separation_m"] >= SEPARATION_M - FLOWN_TOLERANCE_M, record
+    assert progress["min_separation_m"] == record["min_separation_m"]  # shown by the GCS too
     # both flew: each hovers at its own goal at the mission altitude (the GCS's telemetry),
     # which the straight lines only reach by crossing the other's
     vs = {v["sysid"]: v for v in stack["gcs"].get("/vehicles").json()}

@@ -13,7 +13,7 @@ from companion.link import Frame, FrameSplitter, Link
 from companion.router import Router
 from companion.signing_gate import SigningGate
 from companion.testing import LoopTransport
-from ecoswarm import keys as keys_cli
+from ecoswarm_common import keys as keys_cli
 from ecoswarm_common.keys import KeyStore, KeyStoreError
 from ecoswarm_common.signing import (
     SignatureChecker,
