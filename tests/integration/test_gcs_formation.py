@@ -16,18 +16,18 @@ at its own goal, as the GCS's telemetry shows.
 from __future__ import annotations
 
 import math
-import socket
 import subprocess
 import sys
 import threading
-import time
-from collections.abc import Callable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pymap3d
 import pytest
 
+from companion.testing import wait_for
+from ecoswarm.reliability.stack import free_tcp_port, free_udp_port, stop_process
 from firmware_sitl.testing import THESIS_HOME
 from firmware_sitl.types import GeoPoint
 
@@ -67,27 +67,9 @@ def mission(separation_m: float) -> dict:
                          {"sysid": 2, "waypoints": [geo(5.0, 0.0), geo(*GOALS[2])]}]}
 
 
-def free_port(kind: int = socket.SOCK_STREAM) -> int:
-    with socket.socket(socket.AF_INET, kind) as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def poll(cond: Callable[[], object], timeout_s: float, what: str, every_s: float = 0.2,
-         ) -> object:
-    deadline = time.monotonic() + timeout_s
-    while True:
-        value = cond()
-        if value:
-            return value
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out after {timeout_s:.0f} s waiting for {what}")
-        time.sleep(every_s)
-
-
 def start_companion(autopilots: list[str], gcs_udp: int, state_dir: Path,
                     ) -> tuple[subprocess.Popen, str]:
-    api = free_port()
+    api = free_tcp_port()
     cmd = [sys.executable, "-m", "ecoswarm.cli", "companion", "--gcs",
            f"udp:127.0.0.1:{gcs_udp}", "--api", f"127.0.0.1:{api}", "--state-dir",
            str(state_dir), "--speedup", str(SPEEDUP)]
@@ -110,20 +92,11 @@ def start_companion(autopilots: list[str], gcs_udp: int, state_dir: Path,
             return False
 
     try:
-        poll(healthy, 60.0, "the companion's API")  # its imports take a while on busy cores
+        wait_for(healthy, 60.0, "the companion's API")  # its imports take a while on busy cores
     except BaseException:
         proc.kill()
         raise
     return proc, url
-
-
-def stop(proc: subprocess.Popen) -> None:
-    proc.terminate()
-    try:
-        proc.wait(10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(5)
 
 
 @pytest.fixture
@@ -140,7 +113,7 @@ def stack(sitl_factory, tmp_path: Path) -> Iterator[dict]:
     b = sitl_factory(instances=1, speedup=SPEEDUP, params=params,
                      home=GeoPoint(float(east[0]), float(east[1]), THESIS_HOME.altitude_amsl_m),
                      extra_args=["--sysid-base", "2", "--seed", "7"])
-    udp = free_port(socket.SOCK_DGRAM)
+    udp = free_udp_port()
     comp, comp_url = start_companion([a[0].pymavlink_url, b[0].pymavlink_url], udp,
                                      tmp_path / "companion")
     token_file = tmp_path / "companion" / "api_token"  # written by the companion at start
@@ -150,7 +123,7 @@ def stack(sitl_factory, tmp_path: Path) -> Iterator[dict]:
         settings = Settings(state_dir=tmp_path / "gcs", links=[f"udpin:127.0.0.1:{udp}"],
                             companion_url=comp_url, companion_token_file=token_file,
                             heartbeat_hz=10.0, tile_url="")
-        port = free_port()
+        port = free_tcp_port()
         server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1",
                                                port=port, log_level="error"))
         thread = threading.Thread(target=server.run, daemon=True)
@@ -163,7 +136,7 @@ def stack(sitl_factory, tmp_path: Path) -> Iterator[dict]:
             except httpx.HTTPError:
                 return False
 
-        poll(up, 60.0, "the GCS's API", 0.1)
+        wait_for(up, 60.0, "the GCS's API", 0.1)
         r = gcs.post("/auth/login", json={"username": "admin", "password": "admin"})
         assert r.status_code == 200, r.text
         gcs.headers["Authorization"] = f"Bearer {r.json()['access_token']}"
@@ -180,7 +153,7 @@ def stack(sitl_factory, tmp_path: Path) -> Iterator[dict]:
         if server is not None:
             server.should_exit = True
             thread.join(15)
-        stop(comp)
+        stop_process(comp)
 
 
 def wait_both_vehicles(gcs: httpx.Client) -> dict[int, dict]:
@@ -190,7 +163,7 @@ def wait_both_vehicles(gcs: httpx.Client) -> dict[int, dict]:
         ok = set(vs) >= {1, 2} and all(vs[s]["connected"] and vs[s]["gps_fix"] >= 3
                                        and vs[s]["lat"] is not None for s in (1, 2))
         return vs if ok else None
-    return poll(ready, 60.0, "vehicles 1 and 2 in the GCS with a 3-D fix")  # type: ignore
+    return wait_for(ready, 60.0, "vehicles 1 and 2 in the GCS with a 3-D fix")  # type: ignore
 
 
 def fly_through_gcs(stack: dict, separation_m: float) -> tuple[dict, dict, dict]:
@@ -210,7 +183,7 @@ def fly_through_gcs(stack: dict, separation_m: float) -> tuple[dict, dict, dict]
     assert r.status_code == 200, r.text
     assert r.json()["via"] == "companion" and r.json()["state"] == "running", r.json()
     end = ("done", "failed", "aborted", "lost")
-    progress = poll(lambda: (p := gcs.get(f"/missions/{mid}/progress").json())["state"] in end
+    progress = wait_for(lambda: (p := gcs.get(f"/missions/{mid}/progress").json())["state"] in end
                     and p, 120.0, f"GCS mission {mid} to end", 0.3)
     records = companion.get("/missions").json()
     assert len(records) == 1, records  # the GCS created exactly one companion mission
