@@ -113,7 +113,9 @@ def upload_mission(conn, items: list[tuple[int, int, float, float, float]],
 
 
 def fly_auto(sitl: InProcessSitl, mission: Mission, time_limit_s: float) -> FlightOutcome:
-    conn = connect(sitl.url)
+    # patient: on a fresh checkout the first vehicle compiles the SITL's numba kernels (cached
+    # per source file afterwards), which takes tens of seconds on two busy cores
+    conn = connect(sitl.url, timeout_s=120.0)
     try:
         wait_prearm(conn, timeout_s=30.0)
         home = sitl.vehicle.home
