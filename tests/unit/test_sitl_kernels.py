@@ -192,3 +192,77 @@ def test_fused_step_matches_the_dataclass_chain():
     assert v.set_mode(FlightMode.STABILIZE).accepted
     run(100)
     assert {"PositionTarget", "AltHoldSetpoint", "AttitudeTarget", "disarmed"} <= seen
+
+
+# -- the whole step, bit for bit: a 60 s flight hashed at every step ----
+
+# sha256 of the flight below at main 4607ae3 (plain-Python glue around the kernels); any change
+# to the step's arithmetic, its order or the noise streams changes it
+FLIGHT_SHA256 = {
+    True: "d95e66e019f377a8eaa430f606b42d0cd237aed38d079ddde35f18194466d681",
+    False: "ce6ed5784639be339d5cab05fa808952daffe3a57257ad816720c2c6ef47b502",
+}
+
+
+def flight_digest(noise: bool, steps: int = 15000) -> tuple[str, Vehicle]:
+    """15,000 steps (60 s, seed 3, 4 m/s wind from 60 deg with 1.5 m/s turbulence): GUIDED
+    take-off to 10 m, reposition at 10 m/s, ALT_HOLD and STABILIZE on the sticks, an AUTO square
+    from LOITER, LAND. Hashes the true state, the estimate, the battery, rotors, thrust command,
+    wind, time, flags and mode at every step, every event, and a telemetry snapshot every 25."""
+    import hashlib
+    import struct
+
+    from firmware_sitl.types import MissionItem
+
+    v = Vehicle(VehicleConfig(noise=noise, seed=3))
+    for name, value in (("SIM_WIND_SPD", 4.0), ("SIM_WIND_DIR", 60.0), ("SIM_WIND_TURB", 1.5)):
+        v.params.set(name, value, persist=False)
+    h = hashlib.sha256()
+    for i in range(steps):
+        if i == 500:
+            assert v.set_mode(FlightMode.GUIDED).accepted and v.arm().accepted
+            assert v.takeoff(10.0).accepted
+        elif i == 2500:
+            g = v.ned_to_geodetic((60.0, 20.0, 0.0))
+            assert v.reposition(g.latitude_deg, g.longitude_deg, 12.0, 10.0).accepted
+        elif i == 5000:
+            v.set_sticks(StickInput(roll=0.1, pitch=-0.1, throttle=0.55, yaw=0.2))
+            assert v.set_mode(FlightMode.ALT_HOLD).accepted
+        elif i == 5750:
+            v.set_sticks(StickInput(roll=-0.05, pitch=0.05, throttle=0.5))
+            assert v.set_mode(FlightMode.STABILIZE).accepted
+        elif i == 6000:
+            home = v.home
+            items = [MissionItem(0, 16, 0, (0, 0, 0, 0), home.latitude_deg, home.longitude_deg,
+                                 home.altitude_amsl_m)]
+            for k, (n, e) in enumerate(((30.0, 0.0), (30.0, 30.0), (0.0, 30.0), (0.0, 0.0))):
+                g = v.ned_to_geodetic((n, e, 0.0))
+                items.append(MissionItem(1 + k, 16, 3, (0, 0, 0, 0), g.latitude_deg,
+                                         g.longitude_deg, 10.0))
+            assert v.set_mission(items).accepted
+            v.set_sticks(None)
+            assert v.set_mode(FlightMode.LOITER).accepted and v.mission_start(1).accepted
+        elif i == 9750:
+            assert v.land().accepted
+        v.step()
+        h.update(struct.pack("<13d", *v.x))
+        e = v.est
+        h.update(struct.pack("<12d", *e.position_ned_m, *e.velocity_ned_m_s, e.roll_rad,
+                             e.pitch_rad, e.yaw_rad, *e.rates_frd_rad_s))
+        b = v.battery.state
+        h.update(struct.pack("<4d4d5d", b.consumed_mah, b.energy_used_wh, b.voltage_v,
+                             b.current_a, *v.rotor_speeds, v.thrust_cmd_n, *v.wind_ned_m_s,
+                             v.time_s))
+        h.update(bytes((v.armed, v.landed, v.contact, int(v.modes.mode))))
+        for ev in v.drain_events():
+            h.update(repr(ev).encode())
+        if i % 25 == 0:
+            h.update(repr(v.telemetry()).encode())
+    return h.hexdigest(), v
+
+
+@pytest.mark.parametrize("noise", [True, False])
+def test_whole_flight_is_bit_identical(noise: bool):
+    digest, v = flight_digest(noise)
+    assert v.landed and v.armed  # touched down, disarm delay still running
+    assert digest == FLIGHT_SHA256[noise]
