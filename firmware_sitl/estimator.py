@@ -24,6 +24,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numpy as np
 from numba import njit
 
 from firmware_sitl.airframe import GRAVITY_M_S2
@@ -50,96 +51,152 @@ class NavEstimate:
     rates_frd_rad_s: tuple[float, float, float]
 
 
+# -- the filter's state: one float64 array, so the vehicle's fused step (step_kernels.py) and
+# the methods below work on the same numbers in place ----
+(E_QW, E_QX, E_QY, E_QZ, E_B0, E_B1, E_B2,  # attitude quaternion body -> NED, gyro bias rad/s
+ E_N, E_E, E_D, E_VN, E_VE, E_VD,  # position m and velocity m/s, NED from the origin
+ E_AB0, E_AB1, E_AB2,  # accelerometer bias m/s^2, NED
+ E_P, E_Q, E_R,  # body rates rad/s (gyro less bias), FRD
+ E_SF0, E_SF1, E_SF2, E_SF_T,  # integral of the NED specific force since the last fix, and s
+ E_C0, E_C1, E_C2,  # tilt correction rate of the last GPS fix, rad/s NED
+ E_HAVE_POS,  # 1.0 once a 3D fix has initialised the position
+ E_LAST_TYPE, E_LAST_T, E_LAST_VN, E_LAST_VE, E_LAST_VD,  # last 3D-or-better fix (-1: none)
+ ) = range(32)
+E_SIZE = 32
+
+
 class Estimator:
-    """Fuses IMU, heading, barometer and GPS into a ``NavEstimate`` relative to ``origin``."""
+    """Fuses IMU, heading, barometer and GPS into a ``NavEstimate`` relative to ``origin``.
+
+    The state lives in ``state`` (layout ``E_*`` above); ``q``, ``pos`` ... read it."""
 
     def __init__(self, origin: GeoPoint, yaw_rad: float = 0.0) -> None:
         self.origin = origin
-        self.q = [math.cos(yaw_rad / 2), 0.0, 0.0, math.sin(yaw_rad / 2)]
-        self.gyro_bias = [0.0, 0.0, 0.0]
-        self.pos = [0.0, 0.0, 0.0]
-        self.vel = [0.0, 0.0, 0.0]
-        self.acc_bias = [0.0, 0.0, 0.0]
-        self.rates = (0.0, 0.0, 0.0)
-        self._sf_sum = [0.0, 0.0, 0.0]  # integral of the NED specific force since the last fix
-        self._sf_time = 0.0
-        self._tilt_rate_ned = (0.0, 0.0, 0.0)  # rad/s correction from the last GPS fix
-        self._last_gps: GpsFix | None = None
-        self.have_position = False
+        self.state = e = np.zeros(E_SIZE)
+        e[E_QW], e[E_QZ] = math.cos(yaw_rad / 2), math.sin(yaw_rad / 2)
+        e[E_LAST_TYPE] = -1.0
+
+    def _read(self, i: int, n: int) -> tuple[float, ...]:
+        return tuple(self.state[i:i + n].tolist())
+
+    q = property(lambda self: self._read(E_QW, 4), doc="attitude quaternion (w, x, y, z)")
+    gyro_bias = property(lambda self: self._read(E_B0, 3), doc="rad/s, FRD")
+    pos = property(lambda self: self._read(E_N, 3), doc="m, NED from the origin")
+    vel = property(lambda self: self._read(E_VN, 3), doc="m/s, NED")
+    acc_bias = property(lambda self: self._read(E_AB0, 3), doc="m/s^2, NED")
+    rates = property(lambda self: self._read(E_P, 3), doc="rad/s, FRD")
+
+    @property
+    def have_position(self) -> bool:
+        return self.state[E_HAVE_POS] != 0.0
+
+    @have_position.setter
+    def have_position(self, value: bool) -> None:
+        self.state[E_HAVE_POS] = 1.0 if value else 0.0
 
     # -- prediction ----
     def predict(self, imu: ImuSample, heading_rad: float, dt_s: float, on_ground: bool) -> None:
-        qw, qx, qy, qz = self.q
         fx, fy, fz = imu.specific_force_m_s2
         gx, gy, gz = imu.gyro_rad_s
-        cn, ce, cd = self._tilt_rate_ned
-        b, pos, vel, ab = self.gyro_bias, self.pos, self.vel, self.acc_bias
-        (qw, qx, qy, qz, b0, b1, b2, p, q, r, s0, s1, s2, n, e, d, vn, ve, vd) = _predict(
-            qw, qx, qy, qz, fx, fy, fz, gx, gy, gz, heading_rad, dt_s, cn, ce, cd,
-            b[0], b[1], b[2], pos[0], pos[1], pos[2], vel[0], vel[1], vel[2],
-            ab[0], ab[1], ab[2], on_ground)
-        self.q = [qw, qx, qy, qz]
-        self.gyro_bias = [b0, b1, b2]
-        self.rates = (p, q, r)
-        sf = self._sf_sum
-        sf[0] += s0
-        sf[1] += s1
-        sf[2] += s2
-        self._sf_time += dt_s
-        self.pos = [n, e, d]
-        self.vel = [vn, ve, vd]
+        predict_into(self.state, fx, fy, fz, gx, gy, gz, heading_rad, dt_s, on_ground)
 
     # -- corrections ----
     def correct_gps(self, fix: GpsFix) -> None:
-        if fix.fix_type < 3:
-            return
         n, e, _ = fix.position_ned_m  # the receiver's solution in our local frame
-        last, self._last_gps = self._last_gps, fix
-        if not self.have_position:
-            self.pos[0], self.pos[1] = float(n), float(e)
-            self.vel = list(fix.velocity_ned_m_s)
-            self.have_position = True
-            return
-        dt = fix.time_s - last.time_s if last else 0.1
-        self._correct(0, float(n), _TAU_XY_S, dt)
-        self._correct(1, float(e), _TAU_XY_S, dt)
-        kv = min(1.0, 0.5 * dt)
-        for i in range(3):
-            self.vel[i] += kv * (fix.velocity_ned_m_s[i] - self.vel[i])
-        if last is not None and last.fix_type >= 3 and self._sf_time > 0:
-            self._tilt_rate_ned = self._tilt_correction(fix, last)
-        self._sf_sum = [0.0, 0.0, 0.0]
-        self._sf_time = 0.0
-
-    def _tilt_correction(self, fix: GpsFix, last: GpsFix) -> tuple[float, float, float]:
-        """Rotation rate (NED, rad/s) taking the IMU's mean specific force onto the GPS one."""
-        dt = fix.time_s - last.time_s
-        if dt <= 0:
-            return (0.0, 0.0, 0.0)
-        g = [(fix.velocity_ned_m_s[i] - last.velocity_ned_m_s[i]) / dt for i in range(3)]
-        g[2] -= GRAVITY_M_S2
-        m = [x / self._sf_time for x in self._sf_sum]
-        ng = math.sqrt(sum(x * x for x in g))
-        nm = math.sqrt(sum(x * x for x in m))
-        if ng < 1.0 or nm < 1.0:  # free fall: no direction to compare
-            return (0.0, 0.0, 0.0)
-        k = _KP_TILT / (ng * nm)
-        return (k * (m[1] * g[2] - m[2] * g[1]), k * (m[2] * g[0] - m[0] * g[2]),
-                k * (m[0] * g[1] - m[1] * g[0]))
+        vn, ve, vd = fix.velocity_ned_m_s
+        correct_gps_into(self.state, fix.fix_type, fix.time_s, float(n), float(e), vn, ve, vd)
 
     def correct_baro(self, altitude_amsl_m: float, dt_s: float) -> None:
-        self._correct(2, self.origin.altitude_amsl_m - altitude_amsl_m, _TAU_Z_S, dt_s)
-
-    def _correct(self, axis: int, measured: float, tau_s: float, dt_s: float) -> None:
-        err = measured - self.pos[axis]
-        self.pos[axis] += min(1.0, 3.0 / tau_s * dt_s) * err
-        self.vel[axis] += 3.0 / tau_s**2 * dt_s * err
-        self.acc_bias[axis] -= 1.0 / tau_s**3 * dt_s * err
+        correct_baro_into(self.state, self.origin.altitude_amsl_m, altitude_amsl_m, dt_s)
 
     # -- output ----
     def estimate(self) -> NavEstimate:
-        roll, pitch, yaw = _euler_zyx(*self.q)
-        return NavEstimate(tuple(self.pos), tuple(self.vel), roll, pitch, yaw, self.rates)
+        e = self.state
+        roll, pitch, yaw = _euler_zyx(e[E_QW], e[E_QX], e[E_QY], e[E_QZ])
+        return NavEstimate(self._read(E_N, 3), self._read(E_VN, 3), roll, pitch, yaw,
+                           self._read(E_P, 3))
+
+
+# -- the filter on its state array, compiled (the vehicle's fused step calls these too) ----
+@njit(cache=True)
+def predict_into(e, fx, fy, fz, gx, gy, gz, heading_rad, dt_s, on_ground):
+    """One 250 Hz prediction (``_predict``) of the state array ``e`` in place."""
+    (qw, qx, qy, qz, b0, b1, b2, p, q, r, s0, s1, s2, n, ea, d, vn, ve, vd) = _predict(
+        e[E_QW], e[E_QX], e[E_QY], e[E_QZ], fx, fy, fz, gx, gy, gz, heading_rad, dt_s,
+        e[E_C0], e[E_C1], e[E_C2], e[E_B0], e[E_B1], e[E_B2], e[E_N], e[E_E], e[E_D],
+        e[E_VN], e[E_VE], e[E_VD], e[E_AB0], e[E_AB1], e[E_AB2], on_ground)
+    e[E_QW], e[E_QX], e[E_QY], e[E_QZ] = qw, qx, qy, qz
+    e[E_B0], e[E_B1], e[E_B2] = b0, b1, b2
+    e[E_P], e[E_Q], e[E_R] = p, q, r
+    e[E_SF0] += s0
+    e[E_SF1] += s1
+    e[E_SF2] += s2
+    e[E_SF_T] += dt_s
+    e[E_N], e[E_E], e[E_D] = n, ea, d
+    e[E_VN], e[E_VE], e[E_VD] = vn, ve, vd
+
+
+@njit(cache=True)
+def _correct(e, axis, measured, tau_s, dt_s):
+    """Third-order complementary correction of one axis toward ``measured`` (m)."""
+    err = measured - e[E_N + axis]
+    gain = 3.0 / tau_s * dt_s
+    e[E_N + axis] += (gain if gain < 1.0 else 1.0) * err  # min(1.0, gain) as Python has it
+    e[E_VN + axis] += 3.0 / tau_s ** 2 * dt_s * err
+    e[E_AB0 + axis] -= 1.0 / tau_s ** 3 * dt_s * err
+
+
+@njit(cache=True)
+def correct_baro_into(e, origin_amsl_m, altitude_amsl_m, dt_s):
+    """Barometer correction of the down axis: the altitude AMSL (m) below the origin's."""
+    _correct(e, 2, origin_amsl_m - altitude_amsl_m, _TAU_Z_S, dt_s)
+
+
+@njit(cache=True)
+def correct_gps_into(e, fix_type, time_s, n, ea, vn, ve, vd):
+    """A GPS fix (local NED position and velocity, m and m/s): the first 3D fix initialises
+    the position, later ones correct position, velocity and (from the velocity change over
+    the fix interval against the integrated specific force) the tilt."""
+    if fix_type < 3:
+        return
+    last_type, last_t = e[E_LAST_TYPE], e[E_LAST_T]
+    lvn, lve, lvd = e[E_LAST_VN], e[E_LAST_VE], e[E_LAST_VD]
+    e[E_LAST_TYPE], e[E_LAST_T] = fix_type, time_s
+    e[E_LAST_VN], e[E_LAST_VE], e[E_LAST_VD] = vn, ve, vd
+    if e[E_HAVE_POS] == 0.0:
+        e[E_N], e[E_E] = n, ea
+        e[E_VN], e[E_VE], e[E_VD] = vn, ve, vd
+        e[E_HAVE_POS] = 1.0
+        return
+    dt = time_s - last_t if last_type >= 0.0 else 0.1
+    _correct(e, 0, n, _TAU_XY_S, dt)
+    _correct(e, 1, ea, _TAU_XY_S, dt)
+    kv = 0.5 * dt
+    kv = kv if kv < 1.0 else 1.0  # min(1.0, 0.5 * dt)
+    e[E_VN] += kv * (vn - e[E_VN])
+    e[E_VE] += kv * (ve - e[E_VE])
+    e[E_VD] += kv * (vd - e[E_VD])
+    if last_type >= 3.0 and e[E_SF_T] > 0:
+        e[E_C0], e[E_C1], e[E_C2] = _tilt_correction(
+            time_s - last_t, vn - lvn, ve - lve, vd - lvd, e[E_SF0], e[E_SF1], e[E_SF2],
+            e[E_SF_T])
+    e[E_SF0] = e[E_SF1] = e[E_SF2] = 0.0
+    e[E_SF_T] = 0.0
+
+
+@njit(cache=True)
+def _tilt_correction(dt, dvn, dve, dvd, sf0, sf1, sf2, sf_time):
+    """Rotation rate (NED, rad/s) taking the IMU's mean specific force onto the GPS one."""
+    if dt <= 0:
+        return (0.0, 0.0, 0.0)
+    g0, g1, g2 = dvn / dt, dve / dt, dvd / dt - GRAVITY_M_S2
+    m0, m1, m2 = sf0 / sf_time, sf1 / sf_time, sf2 / sf_time
+    ng = math.sqrt(g0 * g0 + g1 * g1 + g2 * g2)
+    nm = math.sqrt(m0 * m0 + m1 * m1 + m2 * m2)
+    if ng < 1.0 or nm < 1.0:  # free fall: no direction to compare
+        return (0.0, 0.0, 0.0)
+    k = _KP_TILT / (ng * nm)
+    return (k * (m1 * g2 - m2 * g1), k * (m2 * g0 - m0 * g2), k * (m0 * g1 - m1 * g0))
 
 
 # -- the 250 Hz arithmetic, compiled (numba, no fastmath: IEEE operations in source order) ----

@@ -152,13 +152,26 @@ def ground_contact(x: State) -> tuple[State, bool]:
     rests (velocities and rates zeroed, roll and pitch levelled, yaw kept) once it is at or
     below the ground and not moving up; it lifts off as soon as thrust makes v_down negative.
     """
+    return _ground_contact(tuple(x))
+
+
+@njit(cache=True)
+def _ground_contact(x):
+    """``ground_contact`` compiled (the vehicle's fused step calls it)."""
     if x[2] < 0.0 or (x[2] == 0.0 and x[5] < 0.0):
         return x, False
     if x[5] < 0.0:  # below ground but already climbing out: clamp height only
-        return (x[0], x[1], 0.0) + x[3:], True
-    yaw = yaw_of(x)
+        return (x[0], x[1], 0.0, x[3], x[4], x[5], x[6], x[7], x[8], x[9], x[10], x[11],
+                x[12]), True
+    yaw = _yaw_of(x[6], x[7], x[8], x[9])
     return (x[0], x[1], 0.0, 0.0, 0.0, 0.0, math.cos(yaw / 2), 0.0, 0.0,
             math.sin(yaw / 2), 0.0, 0.0, 0.0), True
+
+
+@njit(cache=True)
+def _yaw_of(qw, qx, qy, qz):
+    """Yaw (rad, ZYX) of the body-to-NED quaternion, as ``yaw_of``."""
+    return math.atan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
 
 
 def euler_zyx(x: State) -> tuple[float, float, float]:

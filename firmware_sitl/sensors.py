@@ -16,6 +16,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from firmware_sitl.airframe import Airframe
 from firmware_sitl.types import GeoPoint
@@ -45,25 +46,105 @@ class GpsFix:
 GPS_SMOOTHING_S = 20.0  # lag of the second stage of the GPS error process
 
 
+NORMALS_BLOCK = 4096  # standard normals drawn at a time
+
+# the sensors' numbers in one float64 array (``Sensors.k``) for the compiled readings below
+(S_GYRO_BIAS_X, S_GYRO_BIAS_Y, S_GYRO_BIAS_Z,  # rad/s, FRD
+ S_ACCEL_BIAS_X, S_ACCEL_BIAS_Y, S_ACCEL_BIAS_Z,  # m/s^2, FRD
+ S_GYRO_SIGMA, S_ACCEL_SIGMA, S_MAG_SIGMA, S_BARO_SIGMA,  # rad/s, m/s^2, rad, m
+ S_ORIGIN_AMSL, S_BARO_PERIOD, S_NEXT_BARO,  # m; s; the next barometer sample is due at (s)
+ S_NOISE,  # 1.0: noisy readings, 0.0: exact
+ ) = range(14)
+S_SIZE = 14
+
+
 class _Normals:
-    """Standard normal draws from a seeded numpy generator, served from 4096-sample blocks."""
+    """Standard normal draws from a seeded numpy generator, served from the end of
+    4096-sample blocks (the order a list's ``pop`` gives). ``block``, ``next_block`` (drawn
+    ahead: the generator's sequence is the same) and ``state`` (samples left in ``block``, and
+    1.0 when compiled code moved ``next_block`` in) are shared with the compiled step, which
+    draws through ``draw``/``draw_six``; ``after_compiled`` then draws the next block."""
 
     def __init__(self, seed: int) -> None:
         self._gen = np.random.default_rng(seed)
-        self._block: list[float] = []
+        self.block = np.zeros(NORMALS_BLOCK)
+        self.next_block = self._gen.standard_normal(NORMALS_BLOCK)
+        self.state = np.zeros(2)
+
+    def after_compiled(self) -> None:
+        """Draw the next block if compiled code started the one drawn ahead."""
+        if self.state[1] != 0.0:
+            self._gen.standard_normal(NORMALS_BLOCK, out=self.next_block)
+            self.state[1] = 0.0
 
     def gauss(self, mean: float, sigma: float) -> float:
-        if not self._block:
-            self._block = self._gen.standard_normal(4096).tolist()
-        return mean + sigma * self._block.pop()
+        x = draw(self.block, self.next_block, self.state)
+        self.after_compiled()
+        return mean + sigma * x
 
     def six(self) -> list[float]:
         """Six standard normals at once (one IMU sample's noise)."""
-        if len(self._block) < 6:
-            self._block = self._gen.standard_normal(4096).tolist()
-        out = self._block[-6:]
-        del self._block[-6:]
+        out = list(draw_six(self.block, self.next_block, self.state))
+        self.after_compiled()
         return out
+
+
+@njit(cache=True)
+def _refill(block, next_block, state):
+    block[:] = next_block
+    state[0] = NORMALS_BLOCK
+    state[1] = 1.0
+
+
+@njit(cache=True)
+def draw(block, next_block, state):
+    """One standard normal (``_Normals``: the last of the block; an empty block refills)."""
+    if state[0] == 0.0:
+        _refill(block, next_block, state)
+    n = int(state[0]) - 1
+    state[0] = n
+    return block[n]
+
+
+@njit(cache=True)
+def draw_six(block, next_block, state):
+    """Six standard normals in block order; fewer than six left: a fresh block (the rest of
+    the old one is never used, as the list-based generator had it)."""
+    if state[0] < 6.0:
+        _refill(block, next_block, state)
+    n = int(state[0]) - 6
+    state[0] = n
+    return block[n], block[n + 1], block[n + 2], block[n + 3], block[n + 4], block[n + 5]
+
+
+@njit(cache=True)
+def imu_reading(k, block, next_block, state, p, q, r, fx, fy, fz):
+    """(gyro FRD rad/s, specific force FRD m/s^2) as six floats from the true ones."""
+    if k[S_NOISE] == 0.0:
+        return p, q, r, fx, fy, fz
+    n0, n1, n2, n3, n4, n5 = draw_six(block, next_block, state)
+    sg, sa = k[S_GYRO_SIGMA], k[S_ACCEL_SIGMA]
+    return (p + k[S_GYRO_BIAS_X] + sg * n0, q + k[S_GYRO_BIAS_Y] + sg * n1,
+            r + k[S_GYRO_BIAS_Z] + sg * n2, fx + k[S_ACCEL_BIAS_X] + sa * n3,
+            fy + k[S_ACCEL_BIAS_Y] + sa * n4, fz + k[S_ACCEL_BIAS_Z] + sa * n5)
+
+
+@njit(cache=True)
+def heading_reading(k, block, next_block, state, yaw_true_rad):
+    """Magnetometer heading (rad) from the true yaw."""
+    if k[S_NOISE] == 0.0:
+        return yaw_true_rad
+    return yaw_true_rad + (0.0 + k[S_MAG_SIGMA] * draw(block, next_block, state))
+
+
+@njit(cache=True)
+def baro_reading(k, block, next_block, state, time_s, down_m):
+    """(due, barometric altitude AMSL in m): due False between samples (baro_rate_hz)."""
+    if time_s < k[S_NEXT_BARO]:
+        return False, 0.0
+    k[S_NEXT_BARO] = time_s + k[S_BARO_PERIOD]
+    n = 0.0 + k[S_BARO_SIGMA] * draw(block, next_block, state) if k[S_NOISE] != 0.0 else 0.0
+    return True, k[S_ORIGIN_AMSL] - down_m + n
 
 
 class Sensors:
@@ -84,36 +165,32 @@ class Sensors:
                            g(0.0, s.gps_vertical_sigma_m)] if noise else [0.0, 0.0, 0.0]
         self._gps_error = list(self._gps_drive)
         self._next_gps_s = 0.0
-        self._next_baro_s = 0.0
         self.gps_enabled = True
         self.gps_first_fix_s = 1.0  # cold-start time to first fix (sim seconds)
+        self.k = np.array((*self.gyro_bias, *self.accel_bias, s.gyro_noise_rad_s,
+                           s.accel_noise_m_s2, s.mag_noise_rad, s.baro_noise_m,
+                           origin.altitude_amsl_m, self.baro_period_s, 0.0, float(noise)))
 
     def imu(self, gyro_true: tuple[float, ...], force_true: tuple[float, ...]) -> ImuSample:
-        if not self.noise:
-            return ImuSample(tuple(gyro_true), tuple(force_true))
-        n0, n1, n2, n3, n4, n5 = self.rng.six()
-        sg, sa = self.cfg.gyro_noise_rad_s, self.cfg.accel_noise_m_s2
-        bg, ba = self.gyro_bias, self.accel_bias
-        return ImuSample(
-            (gyro_true[0] + bg[0] + sg * n0, gyro_true[1] + bg[1] + sg * n1,
-             gyro_true[2] + bg[2] + sg * n2),
-            (force_true[0] + ba[0] + sa * n3, force_true[1] + ba[1] + sa * n4,
-             force_true[2] + ba[2] + sa * n5),
-        )
+        r = self.rng
+        g0, g1, g2, f0, f1, f2 = imu_reading(self.k, r.block, r.next_block, r.state,
+                                             *gyro_true, *force_true)
+        r.after_compiled()
+        return ImuSample((g0, g1, g2), (f0, f1, f2))
 
     def heading(self, yaw_true_rad: float) -> float:
         """Tilt-compensated magnetometer heading (rad, true north; declination applied)."""
-        if not self.noise:
-            return yaw_true_rad
-        return yaw_true_rad + self.rng.gauss(0.0, self.cfg.mag_noise_rad)
+        r = self.rng
+        h = heading_reading(self.k, r.block, r.next_block, r.state, yaw_true_rad)
+        r.after_compiled()
+        return h
 
     def baro(self, time_s: float, down_m: float) -> float | None:
         """Barometric altitude AMSL (m) when a sample is due, else None."""
-        if time_s < self._next_baro_s:
-            return None
-        self._next_baro_s = time_s + self.baro_period_s
-        n = self.rng.gauss(0.0, self.cfg.baro_noise_m) if self.noise else 0.0
-        return self.origin.altitude_amsl_m - down_m + n
+        r = self.rng
+        due, alt = baro_reading(self.k, r.block, r.next_block, r.state, time_s, down_m)
+        r.after_compiled()
+        return alt if due else None
 
     def gps(self, time_s: float, ned_m: tuple[float, float, float],
             vel_ned: tuple[float, float, float]) -> GpsFix | None:

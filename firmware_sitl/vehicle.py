@@ -14,8 +14,8 @@ from pathlib import Path
 
 import pymap3d
 
-from firmware_sitl import kernels, motors, rigid_body
-from firmware_sitl.airframe import GRAVITY_M_S2, load_airframe
+from firmware_sitl import kernels, motors, rigid_body, step_kernels
+from firmware_sitl.airframe import load_airframe
 from firmware_sitl.commands import CommandsMixin
 from firmware_sitl.control import (
     AttitudeTarget,
@@ -51,7 +51,10 @@ from firmware_sitl.wind import Wind, WindSettings
 
 DEFAULT_HOME = GeoPoint(44.418163, 26.086555, 80.0)  # thesis table 5.1 GPS-hold point
 SLOW_CHECKS_EVERY = 25  # failsafes, fence, land detector run at 10 Hz
-BATTERY_EVERY = 5  # the battery integrates the power at the mean rotor thrusts every 20 ms
+BATTERY_EVERY = step_kernels.BATTERY_EVERY  # the battery integrates the power at the mean
+# rotor thrusts every 20 ms
+_SETPOINT_KIND = {PositionTarget: step_kernels.POSITION, AltHoldSetpoint: step_kernels.ALT_HOLD,
+                  AttitudeTarget: step_kernels.ATTITUDE}
 
 
 @dataclass(frozen=True, slots=True)
@@ -71,13 +74,16 @@ class Vehicle(CommandsMixin):
 
     def __init__(self, cfg: VehicleConfig = VehicleConfig()) -> None:
         self.cfg = cfg
+        # true state, rotors, wind, contact: step_kernels' array (the properties below read it)
+        self._v = step_kernels.new_state(rigid_body.initial_state(cfg.initial_yaw_rad))
         self.sysid = cfg.sysid
         self.airframe = af = load_airframe(cfg.airframe)
         self.body = rigid_body.BodyConstants.of(af)
         self.rotors = motors.RotorConstants.of(af)
         self._lag = motors.lag_factor(self.rotors, self.STEP_S)
         self._kconst = None  # (gains, limits, rotors, lag, array): _kernel_constants
-        self._thrust_sum = [0.0, 0.0, 0.0, 0.0]  # N s / step, since the last battery update
+        self._bconst = None  # (body, rotors, power model, array): _body_constants
+        self._sp_packed = (None, step_kernels.DISARMED, (0.0,) * 15)  # _setpoint's last
         self.power_model = PowerModel.of(af)
         self.wind = Wind(cfg.seed)
         self.wind_ned_m_s = self.wind.velocity_ned_m_s
@@ -94,16 +100,10 @@ class Vehicle(CommandsMixin):
         self._apply_params()
         self.estimator = Estimator(cfg.home, cfg.initial_yaw_rad)
         self.modes = FlightModes(self)
-        self.x = rigid_body.initial_state(cfg.initial_yaw_rad)
-        self.rotor_speeds = (0.0, 0.0, 0.0, 0.0)
-        self.rotor_thrusts = (0.0, 0.0, 0.0, 0.0)
-        self.thrust_cmd_n = 0.0
         self.time_s = 0.0
         self.steps = 0
         self.armed = False
         self.landed = True
-        self.contact = True
-        self._contact_change_s = 0.0
         self._disarm_at: float | None = None
         self.takeoff_in_progress = False
         self.sticks: StickInput | None = None
@@ -116,7 +116,58 @@ class Vehicle(CommandsMixin):
         self.fence_geometry = FenceGeometry(Fence(), self.origin)
         self._events: list[VehicleEvent] = []
         self.est: NavEstimate = self.estimator.estimate()
-        self._last_baro_s = 0.0
+
+    # -- the state in step_kernels' array, as tuples of floats ----
+    @property
+    def x(self) -> rigid_body.State:
+        """The rigid-body state (rigid_body.py's 13 floats)."""
+        return tuple(self._v[:13].tolist())
+
+    @x.setter
+    def x(self, x: rigid_body.State) -> None:
+        self._v[:13] = x
+
+    @property
+    def rotor_speeds(self) -> tuple[float, float, float, float]:
+        """Rotor speeds (rad/s), rotors 1..4."""
+        return tuple(self._v[step_kernels.V_W1:step_kernels.V_W1 + 4].tolist())
+
+    @rotor_speeds.setter
+    def rotor_speeds(self, w: tuple[float, float, float, float]) -> None:
+        self._v[step_kernels.V_W1:step_kernels.V_W1 + 4] = w
+
+    @property
+    def rotor_thrusts(self) -> tuple[float, float, float, float]:
+        """Rotor thrusts k_F w^2 (N) of the last step."""
+        return tuple(self._v[step_kernels.V_T1:step_kernels.V_T1 + 4].tolist())
+
+    @property
+    def thrust_cmd_n(self) -> float:
+        """The collective thrust command (N)."""
+        return self._v.item(step_kernels.V_THRUST_CMD)
+
+    @thrust_cmd_n.setter
+    def thrust_cmd_n(self, thrust_n: float) -> None:
+        self._v[step_kernels.V_THRUST_CMD] = thrust_n
+
+    @property
+    def wind_ned_m_s(self) -> tuple[float, float, float]:
+        """The air mass's velocity held over the step (m/s, NED)."""
+        return tuple(self._v[step_kernels.V_WIND_N:step_kernels.V_WIND_N + 3].tolist())
+
+    @wind_ned_m_s.setter
+    def wind_ned_m_s(self, w: tuple[float, float, float]) -> None:
+        self._v[step_kernels.V_WIND_N:step_kernels.V_WIND_N + 3] = w
+        self._wind_set = w
+
+    @property
+    def contact(self) -> bool:
+        """Touching the ground (rigid_body.ground_contact)."""
+        return self._v.item(step_kernels.V_CONTACT) != 0.0
+
+    @property
+    def _contact_change_s(self) -> float:
+        return self._v.item(step_kernels.V_CONTACT_CHANGE_S)
 
     # -- configuration from parameters ----
     def _apply_params(self) -> None:
@@ -144,77 +195,80 @@ class Vehicle(CommandsMixin):
             self._step_once()
 
     def _step_once(self) -> None:
+        """One 4 ms step: GPS (10 Hz, Python), then step_kernels.sense (sensors, estimator),
+        the flight modes (Python), step_kernels.act (cascade, rotors, rigid body, contact,
+        battery power), the battery (50 Hz) and the slow checks (10 Hz)."""
         dt = self.STEP_S
         self.time_s = t = self.time_s + dt
         self.steps += 1
-        x = self.x
+        v = self._v
         sens = self.sensors
-        fix = sens.gps(t, (x[0], x[1], x[2]), (x[3], x[4], x[5]))
-        if fix is not None:
+        fix = None
+        if t >= sens._next_gps_s:
+            x = v[:6].tolist()
+            fix = sens.gps(t, (x[0], x[1], x[2]), (x[3], x[4], x[5]))
             self.last_gps = fix
         if self.cfg.noise:
-            self.est = est = self._estimate(x, fix, t)
+            if fix is not None:
+                (v[step_kernels.V_FIX_TYPE], v[step_kernels.V_FIX_T], v[step_kernels.V_FIX_N],
+                 v[step_kernels.V_FIX_E]) = (fix.fix_type, fix.time_s, *fix.position_ned_m[:2])
+                v[step_kernels.V_FIX_VN:step_kernels.V_FIX_VN + 3] = fix.velocity_ned_m_s
+            rng = sens.rng
+            step_kernels.sense(v, self.estimator.state, self._body_constants(), sens.k,
+                               rng.block, rng.next_block, rng.state, t, self.landed,
+                               fix is not None)
+            rng.after_compiled()
         else:  # ideal sensors: the controller flies on the true state, as the thesis's sims do
             if fix is not None and fix.fix_type >= 3:
                 self.estimator.have_position = True
-            roll, pitch, yaw = rigid_body.euler_zyx(x)
-            self.est = est = NavEstimate((x[0], x[1], x[2]), (x[3], x[4], x[5]), roll, pitch,
-                                         yaw, (x[10], x[11], x[12]))
+            step_kernels.truth(v)
+        e = v[step_kernels.V_EST:step_kernels.V_EST + 12].tolist()
+        self.est = est = NavEstimate((e[0], e[1], e[2]), (e[3], e[4], e[5]), e[6], e[7], e[8],
+                                     (e[9], e[10], e[11]))
         if self.home is None and fix is not None and fix.fix_type >= 3:
             # home from the estimate (GPS horizontally, barometer vertically), as at arming
             self._set_home_point(self.ned_to_geodetic(est.position_ned_m))
-        # modes -> setpoint -> PD cascade -> rotors
+        # modes -> setpoint -> PD cascade -> rotors -> rigid body
         sp = self.modes.update(t, est, self.sticks, dt)
-        speeds, thrust, torque = self._rotor_step(sp, est)
-        kf = self.rotors.k_f
-        self.rotor_thrusts = (kf * speeds[0] ** 2, kf * speeds[1] ** 2, kf * speeds[2] ** 2,
-                              kf * speeds[3] ** 2)
-        self.wind_ned_m_s = w = self.wind.step(dt, not self.contact)
-        x = rigid_body.step(x, thrust, torque, self.body, dt, w)
-        self.x, contact = rigid_body.ground_contact(x)
-        if contact != self.contact:
-            self.contact, self._contact_change_s = contact, t
-        ts = self._thrust_sum
-        th = self.rotor_thrusts
-        ts[0] += th[0]
-        ts[1] += th[1]
-        ts[2] += th[2]
-        ts[3] += th[3]
-        if self.steps % BATTERY_EVERY == 0:
-            self._draw_battery(BATTERY_EVERY * dt)
+        kind, values = self._setpoint(sp)
+        w = self.wind.step(dt, v.item(step_kernels.V_CONTACT) == 0.0)
+        if w is not self._wind_set:
+            self.wind_ned_m_s = w
+        battery_due = self.steps % BATTERY_EVERY == 0
+        if not step_kernels.act(v, self._kernel_constants(), self._body_constants(), values,
+                                kind, t, battery_due, self.armed):
+            # last guard: a NaN or inf never reaches the motors (the speeds were held)
+            self.emit(Severity.CRITICAL, "Controller produced a non-finite output: motors held")
+        if battery_due:
+            self.battery.draw(v.item(step_kernels.V_POWER), BATTERY_EVERY * dt)
         if self.steps % SLOW_CHECKS_EVERY == 0:
             self._slow_checks(est)
 
-    def _draw_battery(self, span_s: float) -> None:
-        """Draw the power at the window's mean rotor thrusts and the current airspeed and
-        attitude (firmware_sitl.aero via PowerModel) for ``span_s``. Evaluated at the battery's
-        50 Hz: the thrusts' spread within 20 ms changes the mean power by < 0.1 %."""
-        ts, x, w = self._thrust_sum, self.x, self.wind_ned_m_s
-        k = 1.0 / BATTERY_EVERY
-        power = self.power_model.electrical_power_w(
-            (ts[0] * k, ts[1] * k, ts[2] * k, ts[3] * k), self.armed,
-            (x[3] - w[0], x[4] - w[1], x[5] - w[2]), (x[6], x[7], x[8], x[9]))
-        self.battery.draw(power, span_s)
-        ts[0] = ts[1] = ts[2] = ts[3] = 0.0
-
-    def _estimate(self, x: rigid_body.State, fix: GpsFix | None, t: float) -> NavEstimate:
-        """Run the sensors and the estimator one step (noise on)."""
-        if self.contact and self.thrust_cmd_n <= self.airframe.weight_n:
-            force = (0.0, 0.0, -GRAVITY_M_S2)  # resting: the ground holds the weight
+    def _setpoint(self, sp) -> tuple[int, tuple[float, ...]]:
+        """(step_kernels kind, the setpoint's numbers as step_kernels.act reads them); the
+        last one is kept, so a goal that hands out the same target object costs nothing."""
+        last, kind, values = self._sp_packed
+        if not self.armed:
+            return step_kernels.DISARMED, values
+        if sp is None:
+            return step_kernels.IDLE, values
+        if sp is last:
+            return kind, values
+        kind = _SETPOINT_KIND[type(sp)]
+        if kind == step_kernels.POSITION:
+            p, vel, a, j = (sp.position_ned_m, sp.velocity_ned_m_s, sp.acceleration_ned_m_s2,
+                            sp.jerk_ned_m_s3)
+            values = (p[0], p[1], p[2], vel[0], vel[1], vel[2], a[0], a[1], a[2], sp.yaw_rad,
+                      sp.yaw_rate_rad_s, j[0], j[1], j[2], sp.yaw_accel_rad_s2)
+        elif kind == step_kernels.ALT_HOLD:
+            values = (sp.roll_rad, sp.pitch_rad, sp.yaw_rad, sp.yaw_rate_rad_s, sp.v_down_m_s,
+                      sp.down_m, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
         else:
-            force = rigid_body.specific_force_body(x, sum(self.rotor_thrusts), self.body,
-                                                   self.wind_ned_m_s)
-        sens = self.sensors
-        imu = sens.imu((x[10], x[11], x[12]), force)
-        self.estimator.predict(imu, sens.heading(rigid_body.yaw_of(x)), self.STEP_S,
-                               self.landed)
-        if fix is not None:
-            self.estimator.correct_gps(fix)
-        baro = sens.baro(t, x[2])
-        if baro is not None:
-            self.estimator.correct_baro(baro, t - self._last_baro_s)
-            self._last_baro_s = t
-        return self.estimator.estimate()
+            values = (sp.roll_rad, sp.pitch_rad, sp.yaw_rad, sp.yaw_rate_rad_s, sp.thrust_n,
+                      sp.roll_rate_rad_s, sp.pitch_rate_rad_s, sp.yaw_accel_rad_s2, 0.0, 0.0,
+                      0.0, 0.0, 0.0, 0.0, 0.0)
+        self._sp_packed = (sp, kind, values)
+        return kind, values
 
     def _rotor_step(self, sp, est: NavEstimate) -> tuple[tuple[float, ...], float,
                                                            tuple[float, float, float]]:
@@ -266,6 +320,17 @@ class Vehicle(CommandsMixin):
             g, lim, rc, f = self.gains, self.limits, self.rotors, self._lag
             self._kconst = c = (g, lim, rc, f, kernels.pack_constants(g, lim, rc, f))
         return c[4]
+
+    def _body_constants(self):
+        """step_kernels' body and power array, rebuilt when ``body``, ``rotors`` or
+        ``power_model`` is replaced."""
+        c = self._bconst
+        if c is None or c[0] is not self.body or c[1] is not self.rotors \
+                or c[2] is not self.power_model:
+            b, rc, pm = self.body, self.rotors, self.power_model
+            arr = step_kernels.pack_body(b, rc, pm, self.airframe.weight_n, self.STEP_S)
+            self._bconst = c = (b, rc, pm, arr)
+        return c[3]
 
     def _rotor_commands(self, sp, est: NavEstimate) -> tuple[float, ...]:
         """The commanded rotor speeds for a setpoint through the dataclass API (control.py,
