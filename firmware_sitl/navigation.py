@@ -44,9 +44,15 @@ class HoldGoal:
 
     def __init__(self, point: Vec3, yaw_rad: float) -> None:
         self.point, self.yaw = point, yaw_rad
+        self._target: PositionTarget | None = None
 
     def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
-        return PositionTarget(self.point, yaw_rad=self.yaw)
+        # the same (immutable) target while point and yaw are the same objects: the vehicle's
+        # step then reuses its packed setpoint
+        tg = self._target
+        if tg is None or tg.position_ned_m is not self.point or tg.yaw_rad is not self.yaw:
+            self._target = tg = PositionTarget(self.point, yaw_rad=self.yaw)
+        return tg
 
     def finished(self, t_s: float, est: NavEstimate) -> bool:
         return True
@@ -63,6 +69,7 @@ class LineGoal:
                  yaw_rad: float, accept_radius_m: float = 1.0) -> None:
         self.start, self.end, self.t0, self.yaw = start, end, t0_s, yaw_rad
         self.accept = accept_radius_m
+        self._at_end: PositionTarget | None = None  # the target once the profile has ended
         d = distance(start, end)
         self.length = d
         if d < 1e-6:
@@ -95,14 +102,21 @@ class LineGoal:
         return self.length - 0.5 * a * rem * rem, a * rem, -a
 
     def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
-        s, sd, sdd = self._progress(t_s - self.t0)
+        tau = t_s - self.t0
+        end = self._at_end
+        if end is not None and tau >= self.duration and tau > 0.0 and end.yaw_rad is self.yaw:
+            return end  # at rest at the end: the same target from now on
+        s, sd, sdd = self._progress(tau)
         u, p0 = self.u, self.start
-        return PositionTarget(
+        tg = PositionTarget(
             (p0[0] + u[0] * s, p0[1] + u[1] * s, p0[2] + u[2] * s),
             (u[0] * sd, u[1] * sd, u[2] * sd),
             (u[0] * sdd, u[1] * sdd, u[2] * sdd),
             self.yaw,
         )
+        if tau >= self.duration and tau > 0.0:
+            self._at_end = tg
+        return tg
 
     def finished(self, t_s: float, est: NavEstimate) -> bool:
         return (t_s - self.t0 >= self.duration

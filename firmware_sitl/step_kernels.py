@@ -99,7 +99,8 @@ def sense(v, e, b, sk, block, next_block, nstate, t, landed, have_fix):
 
     ``sk``, ``block``, ``next_block``, ``nstate``: sensors.Sensors' constants and its noise
     stream (sensors._Normals); ``have_fix``: a GPS fix is in ``v[V_FIX_*]``; ``landed``: the
-    land detector's verdict (zero-velocity update)."""
+    land detector's verdict (zero-velocity update). Returns True when the noise stream moved
+    to its block drawn ahead (then call ``_Normals.after_compiled``)."""
     qw, qx, qy, qz = v[V_X + 6], v[V_X + 7], v[V_X + 8], v[V_X + 9]
     if v[V_CONTACT] != 0.0 and v[V_THRUST_CMD] <= b[B_WEIGHT]:
         fx, fy, fz = 0.0, 0.0, -GRAVITY_M_S2  # resting: the ground holds the weight
@@ -127,6 +128,7 @@ def sense(v, e, b, sk, block, next_block, nstate, t, landed, have_fix):
         v[o + i] = e[E_N + i]
     v[o + 6], v[o + 7], v[o + 8] = roll, pitch, yaw
     v[o + 9], v[o + 10], v[o + 11] = e[E_P], e[E_Q], e[E_R]
+    return nstate[1] != 0.0
 
 
 @njit(cache=True)

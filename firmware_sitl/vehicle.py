@@ -202,6 +202,7 @@ class Vehicle(CommandsMixin):
         self.time_s = t = self.time_s + dt
         self.steps += 1
         v = self._v
+        k, b = self._constants()
         sens = self.sensors
         fix = None
         if t >= sens._next_gps_s:
@@ -214,10 +215,9 @@ class Vehicle(CommandsMixin):
                  v[step_kernels.V_FIX_E]) = (fix.fix_type, fix.time_s, *fix.position_ned_m[:2])
                 v[step_kernels.V_FIX_VN:step_kernels.V_FIX_VN + 3] = fix.velocity_ned_m_s
             rng = sens.rng
-            step_kernels.sense(v, self.estimator.state, self._body_constants(), sens.k,
-                               rng.block, rng.next_block, rng.state, t, self.landed,
-                               fix is not None)
-            rng.after_compiled()
+            if step_kernels.sense(v, self.estimator.state, b, sens.k, rng.block,
+                                  rng.next_block, rng.state, t, self.landed, fix is not None):
+                rng.after_compiled()
         else:  # ideal sensors: the controller flies on the true state, as the thesis's sims do
             if fix is not None and fix.fix_type >= 3:
                 self.estimator.have_position = True
@@ -235,8 +235,7 @@ class Vehicle(CommandsMixin):
         if w is not self._wind_set:
             self.wind_ned_m_s = w
         battery_due = self.steps % BATTERY_EVERY == 0
-        if not step_kernels.act(v, self._kernel_constants(), self._body_constants(), values,
-                                kind, t, battery_due, self.armed):
+        if not step_kernels.act(v, k, b, values, kind, t, battery_due, self.armed):
             # last guard: a NaN or inf never reaches the motors (the speeds were held)
             self.emit(Severity.CRITICAL, "Controller produced a non-finite output: motors held")
         if battery_due:
@@ -320,6 +319,10 @@ class Vehicle(CommandsMixin):
             g, lim, rc, f = self.gains, self.limits, self.rotors, self._lag
             self._kconst = c = (g, lim, rc, f, kernels.pack_constants(g, lim, rc, f))
         return c[4]
+
+    def _constants(self):
+        """(kernels' control array, step_kernels' body array) for this step."""
+        return self._kernel_constants(), self._body_constants()
 
     def _body_constants(self):
         """step_kernels' body and power array, rebuilt when ``body``, ``rotors`` or
