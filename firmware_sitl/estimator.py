@@ -51,6 +51,25 @@ class NavEstimate:
     rates_frd_rad_s: tuple[float, float, float]
 
 
+_new = object.__new__
+_SET = tuple(getattr(NavEstimate, f).__set__ for f in NavEstimate.__slots__)
+
+
+def nav_estimate(position_ned_m, velocity_ned_m_s, roll_rad, pitch_rad, yaw_rad,
+                 rates_frd_rad_s) -> NavEstimate:
+    """``NavEstimate(...)`` for the 250 Hz step: the same frozen object, its slots filled
+    directly instead of through the frozen ``__init__``'s six ``object.__setattr__`` calls."""
+    e = _new(NavEstimate)
+    s0, s1, s2, s3, s4, s5 = _SET
+    s0(e, position_ned_m)
+    s1(e, velocity_ned_m_s)
+    s2(e, roll_rad)
+    s3(e, pitch_rad)
+    s4(e, yaw_rad)
+    s5(e, rates_frd_rad_s)
+    return e
+
+
 # -- the filter's state: one float64 array, so the vehicle's fused step (step_kernels.py) and
 # the methods below work on the same numbers in place ----
 (E_QW, E_QX, E_QY, E_QZ, E_B0, E_B1, E_B2,  # attitude quaternion body -> NED, gyro bias rad/s

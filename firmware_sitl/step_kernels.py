@@ -99,8 +99,8 @@ def sense(v, e, b, sk, block, next_block, nstate, t, landed, have_fix):
 
     ``sk``, ``block``, ``next_block``, ``nstate``: sensors.Sensors' constants and its noise
     stream (sensors._Normals); ``have_fix``: a GPS fix is in ``v[V_FIX_*]``; ``landed``: the
-    land detector's verdict (zero-velocity update). Returns True when the noise stream moved
-    to its block drawn ahead (then call ``_Normals.after_compiled``)."""
+    land detector's verdict (zero-velocity update). Returns (True when the noise stream moved
+    to its block drawn ahead: call ``_Normals.after_compiled``; then the NavEstimate's fields)."""
     qw, qx, qy, qz = v[V_X + 6], v[V_X + 7], v[V_X + 8], v[V_X + 9]
     if v[V_CONTACT] != 0.0 and v[V_THRUST_CMD] <= b[B_WEIGHT]:
         fx, fy, fz = 0.0, 0.0, -GRAVITY_M_S2  # resting: the ground holds the weight
@@ -128,18 +128,22 @@ def sense(v, e, b, sk, block, next_block, nstate, t, landed, have_fix):
         v[o + i] = e[E_N + i]
     v[o + 6], v[o + 7], v[o + 8] = roll, pitch, yaw
     v[o + 9], v[o + 10], v[o + 11] = e[E_P], e[E_Q], e[E_R]
-    return nstate[1] != 0.0
+    return (nstate[1] != 0.0, (e[E_N], e[E_N + 1], e[E_N + 2]),
+            (e[E_N + 3], e[E_N + 4], e[E_N + 5]), roll, pitch, yaw, (e[E_P], e[E_Q], e[E_R]))
 
 
 @njit(cache=True)
 def truth(v):
-    """Ideal sensors (noise off): the estimate is the true state (rigid_body.euler_zyx)."""
+    """Ideal sensors (noise off): the estimate is the true state (rigid_body.euler_zyx).
+    Returns the NavEstimate's fields."""
     o = V_EST
     for i in range(6):
         v[o + i] = v[V_X + i]
     roll, pitch, yaw = _euler_zyx(v[V_X + 6], v[V_X + 7], v[V_X + 8], v[V_X + 9])
     v[o + 6], v[o + 7], v[o + 8] = roll, pitch, yaw
     v[o + 9], v[o + 10], v[o + 11] = v[V_X + 10], v[V_X + 11], v[V_X + 12]
+    return ((v[V_X], v[V_X + 1], v[V_X + 2]), (v[V_X + 3], v[V_X + 4], v[V_X + 5]), roll, pitch,
+            yaw, (v[V_X + 10], v[V_X + 11], v[V_X + 12]))
 
 
 @njit(cache=True)

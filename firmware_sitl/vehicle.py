@@ -25,7 +25,7 @@ from firmware_sitl.control import (
     attitude_loop,
     position_loop,
 )
-from firmware_sitl.estimator import Estimator, NavEstimate
+from firmware_sitl.estimator import Estimator, NavEstimate, nav_estimate
 from firmware_sitl.failsafe import FailsafeInputs, FailsafeLatch, check, horizontal_distance_m
 from firmware_sitl.fence import FenceGeometry
 from firmware_sitl.gains import GainSet, load_gains
@@ -83,6 +83,7 @@ class Vehicle(CommandsMixin):
         self._lag = motors.lag_factor(self.rotors, self.STEP_S)
         self._kconst = None  # (gains, limits, rotors, lag, array): _kernel_constants
         self._bconst = None  # (body, rotors, power model, array): _body_constants
+        self._consts = (None,) * 7  # _constants' key and arrays
         self._sp_packed = (None, step_kernels.DISARMED, (0.0,) * 15)  # _setpoint's last
         self.power_model = PowerModel.of(af)
         self.wind = Wind(cfg.seed)
@@ -215,16 +216,16 @@ class Vehicle(CommandsMixin):
                  v[step_kernels.V_FIX_E]) = (fix.fix_type, fix.time_s, *fix.position_ned_m[:2])
                 v[step_kernels.V_FIX_VN:step_kernels.V_FIX_VN + 3] = fix.velocity_ned_m_s
             rng = sens.rng
-            if step_kernels.sense(v, self.estimator.state, b, sens.k, rng.block,
-                                  rng.next_block, rng.state, t, self.landed, fix is not None):
+            refill, *e = step_kernels.sense(v, self.estimator.state, b, sens.k, rng.block,
+                                            rng.next_block, rng.state, t, self.landed,
+                                            fix is not None)
+            if refill:
                 rng.after_compiled()
         else:  # ideal sensors: the controller flies on the true state, as the thesis's sims do
             if fix is not None and fix.fix_type >= 3:
                 self.estimator.have_position = True
-            step_kernels.truth(v)
-        e = v[step_kernels.V_EST:step_kernels.V_EST + 12].tolist()
-        self.est = est = NavEstimate((e[0], e[1], e[2]), (e[3], e[4], e[5]), e[6], e[7], e[8],
-                                     (e[9], e[10], e[11]))
+            e = step_kernels.truth(v)
+        self.est = est = nav_estimate(*e)
         if self.home is None and fix is not None and fix.fix_type >= 3:
             # home from the estimate (GPS horizontally, barometer vertically), as at arming
             self._set_home_point(self.ned_to_geodetic(est.position_ned_m))
@@ -322,7 +323,14 @@ class Vehicle(CommandsMixin):
 
     def _constants(self):
         """(kernels' control array, step_kernels' body array) for this step."""
-        return self._kernel_constants(), self._body_constants()
+        c = self._consts
+        if c[0] is self.gains and c[1] is self.limits and c[2] is self.rotors \
+                and c[3] is self.body and c[4] is self.power_model and c[5] == self._lag:
+            return c[6]
+        ka, ba = self._kernel_constants(), self._body_constants()
+        self._consts = (self.gains, self.limits, self.rotors, self.body, self.power_model,
+                        self._lag, (ka, ba))
+        return ka, ba
 
     def _body_constants(self):
         """step_kernels' body and power array, rebuilt when ``body``, ``rotors`` or
