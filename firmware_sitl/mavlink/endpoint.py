@@ -152,8 +152,10 @@ class VehicleEndpoint:
             return None
 
     # -- I/O -------------------------------------------------------------------------------------
-    def poll(self) -> None:
-        """Read every port, dispatch what arrived, run protocol timeouts."""
+    def poll(self, flush: bool = True) -> None:
+        """Read every port, dispatch what arrived, run protocol timeouts, write what is
+        queued (``flush`` False: only on the channels that received something, so replies
+        go out at once while the telemetry waits for the next flush)."""
         for port in self.ports:
             port.poll()
             for link in port.links():
@@ -161,11 +163,15 @@ class VehicleEndpoint:
                     self._channels[id(link)] = Channel(
                         link, self.sysid, STREAMABLE, self._next_link_id, self._checker)
                     self._next_link_id += 1
+        heard = []
         for key, ch in list(self._channels.items()):
             if ch.closed:
                 del self._channels[key]
                 continue
-            for msg in ch.receive():
+            msgs = ch.receive()
+            if msgs:
+                heard.append(ch)
+            for msg in msgs:
                 try:
                     self._handle(ch, msg)
                 except Exception:  # one bad message must not take the vehicle down
@@ -176,7 +182,11 @@ class VehicleEndpoint:
         if self._sticks_wall is not None and time.monotonic() - self._sticks_wall > STICK_TIMEOUT_S:
             self._sticks_wall = None
             self.vehicle.set_sticks(None)
-        self._flush()
+        if flush:
+            self._flush()
+        else:
+            for ch in heard:
+                ch.flush()
 
     def _flush(self) -> None:
         for ch in self._channels.values():

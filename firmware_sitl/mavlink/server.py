@@ -6,6 +6,9 @@ frames are written before waiting for the wall clock, or at each poll when flat 
 polled at most every ``poll_interval_s`` of wall time when running flat out, and whenever a
 socket becomes readable while waiting for the wall clock at a finite speed-up (the wait is a
 ``select`` on the sockets, so a command is answered within a millisecond, not a tick).
+Flat out, replies are written at the poll that read the request, telemetry every
+``flush_interval_s`` of wall time: each TCP write wakes the client, and at 100x real time a
+write per poll (500 a second) costs the simulation more than the telemetry itself.
 
 Pacing is done here rather than with ``firmware_sitl.clock.Pacer`` so that the wait can be a
 ``select`` on the links: sleeping blind would add up to a tick of latency to every reply.
@@ -32,6 +35,7 @@ class SitlServer:
         speedup: float | None = 1.0,
         tick_steps: int = 5,
         poll_interval_s: float = 0.002,
+        flush_interval_s: float = 0.01,
     ) -> None:
         if speedup is not None and not speedup > 0:
             raise ValueError(f"speed-up must be positive or None (flat out), got {speedup}")
@@ -40,6 +44,7 @@ class SitlServer:
         self.speedup = speedup
         self.tick_steps = tick_steps
         self.poll_interval_s = poll_interval_s
+        self.flush_interval_s = flush_interval_s
         self.stop_event = threading.Event()
         self.ticks = 0
 
@@ -50,9 +55,9 @@ class SitlServer:
     def _fds(self) -> list[int]:
         return [fd for ep in self.endpoints for port in ep.ports for fd in port.fileno_list()]
 
-    def _poll(self) -> None:
+    def _poll(self, flush: bool = True) -> None:
         for ep in self.endpoints:
-            ep.poll()
+            ep.poll(flush)
 
     def _wait_until(self, wall_deadline: float) -> None:
         """Service links until the wall clock reaches ``wall_deadline``."""
@@ -75,7 +80,7 @@ class SitlServer:
     def run(self, until_sim_s: float | None = None) -> None:
         """Run until :meth:`stop` (or until simulation time ``until_sim_s``)."""
         wall0, sim0 = time.monotonic(), self.time_s
-        next_poll = 0.0
+        next_poll = next_flush = 0.0
         self._poll()
         while not self.stop_event.is_set():
             for v in self.vehicles:
@@ -98,8 +103,11 @@ class SitlServer:
                     self._wait_until(deadline)
                     now = time.monotonic()
             if now >= next_poll:  # timers (protocol retries) run even on a silent link
-                self._poll()
+                flush = now >= next_flush
+                self._poll(flush)
                 next_poll = now + self.poll_interval_s
+                if flush:
+                    next_flush = now + self.flush_interval_s
         self._poll()
 
     def stop(self) -> None:
