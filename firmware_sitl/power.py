@@ -13,9 +13,11 @@ integrates charge (mAh) and energy (Wh) drawn.
 
 from __future__ import annotations
 
-import bisect
 import math
 from dataclasses import dataclass
+
+import numpy as np
+from numba import njit
 
 from firmware_sitl.aero import AeroConstants, quad_power_w, rotor_power_w
 from firmware_sitl.airframe import Airframe
@@ -74,47 +76,88 @@ class BatteryState:
 
 
 class Battery:
-    """Li-Po pack: OCV(SoC) table, internal resistance, charge and energy integration."""
+    """Li-Po pack: OCV(SoC) table, internal resistance, charge and energy integration.
+
+    The integration is compiled (``_draw``) on a float64 array (consumed mAh, energy Wh,
+    terminal V, current A); ``state`` is the ``BatteryState`` of that array, built when read."""
 
     def __init__(self, af: Airframe) -> None:
         b = af.battery
         self.cells = b.cells
         self.capacity_mah = b.capacity_mah
         self.resistance_ohm = b.internal_resistance_ohm
-        self._soc = b.ocv_soc
-        self._ocv = b.ocv_cell_v
+        self._soc = np.array(b.ocv_soc, dtype=np.float64)
+        self._ocv = np.array(b.ocv_cell_v, dtype=np.float64)
         v0 = self.open_circuit_v(1.0)
-        self.state = BatteryState(0.0, 0.0, v0, 0.0)
+        self._s = np.array((0.0, 0.0, v0, 0.0))
+        self._state: BatteryState | None = None
+
+    @property
+    def state(self) -> BatteryState:
+        s = self._state
+        if s is None:
+            self._state = s = BatteryState(*self._s.tolist())
+        return s
+
+    @state.setter
+    def state(self, s: BatteryState) -> None:
+        self._s[:] = (s.consumed_mah, s.energy_used_wh, s.voltage_v, s.current_a)
+        self._state = s
 
     def state_of_charge(self, consumed_mah: float | None = None) -> float:
         used = self.state.consumed_mah if consumed_mah is None else consumed_mah
-        return max(0.0, min(1.0, 1.0 - used / self.capacity_mah))
+        return _state_of_charge(used, float(self.capacity_mah))
 
     def open_circuit_v(self, soc: float) -> float:
         """Pack open-circuit voltage (V) at state of charge ``soc`` (0..1), linear in the table."""
-        i = min(max(bisect.bisect_right(self._soc, soc), 1), len(self._soc) - 1)
-        s0, s1 = self._soc[i - 1], self._soc[i]
-        v0, v1 = self._ocv[i - 1], self._ocv[i]
-        return self.cells * (v0 + (v1 - v0) * (soc - s0) / (s1 - s0))
+        return _open_circuit_v(self._soc, self._ocv, float(self.cells), soc)
 
     def resting_voltage_v(self) -> float:
         """Voltage with the load's sag removed (what battery failsafes compare), V."""
         return self.state.voltage_v + self.state.current_a * self.resistance_ohm
 
+    def integrate(self, power_w: float, dt_s: float) -> None:
+        """Draw ``power_w`` (W) for ``dt_s`` (s): V = V_oc - I R and P = V I give I; integrate
+        charge and energy."""
+        _draw(self._s, self._soc, self._ocv, float(self.cells), self.resistance_ohm,
+              float(self.capacity_mah), power_w, dt_s)
+        self._state = None
+
     def draw(self, power_w: float, dt_s: float) -> BatteryState:
-        """Draw ``power_w`` for ``dt_s``: V = V_oc - I R and P = V I give I; integrate."""
-        voc = self.open_circuit_v(self.state_of_charge())
-        disc = voc * voc - 4.0 * self.resistance_ohm * power_w
-        if disc <= 0.0:  # more power asked than the pack can deliver: it browns out at V_oc/2
-            current = voc / (2.0 * self.resistance_ohm)
-        else:
-            current = (voc - math.sqrt(disc)) / (2.0 * self.resistance_ohm)
-        voltage = voc - current * self.resistance_ohm
-        s = self.state
-        self.state = BatteryState(
-            s.consumed_mah + current * dt_s / 3.6,
-            s.energy_used_wh + voltage * current * dt_s / 3600.0,
-            voltage,
-            current,
-        )
+        """``integrate``, returning the new state."""
+        self.integrate(power_w, dt_s)
         return self.state
+
+
+@njit(cache=True)
+def _state_of_charge(consumed_mah, capacity_mah):
+    """max(0.0, min(1.0, 1 - consumed / capacity)) with Python's min/max semantics."""
+    x = 1.0 - consumed_mah / capacity_mah
+    x = x if x < 1.0 else 1.0
+    return x if x > 0.0 else 0.0
+
+
+@njit(cache=True)
+def _open_circuit_v(soc_table, ocv_table, cells, soc):
+    """Pack open-circuit voltage (V): the cell table (bisect_right's interval) times cells."""
+    i = np.searchsorted(soc_table, soc, side="right")
+    i = min(max(i, 1), len(soc_table) - 1)
+    s0, s1 = soc_table[i - 1], soc_table[i]
+    v0, v1 = ocv_table[i - 1], ocv_table[i]
+    return cells * (v0 + (v1 - v0) * (soc - s0) / (s1 - s0))
+
+
+@njit(cache=True)
+def _draw(s, soc_table, ocv_table, cells, resistance_ohm, capacity_mah, power_w, dt_s):
+    """``Battery.integrate`` on the state array ``s`` in place."""
+    voc = _open_circuit_v(soc_table, ocv_table, cells, _state_of_charge(s[0], capacity_mah))
+    disc = voc * voc - 4.0 * resistance_ohm * power_w
+    if disc <= 0.0:  # more power asked than the pack can deliver: it browns out at V_oc/2
+        current = voc / (2.0 * resistance_ohm)
+    else:
+        current = (voc - math.sqrt(disc)) / (2.0 * resistance_ohm)
+    voltage = voc - current * resistance_ohm
+    s[0] = s[0] + current * dt_s / 3.6
+    s[1] = s[1] + voltage * current * dt_s / 3600.0
+    s[2] = voltage
+    s[3] = current

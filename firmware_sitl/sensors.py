@@ -147,6 +147,25 @@ def baro_reading(k, block, next_block, state, time_s, down_m):
     return True, k[S_ORIGIN_AMSL] - down_m + n
 
 
+@njit(cache=True)
+def gps_error(block, next_block, state, drive, err, a, q, lag, sigma_h, sigma_v, white_m,
+              vel_sigma_m_s, n, e, d, vn, ve, vd):
+    """One fix's receiver solution (NED m, m/s) from the true position and velocity: the
+    Gauss-Markov drive (``a``, ``q``) seen through the smoothing lag (``lag``) updates ``drive``
+    and ``err`` in place, plus white noise (module docstring)."""
+    for i in range(3):
+        sig = sigma_v if i == 2 else sigma_h
+        drive[i] = a * drive[i] + q * (0.0 + sig * draw(block, next_block, state))
+        err[i] += lag * (drive[i] - err[i])
+    n = n + err[0] + (0.0 + white_m * draw(block, next_block, state))
+    e = e + err[1] + (0.0 + white_m * draw(block, next_block, state))
+    d = d + err[2] + (0.0 + 2.0 * white_m * draw(block, next_block, state))
+    vn = vn + (0.0 + vel_sigma_m_s * draw(block, next_block, state))
+    ve = ve + (0.0 + vel_sigma_m_s * draw(block, next_block, state))
+    vd = vd + (0.0 + 2.0 * vel_sigma_m_s * draw(block, next_block, state))
+    return n, e, d, vn, ve, vd
+
+
 class Sensors:
     """Produces sensor readings from the true state at each sensor's own rate."""
 
@@ -161,9 +180,10 @@ class Sensors:
         self.accel_bias = tuple(g(0.0, s.accel_bias_m_s2) if noise else 0.0 for _ in range(3))
         self.gps_period_s = 1.0 / s.gps_rate_hz
         self.baro_period_s = 1.0 / s.baro_rate_hz
-        self._gps_drive = [g(0.0, s.gps_horizontal_sigma_m), g(0.0, s.gps_horizontal_sigma_m),
-                           g(0.0, s.gps_vertical_sigma_m)] if noise else [0.0, 0.0, 0.0]
-        self._gps_error = list(self._gps_drive)
+        self._gps_drive = np.array(
+            [g(0.0, s.gps_horizontal_sigma_m), g(0.0, s.gps_horizontal_sigma_m),
+             g(0.0, s.gps_vertical_sigma_m)] if noise else [0.0, 0.0, 0.0])  # m, NED
+        self._gps_error = self._gps_drive.copy()  # m, NED
         self._next_gps_s = 0.0
         self.gps_enabled = True
         self.gps_first_fix_s = 1.0  # cold-start time to first fix (sim seconds)
@@ -202,20 +222,18 @@ class Sensors:
             return GpsFix(time_s, 0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
         if time_s < self.gps_first_fix_s:
             return GpsFix(time_s, 1, 3, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
-        err, drive, vel = self._gps_error, self._gps_drive, vel_ned
+        vel = vel_ned
         if self.noise:
-            s, g = self.cfg, self.rng.gauss
+            s, r = self.cfg, self.rng
             a = math.exp(-self.gps_period_s / s.gps_correlation_time_s)
             q = math.sqrt(1.0 - a * a)
             lag = self.gps_period_s / GPS_SMOOTHING_S
-            sig = (s.gps_horizontal_sigma_m, s.gps_horizontal_sigma_m, s.gps_vertical_sigma_m)
-            for i in range(3):
-                drive[i] = a * drive[i] + q * g(0.0, sig[i])
-                err[i] += lag * (drive[i] - err[i])
-            w, sv = s.gps_white_noise_m, s.gps_velocity_noise_m_s
-            n = (ned_m[0] + err[0] + g(0.0, w), ned_m[1] + err[1] + g(0.0, w),
-                 ned_m[2] + err[2] + g(0.0, 2.0 * w))
-            vel = (vel[0] + g(0.0, sv), vel[1] + g(0.0, sv), vel[2] + g(0.0, 2.0 * sv))
+            n0, n1, n2, v0, v1, v2 = gps_error(
+                r.block, r.next_block, r.state, self._gps_drive, self._gps_error, a, q, lag,
+                s.gps_horizontal_sigma_m, s.gps_vertical_sigma_m, s.gps_white_noise_m,
+                s.gps_velocity_noise_m_s, *ned_m, *vel)
+            r.after_compiled()
+            n, vel = (n0, n1, n2), (v0, v1, v2)
         else:
             n = ned_m
         eph = 0.9 if self.noise else 0.5

@@ -240,7 +240,7 @@ class Vehicle(CommandsMixin):
             # last guard: a NaN or inf never reaches the motors (the speeds were held)
             self.emit(Severity.CRITICAL, "Controller produced a non-finite output: motors held")
         if battery_due:
-            self.battery.draw(v.item(step_kernels.V_POWER), BATTERY_EVERY * dt)
+            self.battery.integrate(v.item(step_kernels.V_POWER), BATTERY_EVERY * dt)
         if self.steps % SLOW_CHECKS_EVERY == 0:
             self._slow_checks(est)
 
