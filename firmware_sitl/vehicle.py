@@ -69,11 +69,29 @@ class VehicleConfig:
     initial_yaw_rad: float = 0.0
 
 
+class _Constant:
+    """A vehicle attribute the kernels' constant arrays are packed from (gains, limits, rotor
+    and body constants, power model, motor lag factor): assigning one drops the arrays, so the
+    step finds them in one check (``Vehicle._constants``)."""
+
+    def __set_name__(self, owner: type, name: str) -> None:
+        self.key = "_c_" + name
+
+    def __get__(self, obj, owner=None):
+        return self if obj is None else obj.__dict__[self.key]
+
+    def __set__(self, obj, value) -> None:
+        obj.__dict__[self.key] = value
+        obj.__dict__["_consts"] = None
+
+
 class Vehicle(CommandsMixin):
     STEP_S = 0.004
+    gains, limits, rotors, body, power_model, _lag = (_Constant() for _ in range(6))
 
     def __init__(self, cfg: VehicleConfig = VehicleConfig()) -> None:
         self.cfg = cfg
+        self._consts = None  # (control array, body array): _constants
         # true state, rotors, wind, contact: step_kernels' array (the properties below read it)
         self._v = step_kernels.new_state(rigid_body.initial_state(cfg.initial_yaw_rad))
         self.sysid = cfg.sysid
@@ -83,7 +101,6 @@ class Vehicle(CommandsMixin):
         self._lag = motors.lag_factor(self.rotors, self.STEP_S)
         self._kconst = None  # (gains, limits, rotors, lag, array): _kernel_constants
         self._bconst = None  # (body, rotors, power model, array): _body_constants
-        self._consts = (None,) * 7  # _constants' key and arrays
         self._sp_packed = (None, step_kernels.DISARMED, (0.0,) * 15)  # _setpoint's last
         self.power_model = PowerModel.of(af)
         self.wind = Wind(cfg.seed)
@@ -324,13 +341,9 @@ class Vehicle(CommandsMixin):
     def _constants(self):
         """(kernels' control array, step_kernels' body array) for this step."""
         c = self._consts
-        if c[0] is self.gains and c[1] is self.limits and c[2] is self.rotors \
-                and c[3] is self.body and c[4] is self.power_model and c[5] == self._lag:
-            return c[6]
-        ka, ba = self._kernel_constants(), self._body_constants()
-        self._consts = (self.gains, self.limits, self.rotors, self.body, self.power_model,
-                        self._lag, (ka, ba))
-        return ka, ba
+        if c is None:
+            self._consts = c = (self._kernel_constants(), self._body_constants())
+        return c
 
     def _body_constants(self):
         """step_kernels' body and power array, rebuilt when ``body``, ``rotors`` or
