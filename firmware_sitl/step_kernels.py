@@ -94,6 +94,13 @@ def new_state(x: tuple[float, ...]) -> np.ndarray:
 
 
 @njit(cache=True)
+def rotor_thrusts(w1, w2, w3, w4, k_f, two):
+    """Per-rotor thrust k_F w ** 2 (N) for speeds in rad/s, bit for bit CPython's float power:
+    ``two`` is 2.0 passed at run time (module docstring)."""
+    return k_f * w1 ** two, k_f * w2 ** two, k_f * w3 ** two, k_f * w4 ** two
+
+
+@njit(cache=True)
 def sense(v, e, b, sk, block, next_block, nstate, t, landed, have_fix):
     """Sensors and estimator for one step (noise on), the estimate into ``v[V_EST:]``.
 
@@ -180,8 +187,7 @@ def act(v, k, b, sp, kind, t, battery_due, armed):
         if ok:
             v[V_THRUST_CMD] = cmd
     v[V_W1], v[V_W2], v[V_W3], v[V_W4] = w1, w2, w3, w4
-    kf, two = k[kernels.K_F], b[B_TWO]
-    t1, t2, t3, t4 = kf * w1 ** two, kf * w2 ** two, kf * w3 ** two, kf * w4 ** two
+    t1, t2, t3, t4 = rotor_thrusts(w1, w2, w3, w4, k[kernels.K_F], b[B_TWO])
     v[V_T1], v[V_T2], v[V_T3], v[V_T4] = t1, t2, t3, t4
     x = (v[0], v[1], v[2], v[3], v[4], v[5], v[6], v[7], v[8], v[9], v[10], v[11], v[12])
     wn, we, wd = v[V_WIND_N], v[V_WIND_E], v[V_WIND_D]

@@ -53,6 +53,8 @@ DEFAULT_HOME = GeoPoint(44.418163, 26.086555, 80.0)  # thesis table 5.1 GPS-hold
 SLOW_CHECKS_EVERY = 25  # failsafes, fence, land detector run at 10 Hz
 BATTERY_EVERY = step_kernels.BATTERY_EVERY  # the battery integrates the power at the mean
 # rotor thrusts every 20 ms
+_sense, _truth, _act = step_kernels.sense, step_kernels.truth, step_kernels.act
+_V_CONTACT, _V_POWER = step_kernels.V_CONTACT, step_kernels.V_POWER
 _SETPOINT_KIND = {PositionTarget: step_kernels.POSITION, AltHoldSetpoint: step_kernels.ALT_HOLD,
                   AttitudeTarget: step_kernels.ATTITUDE}
 
@@ -220,7 +222,7 @@ class Vehicle(CommandsMixin):
         self.time_s = t = self.time_s + dt
         self.steps += 1
         v = self._v
-        k, b = self._constants()
+        k, b = self._consts or self._constants()
         sens = self.sensors
         fix = None
         if t >= sens._next_gps_s:
@@ -229,37 +231,40 @@ class Vehicle(CommandsMixin):
             self.last_gps = fix
         if self.cfg.noise:
             if fix is not None:
-                (v[step_kernels.V_FIX_TYPE], v[step_kernels.V_FIX_T], v[step_kernels.V_FIX_N],
-                 v[step_kernels.V_FIX_E]) = (fix.fix_type, fix.time_s, *fix.position_ned_m[:2])
-                v[step_kernels.V_FIX_VN:step_kernels.V_FIX_VN + 3] = fix.velocity_ned_m_s
+                self._hand_fix(fix)
             rng = sens.rng
-            refill, *e = step_kernels.sense(v, self.estimator.state, b, sens.k, rng.block,
-                                            rng.next_block, rng.state, t, self.landed,
-                                            fix is not None)
-            if refill:
+            r = _sense(v, self.estimator.state, b, sens.k, rng.block, rng.next_block, rng.state,
+                       t, self.landed, fix is not None)
+            if r[0]:
                 rng.after_compiled()
+            self.est = est = nav_estimate(r[1], r[2], r[3], r[4], r[5], r[6])
         else:  # ideal sensors: the controller flies on the true state, as the thesis's sims do
             if fix is not None and fix.fix_type >= 3:
                 self.estimator.have_position = True
-            e = step_kernels.truth(v)
-        self.est = est = nav_estimate(*e)
+            self.est = est = nav_estimate(*_truth(v))
         if self.home is None and fix is not None and fix.fix_type >= 3:
             # home from the estimate (GPS horizontally, barometer vertically), as at arming
             self._set_home_point(self.ned_to_geodetic(est.position_ned_m))
         # modes -> setpoint -> PD cascade -> rotors -> rigid body
         sp = self.modes.update(t, est, self.sticks, dt)
         kind, values = self._setpoint(sp)
-        w = self.wind.step(dt, v.item(step_kernels.V_CONTACT) == 0.0)
+        w = self.wind.step(dt, v.item(_V_CONTACT) == 0.0)
         if w is not self._wind_set:
             self.wind_ned_m_s = w
         battery_due = self.steps % BATTERY_EVERY == 0
-        if not step_kernels.act(v, k, b, values, kind, t, battery_due, self.armed):
+        if not _act(v, k, b, values, kind, t, battery_due, self.armed):
             # last guard: a NaN or inf never reaches the motors (the speeds were held)
             self.emit(Severity.CRITICAL, "Controller produced a non-finite output: motors held")
         if battery_due:
-            self.battery.integrate(v.item(step_kernels.V_POWER), BATTERY_EVERY * dt)
+            self.battery.integrate(v.item(_V_POWER), BATTERY_EVERY * dt)
         if self.steps % SLOW_CHECKS_EVERY == 0:
             self._slow_checks(est)
+
+    def _hand_fix(self, fix: GpsFix) -> None:
+        """The fix's numbers into the state array, for step_kernels.sense's GPS correction."""
+        v, n, e = self._v, *fix.position_ned_m[:2]
+        o = step_kernels.V_FIX_TYPE
+        v[o:o + 7] = (fix.fix_type, fix.time_s, n, e, *fix.velocity_ned_m_s)
 
     def _setpoint(self, sp) -> tuple[int, tuple[float, ...]]:
         """(step_kernels kind, the setpoint's numbers as step_kernels.act reads them); the

@@ -266,3 +266,25 @@ def test_whole_flight_is_bit_identical(noise: bool):
     digest, v = flight_digest(noise)
     assert v.landed and v.armed  # touched down, disarm delay still running
     assert digest == FLIGHT_SHA256[noise]
+
+
+def test_rotor_thrusts_use_cpythons_float_power():
+    """k_F w ** 2 as CPython computes it (libm pow), which differs from k_F w w now and then."""
+    from firmware_sitl.step_kernels import rotor_thrusts
+
+    rng = random.Random(5)
+    k_f, differs = 1.3e-5, 0
+    for _ in range(50000):
+        w = tuple(rng.uniform(0.0, 1200.0) for _ in range(4))
+        assert _same(rotor_thrusts(*w, k_f, 2.0), tuple(k_f * x ** 2 for x in w))
+        differs += any(x ** 2 != x * x for x in w)
+    assert differs > 0  # the case the runtime exponent is there for does occur
+
+
+def test_nav_estimate_is_the_dataclass():
+    from firmware_sitl.estimator import nav_estimate
+
+    args = ((1.0, -2.0, -0.0), (0.5, NAN, 3.0), 0.1, -0.2, 3.0, (0.0, 1e-300, -1.0))
+    fast, ref = nav_estimate(*args), NavEstimate(*args)
+    assert type(fast) is NavEstimate and repr(fast) == repr(ref)
+    assert all(getattr(fast, f) is getattr(ref, f) for f in NavEstimate.__slots__)
