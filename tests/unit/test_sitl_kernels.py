@@ -197,7 +197,8 @@ def test_fused_step_matches_the_dataclass_chain():
 # -- the whole step, bit for bit: a 60 s flight hashed at every step ----
 
 # sha256 of the flight below at main 4607ae3 (plain-Python glue around the kernels); any change
-# to the step's arithmetic, its order or the noise streams changes it
+# to the step's arithmetic, its order or the noise streams changes it (and so does an intended
+# change of the physics or of a parameter default the flight uses: then re-take them)
 FLIGHT_SHA256 = {
     True: "d95e66e019f377a8eaa430f606b42d0cd237aed38d079ddde35f18194466d681",
     False: "ce6ed5784639be339d5cab05fa808952daffe3a57257ad816720c2c6ef47b502",
@@ -215,7 +216,9 @@ def flight_digest(noise: bool, steps: int = 15000) -> tuple[str, Vehicle]:
     from firmware_sitl.types import MissionItem
 
     v = Vehicle(VehicleConfig(noise=noise, seed=3))
-    for name, value in (("SIM_WIND_SPD", 4.0), ("SIM_WIND_DIR", 60.0), ("SIM_WIND_TURB", 1.5)):
+    # ACC_MAX_XY as it was when the digests were taken (main later raised its default to 7)
+    for name, value in (("SIM_WIND_SPD", 4.0), ("SIM_WIND_DIR", 60.0), ("SIM_WIND_TURB", 1.5),
+                        ("ACC_MAX_XY", 5.0)):
         v.params.set(name, value, persist=False)
     h = hashlib.sha256()
     for i in range(steps):
