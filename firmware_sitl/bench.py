@@ -58,6 +58,12 @@ def main(argv: list[str] | None = None) -> int:
         except ImportError as exc:
             print(f"  with telemetry: not available ({exc})")
         else:
-            result = bench_with_telemetry(args.seconds)
-            print(f"  1 vehicle streaming default-rate telemetry to a TCP client: {result}")
+            runs = [bench_with_telemetry(args.seconds) for _ in range(args.repeats)]
+            wall = statistics.median(r["real_time_factor"] for r in runs)
+            cpu = statistics.median(r["cpu_real_time_factor"] for r in runs)
+            print(f"  1 vehicle streaming default-rate telemetry to a TCP client: {wall:7.1f}x "
+                  f"real time (median; CPU-time based {cpu:.1f}x)   goal >= 100x: "
+                  f"{'met' if wall >= 100 else 'MISSED'}")
+            for r in runs:
+                print(f"    {r}")
     return 0
