@@ -36,13 +36,21 @@ from firmware_sitl.estimator import (
     E_QY,
     E_QZ,
     E_R,
+    E_SIZE,
     _euler_zyx,
     correct_baro_into,
     correct_gps_into,
     predict_into,
 )
 from firmware_sitl.rigid_body import _ground_contact, _rk4, _yaw_of
-from firmware_sitl.sensors import S_ORIGIN_AMSL, baro_reading, heading_reading, imu_reading
+from firmware_sitl.sensors import (
+    NORMALS_BLOCK,
+    S_ORIGIN_AMSL,
+    S_SIZE,
+    baro_reading,
+    heading_reading,
+    imu_reading,
+)
 
 # -- the vehicle's state array ----
 V_X = 0  # 13 floats: the rigid-body state (rigid_body.py): NED m, m/s, quaternion, FRD rad/s
@@ -70,6 +78,18 @@ V_SIZE = 52
 B_ROTOR = 13  # 8 floats: aero.AeroConstants.rotor_args
 B_SIZE = 21
 
+# -- the workspace: every array the step reads, in one, so each kernel call passes one array
+# (numba's dispatch costs about 0.1 us per argument); the parts are views ----
+W_V = 0  # the vehicle state (V_*)
+W_E = W_V + V_SIZE  # the estimator's state (estimator.E_*)
+W_SK = W_E + E_SIZE  # the sensors' constants (sensors.S_*)
+W_NS = W_SK + S_SIZE  # the noise stream's state (2 floats, sensors._Normals.state)
+W_K = W_NS + 2  # the control constants (kernels.CONSTANTS)
+W_B = W_K + kernels.CONSTANTS  # the body constants (B_*)
+W_BLOCK = W_B + B_SIZE  # the noise block being served
+W_NEXT = W_BLOCK + NORMALS_BLOCK  # the noise block drawn ahead
+W_SIZE = W_NEXT + NORMALS_BLOCK
+
 BATTERY_EVERY = 5  # steps per battery update (20 ms)
 
 # setpoint kinds of ``act``
@@ -85,12 +105,51 @@ def pack_body(body, rotors, power_model, weight_n: float, step_s: float) -> np.n
         *power_model.rotor_args), dtype=np.float64)
 
 
-def new_state(x: tuple[float, ...]) -> np.ndarray:
-    """A vehicle state array at rest in contact with the ground, rotors stopped."""
-    v = np.zeros(V_SIZE)
+def new_state(x: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """(workspace, its vehicle state view) at rest in contact with the ground, rotors
+    stopped."""
+    w = np.zeros(W_SIZE)
+    v = w[W_V:W_V + V_SIZE]
     v[V_X:V_X + 13] = x
     v[V_CONTACT] = 1.0
-    return v
+    return w, v
+
+
+def adopt(w: np.ndarray, estimator, sensors) -> None:
+    """Move the estimator's state, the sensors' constants and their noise stream into the
+    workspace ``w``: their attributes become views of it, with the same values."""
+    for obj, name, at in ((estimator, "state", W_E), (sensors, "k", W_SK),
+                          (sensors.rng, "state", W_NS), (sensors.rng, "block", W_BLOCK),
+                          (sensors.rng, "next_block", W_NEXT)):
+        a = getattr(obj, name)
+        view = w[at:at + a.size]
+        view[:] = a
+        setattr(obj, name, view)
+
+
+def put_constants(w: np.ndarray, k: np.ndarray, b: np.ndarray) -> None:
+    """The control (kernels.pack_constants) and body (pack_body) constants into ``w``."""
+    w[W_K:W_K + kernels.CONSTANTS] = k
+    w[W_B:W_B + B_SIZE] = b
+
+
+@njit(cache=True)
+def sense_in(w, t, landed, have_fix):
+    """``sense`` on the workspace's parts."""
+    return sense(w[W_V:W_E], w[W_E:W_SK], w[W_B:W_BLOCK], w[W_SK:W_NS], w[W_BLOCK:W_NEXT],
+                 w[W_NEXT:W_SIZE], w[W_NS:W_K], t, landed, have_fix)
+
+
+@njit(cache=True)
+def truth_in(w):
+    """``truth`` on the workspace's vehicle state."""
+    return truth(w[W_V:W_E])
+
+
+@njit(cache=True)
+def act_in(w, sp, kind, t, battery_due, armed):
+    """``act`` on the workspace's parts."""
+    return act(w[W_V:W_E], w[W_K:W_B], w[W_B:W_BLOCK], sp, kind, t, battery_due, armed)
 
 
 @njit(cache=True)

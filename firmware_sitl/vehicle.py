@@ -53,7 +53,7 @@ DEFAULT_HOME = GeoPoint(44.418163, 26.086555, 80.0)  # thesis table 5.1 GPS-hold
 SLOW_CHECKS_EVERY = 25  # failsafes, fence, land detector run at 10 Hz
 BATTERY_EVERY = step_kernels.BATTERY_EVERY  # the battery integrates the power at the mean
 # rotor thrusts every 20 ms
-_sense, _truth, _act = step_kernels.sense, step_kernels.truth, step_kernels.act
+_sense, _truth, _act = step_kernels.sense_in, step_kernels.truth_in, step_kernels.act_in
 _V_CONTACT, _V_POWER = step_kernels.V_CONTACT, step_kernels.V_POWER
 _SETPOINT_KIND = {PositionTarget: step_kernels.POSITION, AltHoldSetpoint: step_kernels.ALT_HOLD,
                   AttitudeTarget: step_kernels.ATTITUDE}
@@ -94,8 +94,10 @@ class Vehicle(CommandsMixin):
     def __init__(self, cfg: VehicleConfig = VehicleConfig()) -> None:
         self.cfg = cfg
         self._consts = None  # (control array, body array): _constants
-        # true state, rotors, wind, contact: step_kernels' array (the properties below read it)
-        self._v = step_kernels.new_state(rigid_body.initial_state(cfg.initial_yaw_rad))
+        # true state, rotors, wind, contact: step_kernels' array (the properties below read
+        # it), a view of the workspace that also holds the estimator's and sensors' arrays
+        self._ws, self._v = step_kernels.new_state(
+            rigid_body.initial_state(cfg.initial_yaw_rad))
         self.sysid = cfg.sysid
         self.airframe = af = load_airframe(cfg.airframe)
         self.body = rigid_body.BodyConstants.of(af)
@@ -119,6 +121,7 @@ class Vehicle(CommandsMixin):
         self.params.on_change(lambda _n, _v: self._apply_params())
         self._apply_params()
         self.estimator = Estimator(cfg.home, cfg.initial_yaw_rad)
+        step_kernels.adopt(self._ws, self.estimator, self.sensors)
         self.modes = FlightModes(self)
         self.time_s = 0.0
         self.steps = 0
@@ -221,8 +224,9 @@ class Vehicle(CommandsMixin):
         dt = self.STEP_S
         self.time_s = t = self.time_s + dt
         self.steps += 1
-        v = self._v
-        k, b = self._consts or self._constants()
+        v, ws = self._v, self._ws
+        if self._consts is None:
+            self._constants()
         sens = self.sensors
         fix = None
         if t >= sens._next_gps_s:
@@ -232,16 +236,14 @@ class Vehicle(CommandsMixin):
         if self.cfg.noise:
             if fix is not None:
                 self._hand_fix(fix)
-            rng = sens.rng
-            r = _sense(v, self.estimator.state, b, sens.k, rng.block, rng.next_block, rng.state,
-                       t, self.landed, fix is not None)
+            r = _sense(ws, t, self.landed, fix is not None)
             if r[0]:
-                rng.after_compiled()
+                sens.rng.after_compiled()
             self.est = est = nav_estimate(r[1], r[2], r[3], r[4], r[5], r[6])
         else:  # ideal sensors: the controller flies on the true state, as the thesis's sims do
             if fix is not None and fix.fix_type >= 3:
                 self.estimator.have_position = True
-            self.est = est = nav_estimate(*_truth(v))
+            self.est = est = nav_estimate(*_truth(ws))
         if self.home is None and fix is not None and fix.fix_type >= 3:
             # home from the estimate (GPS horizontally, barometer vertically), as at arming
             self._set_home_point(self.ned_to_geodetic(est.position_ned_m))
@@ -252,7 +254,7 @@ class Vehicle(CommandsMixin):
         if w is not self._wind_set:
             self.wind_ned_m_s = w
         battery_due = self.steps % BATTERY_EVERY == 0
-        if not _act(v, k, b, values, kind, t, battery_due, self.armed):
+        if not _act(ws, values, kind, t, battery_due, self.armed):
             # last guard: a NaN or inf never reaches the motors (the speeds were held)
             self.emit(Severity.CRITICAL, "Controller produced a non-finite output: motors held")
         if battery_due:
@@ -344,10 +346,12 @@ class Vehicle(CommandsMixin):
         return c[4]
 
     def _constants(self):
-        """(kernels' control array, step_kernels' body array) for this step."""
+        """(kernels' control array, step_kernels' body array) for this step, also copied into
+        the workspace."""
         c = self._consts
         if c is None:
             self._consts = c = (self._kernel_constants(), self._body_constants())
+            step_kernels.put_constants(self._ws, *c)
         return c
 
     def _body_constants(self):
