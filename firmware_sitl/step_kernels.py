@@ -217,7 +217,9 @@ def act(v, k, b, sp, kind, t, battery_due, armed):
     """Setpoint ``sp`` (a float tuple laid out per ``kind``, see ``Vehicle._setpoint``) to the
     rotors, then the rigid body one step. Returns False when the cascade's mix was not finite
     (the speeds were held and the thrust command kept). ``battery_due``: also the power at
-    the mean thrusts since the last update into ``v[V_POWER]`` (the thrust integrals reset)."""
+    the mean thrusts since the last update into ``v[V_POWER]`` (the thrust integrals reset;
+    evaluated at the battery's 50 Hz: the thrusts' spread within 20 ms changes the mean power by
+    < 0.1 %)."""
     w1, w2, w3, w4 = v[V_W1], v[V_W2], v[V_W3], v[V_W4]
     o = V_EST
     ok = True

@@ -4,6 +4,11 @@
 Everything the MAVLink endpoint needs is a method here: commands return a ``CommandResult`` with
 the reason when they refuse, ``telemetry()`` builds a snapshot, ``drain_events()`` hands over the
 operator messages. Deterministic for a given seed. Command checks are in ``commands.py``.
+
+The step's arithmetic runs in two compiled calls (``step_kernels.sense`` before the flight
+modes, ``step_kernels.act`` after them) on one workspace array; the modes, GPS fixes (10 Hz),
+battery bookkeeping (50 Hz) and slow checks (10 Hz) stay Python. ``x``, ``rotor_speeds`` and
+the like read that array as tuples of floats.
 """
 
 from __future__ import annotations
