@@ -76,13 +76,14 @@ def test_gcs_killed_mid_mission_companion_returns_home_and_db_recovers(stack) ->
 
 def test_gcs_killed_while_writing_keeps_every_acknowledged_write(stack) -> None:
     s, _ = stack
-    for round_no in range(2):
-        w = kill_gcs_writing(s, round_no)
-        assert w.acked_creates > 0 and w.ws_messages > 0, w  # load before the kill
-        assert (w.integrity, w.journal_mode) == ("ok", "wal"), w
-        assert w.lost_creates == 0 and w.lost_updates == 0, w
-        assert w.half_missions == 0, w
-        assert w.writer_rows_found >= w.acked_creates, w
+    # one kill at a random moment of the load (each kill and GCS restart is ~20 s); the bench
+    # (`ecoswarm bench reliability`) repeats it 10 times
+    w = kill_gcs_writing(s, 0)
+    assert w.acked_creates > 0 and w.ws_messages > 0, w  # load before the kill
+    assert (w.integrity, w.journal_mode) == ("ok", "wal"), w
+    assert w.lost_creates == 0 and w.lost_updates == 0, w
+    assert w.half_missions == 0, w
+    assert w.writer_rows_found >= w.acked_creates, w
     engine = make_engine(f"sqlite:///{s.gcs_dir / 'gcs.sqlite3'}")
     try:
         with engine.connect() as conn:  # what every GCS connection runs with

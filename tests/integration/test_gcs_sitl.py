@@ -70,7 +70,7 @@ def command(c: httpx.Client, body: dict) -> dict:
     return r.json()
 
 
-def test_commands_telemetry_and_tlog(gcs: httpx.Client) -> None:
+def test_commands_telemetry_and_tlog(gcs: httpx.Client, tmp_path: Path) -> None:
     import websockets
 
     from gcs.api.routes.ws import ws_subprotocols
@@ -124,17 +124,15 @@ def test_commands_telemetry_and_tlog(gcs: httpx.Client) -> None:
     assert r.status_code == 200 and len(r.content) == flights[0]["bytes"]
     from pymavlink import mavutil
 
-    tmp = Path(__file__).parent / "__flight.tlog"
+    tmp = tmp_path / "downloaded.tlog"  # not in the source tree: parallel runs share that
     tmp.write_bytes(r.content)
-    try:
-        log = mavutil.mavlink_connection(str(tmp))
-        types = set()
-        while (m := log.recv_match()) is not None:
-            types.add(m.get_type())
-        assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= types
-        assert "COMMAND_LONG" in types or "COMMAND_INT" in types  # both directions recorded
-    finally:
-        tmp.unlink()
+    log = mavutil.mavlink_connection(str(tmp))
+    types = set()
+    while (m := log.recv_match()) is not None:
+        types.add(m.get_type())
+    log.close()
+    assert {"HEARTBEAT", "GLOBAL_POSITION_INT", "COMMAND_ACK"} <= types
+    assert "COMMAND_LONG" in types or "COMMAND_INT" in types  # both directions recorded
     track = gcs.get(f"/flights/{flights[0]['id']}/track").json()["points"]
     assert len(track) > 20 and max(p["alt_m"] for p in track) > 7
 

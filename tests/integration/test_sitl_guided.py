@@ -1,7 +1,7 @@
 """A pymavlink GUIDED flight: position + velocity + acceleration setpoints streamed at 50 Hz.
 
 The SITL runs at 1x so that 50 Hz on the wall clock is 50 Hz in simulated time. The client
-flies a 10 m-radius circle at 15 m with SET_POSITION_TARGET_LOCAL_NED (type_mask 0x0C00:
+flies a 10 m-radius circle at 8 m with SET_POSITION_TARGET_LOCAL_NED (type_mask 0x0C00:
 position, velocity and acceleration used, yaw and yaw rate ignored) and checks the tracking
 error in LOCAL_POSITION_NED; then a velocity-only stream (0x0DC7) and a NaN setpoint that
 must be refused with a STATUSTEXT while the vehicle keeps flying.
@@ -20,7 +20,7 @@ pytestmark = pytest.mark.integration
 RATE_HZ = 50.0
 RADIUS_M = 10.0
 OMEGA_RAD_S = 0.4  # 4 m/s around the circle, 1.6 m/s^2 centripetal
-ALT_M = 15.0
+ALT_M = 8.0  # low: the take-off at 1x is wall time; the circle is what is measured
 STREAM_S = 10.0
 MASK_PVA = 0x0C00
 MASK_VEL = 0x0DC7

@@ -30,29 +30,51 @@ FRAMES = 100_000
 EXCLUDED = {mavlink2.MAVLINK_MSG_ID_SETUP_SIGNING}  # a valid random key would lock us out
 
 
+_EDGE_FLOATS = (float("nan"), float("inf"), -float("inf"), 3.4e38, -3.4e38, 0.0)
+_BITS = {"b": 8, "B": 8, "h": 16, "H": 16, "i": 32, "I": 32, "q": 64, "Q": 64}
+
+
 def _random_value(rng: random.Random, fmt: str) -> object:
+    """An edge value or a random one, each choice equally likely: floats NaN, ±inf, ±3.4e38, 0,
+    uniform in ±1e6 or in ±10; integers the type's min, max, 0, 1 or uniform over the type.
+    Only the chosen value is drawn (this runs for every field of 75 000 messages)."""
     if fmt in "fd":
-        return rng.choice([float("nan"), float("inf"), -float("inf"), 3.4e38, -3.4e38, 0.0,
-                           rng.uniform(-1e6, 1e6), rng.uniform(-10, 10)])
-    bits = {"b": 8, "B": 8, "h": 16, "H": 16, "i": 32, "I": 32, "q": 64, "Q": 64}[fmt]
-    signed = fmt.islower()
-    lo, hi = (-(1 << (bits - 1)), (1 << (bits - 1)) - 1) if signed else (0, (1 << bits) - 1)
-    return rng.choice([lo, hi, 0, 1, rng.randint(lo, hi)])
+        k = rng.getrandbits(3)
+        if k < 6:
+            return _EDGE_FLOATS[k]
+        return rng.uniform(-1e6, 1e6) if k == 6 else rng.uniform(-10.0, 10.0)
+    bits = _BITS[fmt]
+    lo = -(1 << (bits - 1)) if fmt.islower() else 0
+    k = int(rng.random() * 5)
+    if k == 0:
+        return lo
+    if k == 1:
+        return lo + (1 << bits) - 1
+    if k == 4:
+        return lo + rng.getrandbits(bits)
+    return k - 2  # 0 or 1
 
 
 TYPE_CODES = {"float": "f", "double": "d", "int8_t": "b", "uint8_t": "B", "int16_t": "h",
               "uint16_t": "H", "int32_t": "i", "uint32_t": "I", "int64_t": "q",
               "uint64_t": "Q", "char": "c", "uint8_t_mavlink_version": "B"}
+_FIELDS: dict[type, list[tuple[str, int]]] = {}
+
+
+def _fields(cls: type) -> list[tuple[str, int]]:
+    """(type code, array length or 0) of each constructor argument of a message class."""
+    if cls not in _FIELDS:
+        _FIELDS[cls] = [(TYPE_CODES[ftype], cls.array_lengths[cls.ordered_fieldnames.index(name)])
+                        for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True)]
+    return _FIELDS[cls]
 
 
 def random_message(rng: random.Random, cls: type) -> mavlink2.MAVLink_message:
     """An instance of a message class with hostile values in every field."""
     args: list[object] = []
-    for name, ftype in zip(cls.fieldnames, cls.fieldtypes, strict=True):
-        length = cls.array_lengths[cls.ordered_fieldnames.index(name)]
-        code = TYPE_CODES[ftype]
+    for code, length in _fields(cls):
         if code == "c":  # char[n]: random bytes
-            args.append(bytes(rng.getrandbits(8) for _ in range(max(length, 1))))
+            args.append(rng.randbytes(max(length, 1)))
         elif length:
             args.append([_random_value(rng, code) for _ in range(length)])
         else:
@@ -68,12 +90,12 @@ def fuzz_frames(n: int, seed: int = 1) -> list[bytes]:
     for k in range(n):
         kind = k % 4
         if kind == 0:
-            frames.append(bytes(rng.getrandbits(8) for _ in range(rng.randint(1, 60))))
+            frames.append(rng.randbytes(rng.randint(1, 60)))
             continue
         try:
             frame = random_message(rng, rng.choice(classes)).pack(mav)
         except Exception:  # a value pymavlink itself refuses to pack: send raw bytes instead
-            frame = b"\xfd" + bytes(rng.getrandbits(8) for _ in range(20))
+            frame = b"\xfd" + rng.randbytes(20)
         if kind == 1:
             frame = frame[: rng.randint(1, max(1, len(frame) - 1))]
         elif kind == 2:
