@@ -8,4 +8,8 @@ python3 -m venv .venv
 .venv/bin/python -m pip install --quiet -e '.[test]'
 bash tools/setup_browser.sh   # Debian chromium for Playwright, npm packages of the page
 .venv/bin/ruff check .
-.venv/bin/python -m pytest "$@"
+# Two workers (pytest-xdist): most flight tests wait on simulated time, not on CPU. The
+# wall-clock-sensitive files and the heavy multi-process ones run in one group, first, on one
+# worker (tests/conftest.py); every other file runs whole on the other. Every test takes free
+# ports and its own temporary directories. `-n 0` runs everything serially.
+.venv/bin/python -m pytest -n 2 --dist loadgroup --no-loadscope-reorder "$@"

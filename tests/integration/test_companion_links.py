@@ -34,7 +34,12 @@ def _start(c: Companion, body: dict) -> str:
 
 
 def _progress(c: Companion, mid: str, at_least: float) -> None:
-    wait_for(lambda: c.mission(mid)["progress"] >= at_least, 60.0, f"progress {at_least}")
+    try:
+        wait_for(lambda: c.mission(mid)["progress"] >= at_least, 60.0, f"progress {at_least}")
+    except TimeoutError as exc:  # say where the mission got stuck
+        m = c.mission(mid)
+        raise AssertionError(f"{exc}: {m['state']} {m['phase']} {m.get('reason')} "
+                             f"{m['events'][-5:]}") from None
 
 
 def test_full_mission_over_serial_57600(sitl_factory) -> None:

@@ -141,7 +141,7 @@ def test_cli_serves_the_api(sitl_factory, tmp_path) -> None:
                 return None
             return h if h["vehicles"][0]["connected"] else None
 
-        h = wait_for(health, 20.0, "the CLI's API")
+        h = wait_for(health, 60.0, "the CLI's API")  # the planners' imports: ~25 s on 2 busy cores
         assert h["vehicles"][0]["sysid"] == 1 and h["gcs_link"] == "none"
         assert "/api/v1/missions" in httpx.get(f"http://127.0.0.1:{port}/openapi.json").json()[
             "paths"]
