@@ -21,6 +21,7 @@ pytest_plugins = ["firmware_sitl.testing"]
 # starve them (the soak's ten vehicles, the signing, crash and demo stacks, the energy bench).
 # Every other file runs whole on whichever worker is free (its module fixtures once).
 WALL_CLOCK_FILES = frozenset({
+    "tests/browser/test_gcs_flight.py",
     "tests/integration/test_bench_energy.py",
     "tests/integration/test_companion_control.py",
     "tests/integration/test_companion_formation.py",
@@ -31,6 +32,7 @@ WALL_CLOCK_FILES = frozenset({
     "tests/integration/test_crash_recovery.py",
     "tests/integration/test_demo.py",
     "tests/integration/test_fault_links.py",
+    "tests/integration/test_gcs_formation.py",
     "tests/integration/test_signing_end_to_end.py",
     "tests/integration/test_sitl_guided.py",
     "tests/integration/test_sitl_robustness.py",
