@@ -25,12 +25,13 @@ DO_JUMP is followed when looking ahead, so a looping mission does not stop at th
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
 
 from firmware_sitl.control import PositionTarget
 from firmware_sitl.estimator import NavEstimate
 from firmware_sitl.navigation import HoldGoal, LineGoal, distance
+from firmware_sitl.rtl import RtlSequence
 from firmware_sitl.types import MissionItem, Severity
+from firmware_sitl.vehicle_view import VehicleView
 from firmware_sitl.wpnav import (
     CirclePath,
     Leg,
@@ -42,9 +43,6 @@ from firmware_sitl.wpnav import (
     leg_speed,
     make_leg,
 )
-
-if TYPE_CHECKING:
-    from firmware_sitl.vehicle import Vehicle
 
 Vec3 = tuple[float, float, float]
 NAV_WAYPOINT, NAV_LOITER_UNLIM, NAV_LOITER_TURNS, NAV_LOITER_TIME = 16, 17, 18, 19
@@ -103,7 +101,7 @@ def validate_items(items: list[MissionItem]) -> str | None:
 class MissionRunner:
     """Executes the vehicle's mission from ``current_seq``; gives the AUTO position target."""
 
-    def __init__(self, v: Vehicle) -> None:
+    def __init__(self, v: VehicleView) -> None:
         self.v = v
         self.current_seq = 0
         self.goal = None
@@ -282,8 +280,6 @@ class MissionRunner:
         c = it.command
         pending, self._pending = self._pending, None
         if c == NAV_RTL:
-            from firmware_sitl.modes import RtlSequence
-
             self._tail = None
             self.goal = RtlSequence(v, est, t_s)
             return
