@@ -19,9 +19,9 @@ def _flying_fleet(n: int) -> Fleet:
     fleet = Fleet([Vehicle(VehicleConfig(sysid=i + 1, seed=i, noise=True)) for i in range(n)])
     fleet.step(500)
     for v in fleet.vehicles:
-        v.set_mode(4)
-        v.arm()
-        v.takeoff(10.0)
+        v.commands.set_mode(4)
+        v.commands.arm()
+        v.commands.takeoff(10.0)
     fleet.step(2500)
     return fleet
 

@@ -1,20 +1,53 @@
-"""The vehicle's telemetry snapshot (built at telemetry rates, never per step)."""
+"""The vehicle's telemetry snapshot (built at telemetry rates, never per step).
+
+``snapshot`` reads a ``TelemetrySource`` (the ``Vehicle`` is one), so this module does not
+import the vehicle: ``vehicle`` -> ``telemetry`` -> ``modes``, one way.
+"""
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING
+from typing import Protocol, runtime_checkable
 
 from firmware_sitl import motors
-from firmware_sitl.types import GeoPoint, Telemetry
-
-if TYPE_CHECKING:
-    from firmware_sitl.vehicle import Vehicle
+from firmware_sitl.airframe import Airframe
+from firmware_sitl.estimator import NavEstimate
+from firmware_sitl.modes import FlightModes
+from firmware_sitl.motors import RotorConstants
+from firmware_sitl.power import Battery
+from firmware_sitl.sensors import GpsFix
+from firmware_sitl.types import GeoPoint, LandedState, MissionItem, Telemetry
 
 NO_FIX = GeoPoint(0.0, 0.0, 0.0)
 
 
-def snapshot(v: Vehicle) -> Telemetry:
+@runtime_checkable
+class TelemetrySource(Protocol):
+    """What a snapshot reads of the vehicle (``Vehicle`` satisfies it)."""
+
+    time_s: float
+    est: NavEstimate
+    home: GeoPoint | None
+    last_gps: GpsFix | None
+    battery: Battery
+    airframe: Airframe
+    rotors: RotorConstants
+    modes: FlightModes
+    armed: bool
+    landed_state: LandedState
+    thrust_cmd_n: float
+    rotor_speeds: tuple[float, float, float, float]
+
+    def ned_to_geodetic(self, ned: tuple[float, float, float]) -> GeoPoint: ...
+
+    def home_ned(self) -> tuple[float, float, float]: ...
+
+    def mission(self) -> tuple[MissionItem, ...]: ...
+
+
+def snapshot(v: TelemetrySource, prearm_ok: bool) -> Telemetry:
+    """The telemetry of ``v`` now; ``prearm_ok``: the pre-arm checks pass
+    (``VehicleCommands.prearm_failure`` is None)."""
     est = v.est
     pos, vel = est.position_ned_m, est.velocity_ned_m_s
     glob = v.ned_to_geodetic(pos)
@@ -61,7 +94,7 @@ def snapshot(v: Vehicle) -> Telemetry:
         motor_pwm_us=tuple([pwm(w, rc) for w in v.rotor_speeds] if v.armed
                            else [1000] * len(v.rotor_speeds)),
         rotor_speed_rad_s=v.rotor_speeds,
-        prearm_ok=v.prearm_failure() is None,
+        prearm_ok=prearm_ok,
         sensors_healthy=fix is not None and fix.fix_type >= 3,
         mission_current_seq=v.modes.mission.current_seq,
         mission_count=len(v.mission()),

@@ -77,7 +77,8 @@ def hover_vehicle(cfg: VehicleConfig, altitude_m: float = 10.0, settle_s: float 
     for name, value in (params or {}).items():
         v.params.set(name, value, persist=False)
     v.step(int(2.0 / v.STEP_S))  # GPS fix, home
-    for result in (v.set_mode(FlightMode.GUIDED), v.arm(), v.takeoff(altitude_m)):
+    cmd = v.commands
+    for result in (cmd.set_mode(FlightMode.GUIDED), cmd.arm(), cmd.takeoff(altitude_m)):
         if not result.accepted:
             raise RuntimeError(f"could not take off: {result.reason}")
     v.step(int((altitude_m / v.params["WPNAV_SPEED_UP"] + settle_s) / v.STEP_S))
@@ -100,7 +101,7 @@ def fly_reference(v: Vehicle, reference: Reference, duration_s: float,
             vel, acc, yaw_rate = (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0
         ref = (origin[0] + p[0], origin[1] + p[1], origin[2] + p[2])
         if i % every == 0:
-            result = v.set_guided_target(GuidedTarget(ref, vel, acc, yaw, yaw_rate))
+            result = v.commands.set_guided_target(GuidedTarget(ref, vel, acc, yaw, yaw_rate))
             if not result.accepted:
                 raise RuntimeError(f"setpoint refused at t = {t:.3f} s: {result.reason}")
         v.step()

@@ -1,9 +1,12 @@
 """One simulated vehicle: physics, sensors, estimator, PD cascade, modes and failsafes at 4 ms.
 
 ``Vehicle.step`` advances the simulation by fixed 4 ms steps (the thesis's attitude-loop period).
-Everything the MAVLink endpoint needs is a method here: commands return a ``CommandResult`` with
-the reason when they refuse, ``telemetry()`` builds a snapshot, ``drain_events()`` hands over the
-operator messages. Deterministic for a given seed. Command checks are in ``commands.py``.
+The MAVLink endpoint reaches the vehicle through ``vehicle.commands`` (``commands.py``'s
+``VehicleCommands``: each command is checked and returns a ``CommandResult`` with the reason when
+it refuses), ``telemetry()`` (a snapshot) and ``drain_events()`` (the operator messages).
+Deterministic for a given seed. The parts are composed, each given the vehicle as the narrow
+interface it needs (``vehicle_view.VehicleView`` for the modes and the mission,
+``commands.CommandTarget``, ``telemetry.TelemetrySource``), so none of them imports this module.
 
 The step's arithmetic runs in two compiled calls (``step_kernels.sense`` before the flight
 modes, ``step_kernels.act`` after them) on one workspace array; the modes, GPS fixes (10 Hz),
@@ -21,7 +24,7 @@ import pymap3d
 
 from firmware_sitl import kernels, motors, rigid_body, step_kernels
 from firmware_sitl.airframe import load_airframe
-from firmware_sitl.commands import CommandsMixin
+from firmware_sitl.commands import VehicleCommands
 from firmware_sitl.control import (
     AttitudeTarget,
     ControlLimits,
@@ -40,6 +43,7 @@ from firmware_sitl.navigation import DescendGoal, LineGoal, SpeedLimits
 from firmware_sitl.params import ParameterStore
 from firmware_sitl.power import Battery, PowerModel
 from firmware_sitl.sensors import GpsFix, Sensors
+from firmware_sitl.telemetry import snapshot
 from firmware_sitl.types import (
     Fence,
     FlightMode,
@@ -50,6 +54,7 @@ from firmware_sitl.types import (
     Severity,
     StatusText,
     StickInput,
+    Telemetry,
     VehicleEvent,
 )
 from firmware_sitl.wind import Wind, WindSettings
@@ -92,7 +97,7 @@ class _Constant:
         obj.__dict__["_consts"] = None
 
 
-class Vehicle(CommandsMixin):
+class Vehicle:
     STEP_S = 0.004
     gains, limits, rotors, body, power_model, _lag = (_Constant() for _ in range(6))
 
@@ -144,6 +149,7 @@ class Vehicle(CommandsMixin):
         self.fence_geometry = FenceGeometry(Fence(), self.origin)
         self._events: list[VehicleEvent] = []
         self.est: NavEstimate = self.estimator.estimate()
+        self.commands = VehicleCommands(self)
 
     # -- the state in step_kernels' array, as tuples of floats ----
     @property
@@ -251,7 +257,7 @@ class Vehicle(CommandsMixin):
             self.est = est = nav_estimate(*_truth(ws))
         if self.home is None and fix is not None and fix.fix_type >= 3:
             # home from the estimate (GPS horizontally, barometer vertically), as at arming
-            self._set_home_point(self.ned_to_geodetic(est.position_ned_m))
+            self.set_home_point(self.ned_to_geodetic(est.position_ned_m))
         # modes -> setpoint -> PD cascade -> rotors -> rigid body
         sp = self.modes.update(t, est, self.sticks, dt)
         kind, values = self._setpoint(sp)
@@ -412,7 +418,7 @@ class Vehicle(CommandsMixin):
         if self._disarm_at is not None and t >= self._disarm_at:
             self._disarm_at = None
             if self.landed and self.armed:
-                self._do_disarm("Landed: disarming")
+                self.disarm_motors("Landed: disarming")
         g = self.modes.goal
         if self.takeoff_in_progress and (not isinstance(g, LineGoal) or g.finished(t, est)):
             self.takeoff_in_progress = False
@@ -446,7 +452,7 @@ class Vehicle(CommandsMixin):
         for action in result.actions:
             self.emit(Severity.CRITICAL, action.reason)
             if action.disarm:
-                self._do_disarm(action.reason)
+                self.disarm_motors(action.reason)
             if action.mode is not None:
                 self.modes.enter(action.mode, est, self.time_s)
                 self.takeoff_in_progress = False
@@ -462,6 +468,29 @@ class Vehicle(CommandsMixin):
         events, self._events = self._events, []
         return events
 
+    # -- state changes the commands make (commands.py checks them first) ----
+    def arm_motors(self) -> None:
+        """Armed from now; a pending landed auto-disarm is cancelled."""
+        self.armed = True
+        self._disarm_at = None
+
+    def disarm_motors(self, reason: str) -> None:
+        self.armed = False
+        self.takeoff_in_progress = False
+        self.emit(Severity.INFO, reason)
+
+    def store_mission(self, items: tuple[MissionItem, ...]) -> None:
+        """The mission AUTO flies (validated by ``VehicleCommands.set_mission``)."""
+        self._mission = items
+
+    def store_fence(self, fence: Fence) -> None:
+        """The fence the failsafes check (validated by ``VehicleCommands.set_fence``)."""
+        self._fence = fence
+        self.fence_geometry = FenceGeometry(fence, self.origin)
+
+    def telemetry(self) -> Telemetry:
+        return snapshot(self, self.commands.prearm_failure() is None)
+
     def home_ned(self) -> tuple[float, float, float]:
         return self._home_ned
 
@@ -475,7 +504,7 @@ class Vehicle(CommandsMixin):
         """WGS-84 of a local NED point (pymap3d, re-anchored; see geodesy.py)."""
         return self._to_geodetic(ned)
 
-    def _set_home_point(self, point: GeoPoint) -> None:
+    def set_home_point(self, point: GeoPoint) -> None:
         self.home = point
         self._home_ned = self.geodetic_to_ned(point.latitude_deg, point.longitude_deg,
                                               point.altitude_amsl_m)

@@ -157,15 +157,16 @@ def fly_auto(spec: MissionSpec, sysid: int, frame: MissionFrame | None = None,
         raise AutoEstimateError("no wall time left in the estimates' budget")
     mission = auto_mission(spec, sysid, frame, start_m)
     v = _vehicle(sysid, mission)
-    result = v.set_mission(mission.items)
+    cmd = v.commands
+    result = cmd.set_mission(mission.items)
     if not result.accepted:
         raise _refused("mission", result.reason, v)
-    while v.prearm_failure() is not None:  # GPS fix and home (~1 s simulated)
+    while cmd.prearm_failure() is not None:  # GPS fix and home (~1 s simulated)
         if v.time_s > GPS_WAIT_S:
-            raise _refused("arming", v.prearm_failure() or "", v)
+            raise _refused("arming", cmd.prearm_failure() or "", v)
         v.step(CHECK_EVERY)
-    for what, command in (("GUIDED", lambda: v.set_mode(FlightMode.GUIDED)),
-                          ("arming", v.arm), ("AUTO", lambda: v.set_mode(FlightMode.AUTO))):
+    for what, command in (("GUIDED", lambda: cmd.set_mode(FlightMode.GUIDED)),
+                          ("arming", cmd.arm), ("AUTO", lambda: cmd.set_mode(FlightMode.AUTO))):
         result = command()
         if not result.accepted:
             raise _refused(what, result.reason, v)

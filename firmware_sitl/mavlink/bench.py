@@ -50,7 +50,8 @@ def _hovering_vehicle():  # a Vehicle at 10 m in GUIDED
     v = Vehicle(VehicleConfig(sysid=1, params_path=None))
     v.params.set("FS_GCS_ENABLE", 0, persist=False)
     v.step(int(5.0 / v.STEP_S))  # GPS fix and home
-    for result in (v.set_mode(FlightMode.GUIDED), v.arm(), v.takeoff(10.0)):
+    cmd = v.commands
+    for result in (cmd.set_mode(FlightMode.GUIDED), cmd.arm(), cmd.takeoff(10.0)):
         if not result.accepted:
             raise RuntimeError(f"bench set-up refused: {result.reason}")
     v.step(int(15.0 / v.STEP_S))

@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from firmware_sitl.types import CommandResult, FlightMode, GeoPoint
 
 if TYPE_CHECKING:
+    from firmware_sitl.commands import VehicleCommands
     from firmware_sitl.vehicle import Vehicle
 
 M = mavlink2
@@ -103,8 +104,8 @@ class CommandService:
             M.MAV_CMD_COMPONENT_ARM_DISARM: self._arm,
             M.MAV_CMD_DO_SET_MODE: self._do_set_mode,
             M.MAV_CMD_NAV_TAKEOFF: self._takeoff,
-            M.MAV_CMD_NAV_LAND: lambda c, ch: _from(self.v.land()),
-            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, ch: _from(self.v.return_to_launch()),
+            M.MAV_CMD_NAV_LAND: lambda c, ch: _from(self.cmd.land()),
+            M.MAV_CMD_NAV_RETURN_TO_LAUNCH: lambda c, ch: _from(self.cmd.return_to_launch()),
             M.MAV_CMD_DO_REPOSITION: self._reposition,
             M.MAV_CMD_DO_SET_HOME: self._set_home,
             M.MAV_CMD_DO_CHANGE_SPEED: self._change_speed,
@@ -126,6 +127,11 @@ class CommandService:
     @property
     def v(self) -> Vehicle:
         return self.ctx.vehicle
+
+    @property
+    def cmd(self) -> VehicleCommands:
+        """The vehicle's command surface (firmware_sitl/commands.py)."""
+        return self.ctx.vehicle.commands
 
     def handle(self, msg: Message, channel: object) -> tuple[Message, Outcome]:
         """Run one COMMAND_LONG/COMMAND_INT; returns the COMMAND_ACK and the outcome."""
@@ -167,8 +173,8 @@ class CommandService:
         if not _finite(c.params[0]):
             return _denied("arm: param1 must be 1 (arm) or 0 (disarm)")
         if c.params[0] > 0.5:
-            return _from(self.v.arm(force=force))
-        return _from(self.v.disarm(force=force))
+            return _from(self.cmd.arm(force=force))
+        return _from(self.cmd.disarm(force=force))
 
     def _do_set_mode(self, c: Command, ch: object) -> Outcome:
         base, custom = c.params[0], c.params[1]
@@ -179,7 +185,7 @@ class CommandService:
     def set_mode(self, custom: float) -> Outcome:
         if not _finite(custom) or int(custom) not in FlightMode._value2member_map_:
             return _denied(f"unknown flight mode {custom}")
-        return _from(self.v.set_mode(FlightMode(int(custom))))
+        return _from(self.cmd.set_mode(FlightMode(int(custom))))
 
     def _relative_alt(self, c: Command) -> float:
         """The command's altitude above home (COMMAND_LONG and GLOBAL frames are AMSL)."""
@@ -195,7 +201,7 @@ class CommandService:
         alt = self._relative_alt(c) if c.is_int and _finite(c.altitude_m) else c.altitude_m
         if not _finite(alt):
             return _denied("takeoff: altitude (param7) missing")
-        return _from(self.v.takeoff(float(alt)))
+        return _from(self.cmd.takeoff(float(alt)))
 
     def _reposition(self, c: Command, ch: object) -> Outcome:
         speed = c.params[0] if _finite(c.params[0]) and c.params[0] > 0 else None
@@ -206,11 +212,11 @@ class CommandService:
         if not (-90 <= lat <= 90 and -180 <= lon <= 180):
             return _denied(f"reposition: {lat}, {lon} is not a position")
         alt = self._relative_alt(c) if _finite(c.altitude_m) else tel.relative_altitude_m
-        return _from(self.v.reposition(lat, lon, alt, speed))
+        return _from(self.cmd.reposition(lat, lon, alt, speed))
 
     def _set_home(self, c: Command, ch: object) -> Outcome:
         if c.params[0] == 1:
-            return _from(self.v.set_home(None))
+            return _from(self.cmd.set_home(None))
         lat, lon, alt = c.latitude_deg, c.longitude_deg, c.altitude_m
         if not (_finite(lat) and _finite(lon) and _finite(alt)) or not (
             -90 <= lat <= 90 and -180 <= lon <= 180
@@ -221,7 +227,7 @@ class CommandService:
             if home is None:
                 return _denied("set home: a relative altitude needs a home position")
             alt += home.altitude_amsl_m
-        return _from(self.v.set_home(GeoPoint(lat, lon, alt)))
+        return _from(self.cmd.set_home(GeoPoint(lat, lon, alt)))
 
     def _change_speed(self, c: Command, ch: object) -> Outcome:
         speed = c.params[1]
@@ -229,16 +235,16 @@ class CommandService:
             return _denied("change speed: speed (param2) is not a number")
         if speed < 0:
             return Outcome(M.MAV_RESULT_ACCEPTED)  # -1: no change
-        return _from(self.v.change_speed(float(speed)))
+        return _from(self.cmd.change_speed(float(speed)))
 
     def _mission_start(self, c: Command, ch: object) -> Outcome:
         first = int(c.params[0]) if _finite(c.params[0]) and c.params[0] > 0 else None
-        return _from(self.v.mission_start(first))
+        return _from(self.cmd.mission_start(first))
 
     def _set_current(self, c: Command, ch: object) -> Outcome:
         if not _finite(c.params[0]) or c.params[0] < 0:
             return _denied("set mission current: param1 must be a sequence number")
-        return _from(self.v.set_mission_current(int(c.params[0])))
+        return _from(self.cmd.set_mission_current(int(c.params[0])))
 
     def _set_interval(self, c: Command, ch: object) -> Outcome:
         msg_id, us = c.params[0], c.params[1]

@@ -83,11 +83,11 @@ class VehicleEndpoint:
             {
                 M.MAV_MISSION_TYPE_MISSION: MissionStore(self._mission_items, self._put_mission),
                 M.MAV_MISSION_TYPE_FENCE: fence_store(
-                    v.fence, v.set_fence, lambda text: self._say(None, text)),
+                    v.fence, v.commands.set_fence, lambda text: self._say(None, text)),
                 M.MAV_MISSION_TYPE_RALLY: MissionStore(lambda: self._rally, self._put_rally),
             },
             current_seq=lambda: self.telemetry().mission_current_seq,
-            set_current=v.set_mission_current,
+            set_current=v.commands.set_mission_current,
             say=self._say,
         )
         self._dispatch = {
@@ -181,7 +181,7 @@ class VehicleEndpoint:
         self._report_rejections()
         if self._sticks_wall is not None and time.monotonic() - self._sticks_wall > STICK_TIMEOUT_S:
             self._sticks_wall = None
-            self.vehicle.set_sticks(None)
+            self.vehicle.commands.set_sticks(None)
         if flush:
             self._flush()
         else:
@@ -258,7 +258,7 @@ class VehicleEndpoint:
 
     def _on_heartbeat(self, ch: Channel, msg: Message) -> None:
         if msg.type == M.MAV_TYPE_GCS:
-            self.vehicle.gcs_heartbeat()
+            self.vehicle.commands.gcs_heartbeat()
 
     def _on_command(self, ch: Channel, msg: Message) -> None:
         ack, outcome = self.commands.handle(msg, ch)
@@ -300,7 +300,7 @@ class VehicleEndpoint:
         except sp.SetpointError as exc:
             self._refuse_setpoint(ch, str(exc))
             return
-        result: CommandResult = self.vehicle.set_guided_target(target)
+        result: CommandResult = self.vehicle.commands.set_guided_target(target)
         if not result.accepted:
             self._refuse_setpoint(ch, result.reason)
 
@@ -314,7 +314,7 @@ class VehicleEndpoint:
             self._refuse_setpoint(ch, str(exc))
             return
         self._sticks_wall = time.monotonic() if sticks is not None else None
-        self.vehicle.set_sticks(sticks)
+        self.vehicle.commands.set_sticks(sticks)
 
     def _on_request_data_stream(self, ch: Channel, msg: Message) -> None:
         if msg.req_stream_id in STREAM_GROUPS:
@@ -346,7 +346,7 @@ class VehicleEndpoint:
         if item.frame in (0, 5):
             home = self.home()
             alt = alt - home.altitude_amsl_m if home is not None else alt
-        result = self.vehicle.reposition(
+        result = self.vehicle.commands.reposition(
             item.latitude_deg, item.longitude_deg, alt, None)
         ack = M.MAV_MISSION_ACCEPTED if result.accepted else M.MAV_MISSION_ERROR
         ch.send(M.MAVLink_mission_ack_message(
@@ -411,7 +411,7 @@ class VehicleEndpoint:
         return (home_item,) + items[1:]
 
     def _put_mission(self, items: list[MissionItem]) -> CommandResult:
-        return self.vehicle.set_mission(items)
+        return self.vehicle.commands.set_mission(items)
 
     def _put_rally(self, items: list[MissionItem]) -> CommandResult:
         bad = [it.seq for it in items if it.command != M.MAV_CMD_NAV_RALLY_POINT]

@@ -59,10 +59,10 @@ def _independent_flight(spec: MissionSpec) -> tuple[float, float]:
               for k, w in enumerate(wps)]
     items.append(MissionItem(len(items), 21, 3, (0, 0, 0, 0), wps[-1].lat_deg,
                              wps[-1].lon_deg, 0.0))
-    assert v.set_mission(items).accepted
+    assert v.commands.set_mission(items).accepted
     v.step(int(2.0 / v.STEP_S))
-    assert v.set_mode(FlightMode.GUIDED).accepted and v.arm().accepted
-    assert v.set_mode(FlightMode.AUTO).accepted
+    assert v.commands.set_mode(FlightMode.GUIDED).accepted and v.commands.arm().accepted
+    assert v.commands.set_mode(FlightMode.AUTO).accepted
     t0, e0 = v.time_s, v.battery.state.energy_used_wh
     while v.armed and v.time_s - t0 < 300.0:
         v.step(25)

@@ -28,8 +28,8 @@ def _energy_until(v: Vehicle, done, timeout_s: float) -> tuple[float, float]:
 def test_take_off_and_land_energy_match_the_sitl(height_m: float) -> None:
     v = Vehicle(VehicleConfig(noise=False))
     v.step(int(2.0 / v.STEP_S))
-    assert v.set_mode(FlightMode.GUIDED).accepted and v.arm().accepted
-    assert v.takeoff(height_m).accepted
+    assert v.commands.set_mode(FlightMode.GUIDED).accepted and v.commands.arm().accepted
+    assert v.commands.takeoff(height_m).accepted
     up_wh, up_s = _energy_until(
         v, lambda: abs(-v.true_position_ned_m[2] - height_m) < 0.05
         and abs(v.x[5]) < 0.05, 60.0)
@@ -37,7 +37,7 @@ def test_take_off_and_land_energy_match_the_sitl(height_m: float) -> None:
     # the spin-up transient off the ground is not in the planner's climb law: 0.006 Wh at 1.5 m
     assert planned_up.energy_wh == pytest.approx(up_wh, rel=0.05, abs=0.008), (up_s, up_wh)
     v.step(int(2.0 / v.STEP_S))
-    assert v.land().accepted
+    assert v.commands.land().accepted
     down_wh, down_s = _energy_until(v, lambda: not v.armed, 120.0)
     planned_down = fp.total_wh(fp.landing(height_m))
     assert planned_down == pytest.approx(down_wh, rel=0.03, abs=0.005), (down_s, down_wh)

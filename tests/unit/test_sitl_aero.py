@@ -183,9 +183,9 @@ def test_vehicle_is_deterministic_in_turbulence():
         v.params.set("SIM_WIND_SPD", 4.0, persist=False)
         v.params.set("SIM_WIND_TURB", 1.5, persist=False)
         v.step(500)
-        v.set_mode(4)
-        v.arm()
-        v.takeoff(5.0)
+        v.commands.set_mode(4)
+        v.commands.arm()
+        v.commands.takeoff(5.0)
         v.step(1500)
         return v.x
 

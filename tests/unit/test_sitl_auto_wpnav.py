@@ -40,10 +40,10 @@ def fly_mission(extra: list[tuple[int, tuple[float, float] | None, tuple]], para
         else:
             g = v.ned_to_geodetic((ne[0], ne[1], 0.0))
             items.append(MissionItem(2 + i, cmd, 3, prm, g.latitude_deg, g.longitude_deg, ALT_M))
-    result = v.set_mission(items)
+    result = v.commands.set_mission(items)
     assert result.accepted, result.reason
-    assert v.set_mode(FlightMode.LOITER).accepted and v.arm().accepted
-    assert v.mission_start().accepted
+    assert v.commands.set_mode(FlightMode.LOITER).accepted and v.commands.arm().accepted
+    assert v.commands.mission_start().accepted
     rows, reached = [], []
     for _ in range(int(t_max_s / v.STEP_S)):
         v.step()
@@ -190,7 +190,7 @@ def test_loiter_unlimited_holds_and_delay_waits_before_the_next_item():
     assert v.modes.mission.current_seq == 5 and not v.modes.mission.finished
     late = t > t[-1] - 20.0
     assert np.hypot(p[late, 0] - 60, p[late, 1]).max() < 0.1  # held at the loiter point
-    assert v.set_mission_current(6).accepted  # the GCS moves the mission on
+    assert v.commands.set_mission_current(6).accepted  # the GCS moves the mission on
     v.step(int(20 / v.STEP_S))
     assert math.hypot(v.true_position_ned_m[0] - 80, v.true_position_ned_m[1]) < 1.0
 

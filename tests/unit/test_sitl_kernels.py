@@ -182,14 +182,14 @@ def test_fused_step_matches_the_dataclass_chain():
             v.step()
 
     run(300)
-    assert v.set_mode(FlightMode.GUIDED).accepted and v.arm().accepted
+    assert v.commands.set_mode(FlightMode.GUIDED).accepted and v.commands.arm().accepted
     run(10)
-    assert v.takeoff(5.0).accepted
+    assert v.commands.takeoff(5.0).accepted
     run(1500)
-    v.set_sticks(StickInput(roll=0.1, pitch=0.1, throttle=0.5))
-    assert v.set_mode(FlightMode.ALT_HOLD).accepted
+    v.commands.set_sticks(StickInput(roll=0.1, pitch=0.1, throttle=0.5))
+    assert v.commands.set_mode(FlightMode.ALT_HOLD).accepted
     run(250)
-    assert v.set_mode(FlightMode.STABILIZE).accepted
+    assert v.commands.set_mode(FlightMode.STABILIZE).accepted
     run(100)
     assert {"PositionTarget", "AltHoldSetpoint", "AttitudeTarget", "disarmed"} <= seen
 
@@ -216,6 +216,7 @@ def flight_digest(noise: bool, steps: int = 15000) -> tuple[str, Vehicle]:
     from firmware_sitl.types import MissionItem
 
     v = Vehicle(VehicleConfig(noise=noise, seed=3))
+    cmd = v.commands
     # ACC_MAX_XY as it was when the digests were taken (main later raised its default to 7)
     for name, value in (("SIM_WIND_SPD", 4.0), ("SIM_WIND_DIR", 60.0), ("SIM_WIND_TURB", 1.5),
                         ("ACC_MAX_XY", 5.0)):
@@ -223,17 +224,17 @@ def flight_digest(noise: bool, steps: int = 15000) -> tuple[str, Vehicle]:
     h = hashlib.sha256()
     for i in range(steps):
         if i == 500:
-            assert v.set_mode(FlightMode.GUIDED).accepted and v.arm().accepted
-            assert v.takeoff(10.0).accepted
+            assert cmd.set_mode(FlightMode.GUIDED).accepted and cmd.arm().accepted
+            assert cmd.takeoff(10.0).accepted
         elif i == 2500:
             g = v.ned_to_geodetic((60.0, 20.0, 0.0))
-            assert v.reposition(g.latitude_deg, g.longitude_deg, 12.0, 10.0).accepted
+            assert cmd.reposition(g.latitude_deg, g.longitude_deg, 12.0, 10.0).accepted
         elif i == 5000:
-            v.set_sticks(StickInput(roll=0.1, pitch=-0.1, throttle=0.55, yaw=0.2))
-            assert v.set_mode(FlightMode.ALT_HOLD).accepted
+            cmd.set_sticks(StickInput(roll=0.1, pitch=-0.1, throttle=0.55, yaw=0.2))
+            assert cmd.set_mode(FlightMode.ALT_HOLD).accepted
         elif i == 5750:
-            v.set_sticks(StickInput(roll=-0.05, pitch=0.05, throttle=0.5))
-            assert v.set_mode(FlightMode.STABILIZE).accepted
+            cmd.set_sticks(StickInput(roll=-0.05, pitch=0.05, throttle=0.5))
+            assert cmd.set_mode(FlightMode.STABILIZE).accepted
         elif i == 6000:
             home = v.home
             items = [MissionItem(0, 16, 0, (0, 0, 0, 0), home.latitude_deg, home.longitude_deg,
@@ -242,11 +243,11 @@ def flight_digest(noise: bool, steps: int = 15000) -> tuple[str, Vehicle]:
                 g = v.ned_to_geodetic((n, e, 0.0))
                 items.append(MissionItem(1 + k, 16, 3, (0, 0, 0, 0), g.latitude_deg,
                                          g.longitude_deg, 10.0))
-            assert v.set_mission(items).accepted
-            v.set_sticks(None)
-            assert v.set_mode(FlightMode.LOITER).accepted and v.mission_start(1).accepted
+            assert cmd.set_mission(items).accepted
+            cmd.set_sticks(None)
+            assert cmd.set_mode(FlightMode.LOITER).accepted and cmd.mission_start(1).accepted
         elif i == 9750:
-            assert v.land().accepted
+            assert cmd.land().accepted
         v.step()
         h.update(struct.pack("<13d", *v.x))
         e = v.est

@@ -42,10 +42,10 @@ def horizontal_m(a, b) -> float:
 def test_rth_climbs_20_m_flies_home_lands_and_disarms_with_noise():
     v = hover_vehicle(VehicleConfig(noise=True, seed=11), altitude_m=5.0, settle_s=2.0)
     home = v.home_ned()
-    assert v.set_guided_target(GuidedTarget(position_ned_m=(30.0, -20.0, home[2] - 5.0)))
+    assert v.commands.set_guided_target(GuidedTarget(position_ned_m=(30.0, -20.0, home[2] - 5.0)))
     assert fly_until(v, lambda: horizontal_m(v.est.position_ned_m, (30, -20)) < 1.0, 40)
     v.drain_events()
-    assert v.return_to_launch().accepted
+    assert v.commands.return_to_launch().accepted
     peak_up = 0.0
     for _ in range(1200):  # up to 120 s
         v.step(25)
@@ -66,25 +66,25 @@ def test_arming_checks_say_why():
     v = Vehicle(VehicleConfig(noise=False))
     v.params.set("SIM_GPS_DISABLE", 1)
     v.step(750)
-    v.set_mode(FlightMode.STABILIZE)
-    r = v.arm()
+    v.commands.set_mode(FlightMode.STABILIZE)
+    r = v.commands.arm()
     assert not r.accepted and "GPS" in r.reason
     v.params.set("SIM_GPS_DISABLE", 0)
     v.params.set("BATT_ARM_VOLT", 13.0)
     v.step(250)
-    r = v.arm()
+    r = v.commands.arm()
     assert not r.accepted and "battery" in r.reason
     v.params.set("BATT_ARM_VOLT", 11.0)
-    assert v.set_mode(FlightMode.RTL).accepted
-    r = v.arm()
+    assert v.commands.set_mode(FlightMode.RTL).accepted
+    r = v.commands.arm()
     assert not r.accepted and "not armable" in r.reason
-    assert v.set_mode(FlightMode.GUIDED).accepted and v.arm().accepted
-    assert v.takeoff(5).accepted
+    assert v.commands.set_mode(FlightMode.GUIDED).accepted and v.commands.arm().accepted
+    assert v.commands.takeoff(5).accepted
     v.step(2000)
-    assert not v.disarm().accepted  # flying
-    assert v.disarm(force=True).accepted
+    assert not v.commands.disarm().accepted  # flying
+    assert v.commands.disarm(force=True).accepted
     v.step(10)
-    r = v.arm()
+    r = v.commands.arm()
     assert not r.accepted and "not landed" in r.reason
 
 
@@ -92,7 +92,7 @@ def test_gcs_heartbeat_loss_triggers_rtl_only_after_a_gcs_was_seen():
     v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
     v.step(int(10 / v.STEP_S))  # no GCS ever: no failsafe
     assert v.modes.mode == FlightMode.GUIDED
-    v.gcs_heartbeat()
+    v.commands.gcs_heartbeat()
     v.drain_events()
     v.step(int(4.9 / v.STEP_S))
     assert v.modes.mode == FlightMode.GUIDED
@@ -103,7 +103,7 @@ def test_gcs_heartbeat_loss_triggers_rtl_only_after_a_gcs_was_seen():
 
 def test_stale_guided_stream_falls_back_to_loiter():
     v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
-    assert v.set_guided_target(GuidedTarget(velocity_ned_m_s=(1.0, 0.0, 0.0))).accepted
+    assert v.commands.set_guided_target(GuidedTarget(velocity_ned_m_s=(1.0, 0.0, 0.0))).accepted
     v.drain_events()
     v.step(int(2.9 / v.STEP_S))
     assert v.modes.mode == FlightMode.GUIDED
@@ -111,8 +111,8 @@ def test_stale_guided_stream_falls_back_to_loiter():
     assert v.modes.mode == FlightMode.LOITER
     assert any("stale" in t and "LOITER" in t for t in texts(v))
     # a position target alone does not go stale
-    v.set_mode(FlightMode.GUIDED)
-    v.set_guided_target(GuidedTarget(position_ned_m=(0.0, 0.0, -5.0)))
+    v.commands.set_mode(FlightMode.GUIDED)
+    v.commands.set_guided_target(GuidedTarget(position_ned_m=(0.0, 0.0, -5.0)))
     v.step(int(5 / v.STEP_S))
     assert v.modes.mode == FlightMode.GUIDED
 
@@ -143,11 +143,11 @@ def test_geofence_breach_triggers_rtl(breach):
         target = (50.0, 0.0, -5.0)
     else:
         o = v.ned_to_geodetic((20.0, 0.0, 0.0))
-        v.set_fence(Fence(exclusion_circles=(FenceCircle(o.latitude_deg, o.longitude_deg,
+        v.commands.set_fence(Fence(exclusion_circles=(FenceCircle(o.latitude_deg, o.longitude_deg,
                                                          5.0),)))
         target = (40.0, 0.0, -5.0)
     v.drain_events()
-    v.set_guided_target(GuidedTarget(position_ned_m=target))
+    v.commands.set_guided_target(GuidedTarget(position_ned_m=target))
     assert fly_until(v, lambda: v.modes.mode == FlightMode.RTL, 40), texts(v)
     assert any("Fence breach" in t for t in texts(v))
     top = 0.0
@@ -176,16 +176,16 @@ def test_bad_setpoints_and_commands_are_refused_and_never_reach_the_motors():
         GuidedTarget(velocity_ned_m_s=(1.0, 0.0, 0.0), yaw_rate_rad_s=1e6),
     ]
     for t in bad:
-        r = v.set_guided_target(t)
+        r = v.commands.set_guided_target(t)
         assert not r.accepted and r.reason
-    assert not v.takeoff(math.nan).accepted
-    assert not v.reposition(math.nan, 26.0, 10.0).accepted
-    assert not v.reposition(95.0, 26.0, 10.0).accepted
-    assert not v.change_speed(-1.0).accepted
-    assert not v.set_mode(99).accepted
-    assert not v.set_mission([MissionItem(0, 16), MissionItem(1, 16, 3, (0, 0, 0, 0),
+    assert not v.commands.takeoff(math.nan).accepted
+    assert not v.commands.reposition(math.nan, 26.0, 10.0).accepted
+    assert not v.commands.reposition(95.0, 26.0, 10.0).accepted
+    assert not v.commands.change_speed(-1.0).accepted
+    assert not v.commands.set_mode(99).accepted
+    assert not v.commands.set_mission([MissionItem(0, 16), MissionItem(1, 16, 3, (0, 0, 0, 0),
                                                               math.nan, 26.0, 10.0)]).accepted
-    v.set_sticks(StickInput(roll=math.nan))
+    v.commands.set_sticks(StickInput(roll=math.nan))
     assert v.sticks is None
     v.step(int(3 / v.STEP_S))
     assert all(math.isfinite(w) and w > 0 for w in v.rotor_speeds)
@@ -196,23 +196,23 @@ def test_bad_setpoints_and_commands_are_refused_and_never_reach_the_motors():
 
 def test_stabilize_alt_hold_loiter_from_sticks():
     v = hover_vehicle(VehicleConfig(noise=False), altitude_m=10.0, settle_s=1.0)
-    assert v.set_mode(FlightMode.ALT_HOLD).accepted
+    assert v.commands.set_mode(FlightMode.ALT_HOLD).accepted
     d0 = v.est.position_ned_m[2]
-    v.set_sticks(StickInput(roll=0.3, throttle=0.5))
+    v.commands.set_sticks(StickInput(roll=0.3, throttle=0.5))
     v.step(int(3 / v.STEP_S))
     assert abs(v.est.position_ned_m[2] - d0) < 0.5  # altitude held while rolling
     assert v.est.velocity_ned_m_s[1] > 1.0  # rolling right flies east
-    assert v.set_mode(FlightMode.LOITER).accepted
-    v.set_sticks(StickInput(throttle=0.5))
+    assert v.commands.set_mode(FlightMode.LOITER).accepted
+    v.commands.set_sticks(StickInput(throttle=0.5))
     v.step(int(6 / v.STEP_S))
     p = v.est.position_ned_m
     v.step(int(5 / v.STEP_S))
     assert horizontal_m(v.est.position_ned_m, p) < 0.3  # GPS fixed-point flight
-    v.set_sticks(StickInput(pitch=1.0, throttle=0.5))
+    v.commands.set_sticks(StickInput(pitch=1.0, throttle=0.5))
     v.step(int(4 / v.STEP_S))
     assert v.est.velocity_ned_m_s[0] > 3.0  # full forward stick flies north at ~LOIT_SPEED
-    assert v.set_mode(FlightMode.STABILIZE).accepted
-    v.set_sticks(StickInput(throttle=0.5))
+    assert v.commands.set_mode(FlightMode.STABILIZE).accepted
+    v.commands.set_sticks(StickInput(throttle=0.5))
     v.step(int(1 / v.STEP_S))
     assert abs(v.true_euler_rad[0]) < 0.05 and not v.landed
 
@@ -229,9 +229,9 @@ def test_auto_mission_takeoff_waypoints_hold_and_land():
              MissionItem(3, 178, 3, (1.0, 3.0, -1, 0)),
              MissionItem(4, 16, 3, (0, 0, 0, 0), wp[1].latitude_deg, wp[1].longitude_deg, 0.0),
              MissionItem(5, 21, 3)]
-    assert v.set_mission(items).accepted
-    assert v.set_mode(FlightMode.LOITER).accepted and v.arm().accepted
-    assert v.mission_start().accepted
+    assert v.commands.set_mission(items).accepted
+    assert v.commands.set_mode(FlightMode.LOITER).accepted and v.commands.arm().accepted
+    assert v.commands.mission_start().accepted
     reached: list[int] = []
     for _ in range(1500):
         v.step(25)
@@ -248,9 +248,9 @@ def test_position_free_items_in_mission_frame_and_home_altitude_before_arming():
     v = Vehicle(VehicleConfig(noise=True, seed=0))
     v.step(750)
     # QGC writes RTL (and LAND here) in MAV_FRAME_MISSION (2)
-    assert v.set_mission([MissionItem(0, 16), MissionItem(1, 22, 3, altitude_m=10.0),
+    assert v.commands.set_mission([MissionItem(0, 16), MissionItem(1, 22, 3, altitude_m=10.0),
                           MissionItem(2, 21, 2), MissionItem(3, 20, 2)]).accepted
-    assert not v.set_mission([MissionItem(0, 16), MissionItem(1, 16, 2, (0, 0, 0, 0),
+    assert not v.commands.set_mission([MissionItem(0, 16), MissionItem(1, 16, 2, (0, 0, 0, 0),
                                                               44.4, 26.0, 10.0)]).accepted
     # home comes from the estimate (baro altitude), so the vehicle reads ~0 m on the ground
     assert abs(v.telemetry().relative_altitude_m) < 0.5

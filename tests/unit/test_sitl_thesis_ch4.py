@@ -98,7 +98,7 @@ def test_hover_thrust_equals_weight_and_power_is_about_190_w():
 
 def test_free_fall_with_motors_off():
     v = hover_vehicle(VehicleConfig(noise=False), altitude_m=60.0, settle_s=3.0)
-    assert v.disarm(force=True).accepted
+    assert v.commands.disarm(force=True).accepted
     v.step(75)  # 0.3 s: the motors spin down (30 ms lag)
     assert max(v.rotor_speeds) < 20.0
     vd0, d0 = v.true_velocity_ned_m_s[2], v.true_position_ned_m[2]
