@@ -32,8 +32,12 @@ WRONG_IMPORTS = {
     "gcs/_wrong.py": "ecoswarm.faultproxy",  # services know no harness
     "companion/planning/_wrong_cycle.py": "companion.planning.registry",
 }
-# and the import that closes a circle: scenario (types) back up to the registry
-CYCLE_EDIT = ("companion/planning/scenario.py", "import companion.planning._wrong_cycle")
+# and the imports that close a circle: scenario (types) back up to the registry; the flight
+# modes back up to the vehicle that composes them (vehicle -> modes -> vehicle)
+CYCLE_EDITS = {
+    "companion/planning/scenario.py": "import companion.planning._wrong_cycle",
+    "firmware_sitl/modes.py": "import firmware_sitl.vehicle",
+}
 
 
 def _root_packages() -> list[str]:
@@ -60,15 +64,16 @@ def test_a_forbidden_import_breaks_the_contracts(tmp_path: Path) -> None:
                         ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
     for module, imported in WRONG_IMPORTS.items():
         (tmp_path / module).write_text(f'"""A deliberately wrong import."""\nimport {imported}\n')
-    path, line = CYCLE_EDIT
-    target = tmp_path / path
-    target.write_text(target.read_text() + f"\n{line}  # deliberately wrong\n")
+    for path, line in CYCLE_EDITS.items():
+        target = tmp_path / path
+        target.write_text(target.read_text() + f"\n{line}  # deliberately wrong\n")
     shutil.copy(PYPROJECT, tmp_path / "pyproject.toml")
     run = _lint_imports(tmp_path)
     out = run.stdout + run.stderr
     assert run.returncode != 0, out
     assert "arrows point down BROKEN" in out, out
     assert "no import circles in companion.planning BROKEN" in out, out
+    assert "no import circles in firmware_sitl BROKEN" in out, out
     for module, imported in WRONG_IMPORTS.items():
         if "cycle" not in module:
             importer = module.removesuffix(".py").replace("/", ".")
