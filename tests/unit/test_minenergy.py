@@ -194,6 +194,15 @@ def test_the_plan_keeps_the_tilt_limit_in_wind_and_refuses_a_wind_it_cannot_hold
         plan = plan_min_energy(square(250.0), EnergyLimits(15.0, 4.0, max_tilt_deg=tilt),
                                wind_enu_m_s=wind)
         assert _tilt_deg(plan, wind) <= tilt + 0.3
+    # only the pieces that tilt too much are slowed: the leg into the wind (east, y ≈ 0),
+    # not the leg with it (west, y ≈ 250), which keeps cruising
+    tr = plan.trajectory
+    speed = np.linalg.norm(tr.velocity_m_s, axis=1)
+    into = (np.abs(tr.position_m[:, 1]) < 1.0) & (tr.position_m[:, 0] > 60) & \
+        (tr.position_m[:, 0] < 190)
+    with_it = (np.abs(tr.position_m[:, 1] - 250.0) < 1.0) & (tr.position_m[:, 0] > 60) & \
+        (tr.position_m[:, 0] < 190)
+    assert np.median(speed[with_it]) > np.median(speed[into]) + 2.0
     loose = plan_min_energy(square(250.0), EnergyLimits(15.0, 4.0, max_tilt_deg=60.0),
                             wind_enu_m_s=wind)
     assert _tilt_deg(loose, wind) > 20.3  # the bound is what holds it, not the other limits

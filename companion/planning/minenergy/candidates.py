@@ -11,11 +11,15 @@ a_max 4 m/s² (the planned part, from 1.5 m above home, landing below the last w
 minimum acceleration in the corridor 1.43 / 2.63 / 4.81 Wh, the NLP 1.86 / 3.28 / 5.60 Wh.
 
 ``polynomial_candidate`` plans one order in the corridor, limit-tight (allocation
-"per_segment"), slows it uniformly while the climb or descent rate exceeds its limit, then
-slows it uniformly until the thrust's tilt stays within the limit (drag on the airspeed
-included: a 15 m/s cruise into a 5 m/s wind already tilts 31°), then
-picks the uniform time stretch k ≥ 1 of least energy (``energy_time_scale``; capped by the time
-budget), and samples it like the NLP's output so that ``plan.py`` compares like with like.
+"per_segment"); inside the corridor's knot insertion it lengthens only the pieces that climb
+or descend too fast or tilt too much (drag on the airspeed included: a 15 m/s cruise into a
+5 m/s wind already tilts 31°), so a turn into the wind slows that turn, not the survey; what
+is left over is a uniform stretch; then it picks the uniform time stretch k ≥ 1 of least
+energy (``energy_time_scale``; capped by the time budget), and samples it like the NLP's
+output so that ``plan.py`` compares like with like. Measured (trajectory part, 5 m/s wind from
+30°): survey20 7.43 → 7.25 Wh, climb3d 2.17 → 2.07 Wh, L 1.43 → 1.41 Wh against one uniform
+tilt stretch; survey20 calm 6.935 → 6.947 Wh and square250 in wind +0.2 % (the pieces slowed
+for the tilt change the shape).
 Frames and units: ENU metres, seconds.
 """
 
@@ -34,7 +38,7 @@ from companion.planning.polynomial import PiecewisePolynomial, min_derivative_tr
 
 CANDIDATE_ORDERS = (2,)  # minimum acceleration: min jerk and min snap never won (docs/energy.md)
 ENERGY_DT_S = 0.05  # sampling of the energy the time-scale search minimises
-STEEP_ROUNDS = 6  # re-timings of the pieces that climb or descend too fast
+RETIME_ROUNDS = 6  # re-timings of the pieces that climb, descend or tilt too much
 MAX_TILT_STRETCH = 8.0  # slowest uniform stretch tried for the tilt limit
 
 
@@ -51,20 +55,23 @@ def _vertical_ratio(poly: PiecewisePolynomial, lim: SpeedLimits) -> float:
     return max(1.0, float(vz.max()) / lim.climb_max_m_s, float(-vz.min()) / lim.descent_max_m_s)
 
 
-def _slow_steep_pieces(poly: PiecewisePolynomial, knots_m: np.ndarray, order: int,
-                       lim: SpeedLimits) -> PiecewisePolynomial:
-    """Lengthen only the pieces whose climb or descent rate is over its limit (a climb along
-    the first leg, a descent along the last), re-solving through the same knots; a |v| or |a|
-    peak the re-timing moves over its limit is brought back by a small uniform stretch, what
-    is left of the vertical excess by the caller's."""
-    for _ in range(STEEP_ROUNDS):
+def _slow_pieces(poly: PiecewisePolynomial, knots_m: np.ndarray, order: int,
+                 lim: SpeedLimits, model: PowerModel, wind: np.ndarray) -> PiecewisePolynomial:
+    """Lengthen only the pieces over a limit that slowing cures — a climb or descent rate (a
+    climb along the first leg, a descent along the last) or the thrust's tilt (a turn into the
+    wind, drag on the airspeed) — re-solving through the same knots, so the rest of the flight
+    keeps its speed; a |v| or |a| peak the re-timing moves over its limit is brought back by a
+    small uniform stretch, what is left of the excess by the caller's."""
+    for _ in range(RETIME_ROUNDS):
         times = poly.segment_times_s
         ratio = np.ones(times.size)
         for j in range(times.size):
             t = poly.knot_times_s[j] + np.linspace(0.0, times[j], 33)
-            vz = poly.sample(t, 1)[:, 2]
-            ratio[j] = max(1.0, float(vz.max()) / lim.climb_max_m_s,
-                           float(-vz.min()) / lim.descent_max_m_s)
+            _, vel, acc, _ = poly.sample_all(t)
+            ratio[j] = max(1.0, float(vel[:, 2].max()) / lim.climb_max_m_s,
+                           float(-vel[:, 2].min()) / lim.descent_max_m_s,
+                           least_tilt_stretch(lambda k, v=vel, a=acc: tilt_rad(
+                               v / k, a / (k * k), model, wind), lim.max_tilt_rad))
         if ratio.max() <= 1.0 + 1e-3:
             return poly
         trial = min_derivative_trajectory(knots_m, times * np.where(ratio > 1.0, ratio * 1.02,
@@ -131,7 +138,8 @@ def polynomial_candidate(points_m: np.ndarray, order: int, lim: SpeedLimits, cor
     """(trajectory, energy Wh, time stretch) of one order; raises PlanningError."""
     plan = plan_in_corridor(points_m, order, lim.v_max_m_s, lim.a_max_m_s2, corridor_m,
                             allocation="per_segment",
-                            retime=lambda p, knots: _slow_steep_pieces(p, knots, order, lim))
+                            retime=lambda p, knots: _slow_pieces(p, knots, order, lim, model,
+                                                                 wind))
     poly = plan.trajectory
     vertical = _vertical_ratio(poly, lim)  # what the re-timing left over: a uniform stretch
     climb_stretch = vertical * 1.01 if vertical > 1.0 else 1.0
