@@ -309,8 +309,9 @@ class MissionRun(threading.Thread):
                 err = float(np.linalg.norm(p - np.array(ref.sample(tau).position_m)))
                 mon.trace.append((t_meas, tau, err))
                 if not self.replanner.busy:
-                    mon.add_error(t_meas, err)
-                    if not mon.near_stall(t_meas):  # the host held the streamer, not the wind
+                    stalled = mon.near_stall(t_meas)
+                    mon.add_error(err, stalled)
+                    if not stalled:  # the host held the streamer, not the wind
                         self.replanner.check_deviation(sysid, err, t_meas, tau)
                 for obs in self._obstacle_shapes:
                     self.min_clear = min(self.min_clear, point_distance(obs, p[:2]))

@@ -95,9 +95,10 @@ class VehicleMonitor:
         """Whether vehicle time ``measured_s`` lies in a stall window (or its recovery)."""
         return any(a <= measured_s <= b for a, b in self._stalls)
 
-    def add_error(self, measured_s: float, err_m: float) -> None:
+    def add_error(self, err_m: float, near_stall: bool) -> None:
+        """One tracking error (m); ``near_stall`` as ``near_stall`` said for its sample."""
         self.stats.add(err_m)
-        if not self.near_stall(measured_s):
+        if not near_stall:
             self.unstalled.add(err_m)
 
     def reset_log(self) -> None:

@@ -49,10 +49,14 @@ def energy_wh(poly: PiecewisePolynomial, model: PowerModel, wind: np.ndarray) ->
     return float(np.sum(0.5 * (p[1:] + p[:-1]) * np.diff(t)) / 3600.0)
 
 
+def _vertical_excess(vz: np.ndarray, lim: SpeedLimits) -> float:
+    """How far (≥ 1) vertical speeds (m/s) exceed the climb and descent limits."""
+    return max(1.0, float(vz.max()) / lim.climb_max_m_s, float(-vz.min()) / lim.descent_max_m_s)
+
+
 def _vertical_ratio(poly: PiecewisePolynomial, lim: SpeedLimits) -> float:
     t = np.linspace(0.0, poly.duration_s, max(200, int(poly.duration_s * 100)))
-    vz = poly.sample(t, 1)[:, 2]
-    return max(1.0, float(vz.max()) / lim.climb_max_m_s, float(-vz.min()) / lim.descent_max_m_s)
+    return _vertical_excess(poly.sample(t, 1)[:, 2], lim)
 
 
 def _slow_pieces(poly: PiecewisePolynomial, knots_m: np.ndarray, order: int,
@@ -68,10 +72,8 @@ def _slow_pieces(poly: PiecewisePolynomial, knots_m: np.ndarray, order: int,
         for j in range(times.size):
             t = poly.knot_times_s[j] + np.linspace(0.0, times[j], 33)
             _, vel, acc, _ = poly.sample_all(t)
-            ratio[j] = max(1.0, float(vel[:, 2].max()) / lim.climb_max_m_s,
-                           float(-vel[:, 2].min()) / lim.descent_max_m_s,
-                           least_tilt_stretch(lambda k, v=vel, a=acc: tilt_rad(
-                               v / k, a / (k * k), model, wind), lim.max_tilt_rad))
+            ratio[j] = max(_vertical_excess(vel[:, 2], lim),
+                           least_tilt_stretch(vel, acc, model, wind, lim.max_tilt_rad))
         if ratio.max() <= 1.0 + 1e-3:
             return poly
         trial = min_derivative_trajectory(knots_m, times * np.where(ratio > 1.0, ratio * 1.02,
@@ -91,10 +93,15 @@ def tilt_rad(vel: np.ndarray, acc: np.ndarray, model: PowerModel, wind: np.ndarr
     return float(np.max(np.arctan2(np.linalg.norm(f[..., :2], axis=-1), f[..., 2])))
 
 
-def least_tilt_stretch(tilt_at, limit_rad: float) -> float:
-    """Least uniform time stretch k in [1, MAX_TILT_STRETCH] (bisection to 0.5 %) with
-    ``tilt_at(k) ≤ limit_rad``: slower means less drag and less acceleration. Raises
-    Infeasible when even the slowest stretch needs more (a wind the vehicle cannot hold)."""
+def least_tilt_stretch(vel: np.ndarray, acc: np.ndarray, model: PowerModel, wind: np.ndarray,
+                       limit_rad: float) -> float:
+    """Least uniform time stretch k in [1, MAX_TILT_STRETCH] (bisection to 0.5 %) after which
+    these samples (ground velocity v/k, acceleration a/k²) tilt at most ``limit_rad``: slower
+    means less drag and less acceleration. Raises Infeasible when even the slowest stretch
+    needs more (a wind the vehicle cannot hold)."""
+    def tilt_at(k: float) -> float:
+        return tilt_rad(vel / k, acc / (k * k), model, wind)
+
     if tilt_at(1.0) <= limit_rad:
         return 1.0
     if tilt_at(MAX_TILT_STRETCH) > limit_rad:
@@ -106,12 +113,6 @@ def least_tilt_stretch(tilt_at, limit_rad: float) -> float:
         mid = float(np.sqrt(lo * hi))
         lo, hi = (lo, mid) if tilt_at(mid) <= limit_rad else (mid, hi)
     return hi
-
-
-def _poly_tilt(poly: PiecewisePolynomial, model: PowerModel, wind: np.ndarray):
-    t = np.linspace(0.0, 1.0, max(400, int(poly.duration_s * 50)))
-    _, vel, acc, _ = poly.sample_all(t * poly.duration_s)
-    return lambda k: tilt_rad(vel / k, acc / (k * k), model, wind)
 
 
 def sampled(poly: PiecewisePolynomial) -> SampledTrajectory:
@@ -144,7 +145,9 @@ def polynomial_candidate(points_m: np.ndarray, order: int, lim: SpeedLimits, cor
     vertical = _vertical_ratio(poly, lim)  # what the re-timing left over: a uniform stretch
     climb_stretch = vertical * 1.01 if vertical > 1.0 else 1.0
     poly = poly.scaled(climb_stretch)
-    tilt = least_tilt_stretch(_poly_tilt(poly, model, wind), lim.max_tilt_rad)
+    t = np.linspace(0.0, 1.0, max(400, int(poly.duration_s * 50))) * poly.duration_s
+    _, vel, acc, _ = poly.sample_all(t)
+    tilt = least_tilt_stretch(vel, acc, model, wind, lim.max_tilt_rad)
     poly = poly.scaled(tilt)
     k, e = energy_time_scale(poly, lambda p: energy_wh(p, model, wind))
     if budget_s is not None and poly.duration_s * k > budget_s:

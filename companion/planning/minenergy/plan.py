@@ -39,7 +39,6 @@ from companion.planning.minenergy.candidates import (
     least_tilt_stretch,
     polynomial_candidate,
     sampled,
-    tilt_rad,
     waypoint_times,
 )
 from companion.planning.minenergy.path import BlendedPath, build_path, polyline_distance_m
@@ -297,8 +296,7 @@ def _nlp_plan(path: BlendedPath, st, pts: np.ndarray, lim, model: PowerModel,
     prof = solve_speed(st, lim, model, warm, wind, budget, limit_s)
     law, stretch = fit_limits(path, time_law(st, prof.b_m2_s2), lim)
     grid = sample(path, law, CHECK_HZ)
-    tilt = least_tilt_stretch(lambda k: tilt_rad(grid.velocity_m_s / k,
-                                                  grid.acceleration_m_s2 / (k * k), model, wind),
+    tilt = least_tilt_stretch(grid.velocity_m_s, grid.acceleration_m_s2, model, wind,
                               lim.max_tilt_rad)
     law, stretch = (law.stretched(tilt), stretch * tilt) if tilt > 1.0 else (law, stretch)
     tr = sample(path, law, SAMPLE_HZ)
