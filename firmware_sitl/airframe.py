@@ -99,13 +99,22 @@ class Sensors:
     mag_noise_rad: float
     baro_noise_m: float
     baro_rate_hz: float
-    gps_rate_hz: float
-    gps_horizontal_sigma_m: float
-    gps_vertical_sigma_m: float
-    gps_correlation_time_s: float
-    gps_white_noise_m: float
-    gps_velocity_noise_m_s: float
-    gps_satellites: int
+
+
+@dataclass(frozen=True, slots=True)
+class GpsReceiver:
+    """One GPS receiver the airframe can carry: its error process (``sensors.py``: a slowly
+    varying Gauss-Markov error per NED axis plus white noise) and what it reports."""
+
+    rate_hz: float
+    horizontal_sigma_m: float  # per axis, 1 sigma, of the slowly varying error
+    vertical_sigma_m: float
+    correlation_time_s: float
+    white_noise_m: float  # per fix, per axis
+    velocity_noise_m_s: float
+    satellites: int
+    fix_type: int  # GPS_FIX_TYPE it reports: 3 3D fix, 5 RTK float, 6 RTK fixed
+    accuracy_h_m: float  # the horizontal accuracy it reports (GPS_RAW_INT h_acc, eph)
 
 
 @dataclass(frozen=True, slots=True)
@@ -117,6 +126,17 @@ class Airframe:
     aero: Aero
     battery: Battery
     sensors: Sensors
+    gps_fitted: str  # the receiver flown unless a vehicle asks for another
+    gps_receivers: tuple[tuple[str, GpsReceiver], ...]
+
+    def gps(self, name: str | None = None) -> GpsReceiver:
+        """The receiver ``name`` (default: the fitted one); AirframeError names the known ones."""
+        name = self.gps_fitted if name is None else name
+        for known, receiver in self.gps_receivers:
+            if known == name:
+                return receiver
+        raise AirframeError(f"gps receiver {name!r} is not in airframe {self.name!r}: "
+                            f"known {[k for k, _ in self.gps_receivers]}")
 
     @property
     def weight_n(self) -> float:
@@ -147,6 +167,19 @@ def _section(cls: type, raw: dict[str, Any], where: str) -> Any:
             raise AirframeError(f"{where}.{f.name} = {value!r} is not a finite number")
         values[f.name] = value
     return cls(**values)
+
+
+def _gps_section(raw: dict[str, Any]) -> dict[str, Any]:
+    """``[gps]``: ``fitted = "NAME"`` and one ``[gps.NAME]`` table per receiver."""
+    fitted = raw.get("fitted")
+    if not isinstance(fitted, str):
+        raise AirframeError("gps.fitted must name the receiver flown, e.g. \"neo_m8\"")
+    tables = {k: v for k, v in raw.items() if k != "fitted"}
+    if not tables or not all(isinstance(v, dict) for v in tables.values()):
+        raise AirframeError("gps: one [gps.NAME] table per receiver, besides fitted")
+    receivers = tuple((name, _section(GpsReceiver, table, f"gps.{name}"))
+                      for name, table in tables.items())
+    return {"gps_fitted": fitted, "gps_receivers": receivers}
 
 
 def _validate(af: Airframe) -> None:
@@ -182,6 +215,16 @@ def _validate(af: Airframe) -> None:
         raise AirframeError("battery OCV curve must be increasing in state of charge")
     if sorted(af.rotor.spin_direction) != [-1, -1, 1, 1]:
         raise AirframeError("rotor.spin_direction needs two +1 and two -1 entries")
+    for name, r in af.gps_receivers:
+        if min(r.rate_hz, r.correlation_time_s) <= 0 or min(
+                r.horizontal_sigma_m, r.vertical_sigma_m, r.white_noise_m,
+                r.velocity_noise_m_s, r.accuracy_h_m) < 0:
+            raise AirframeError(f"gps.{name}: rate and correlation time must be > 0, the "
+                                "sigmas and the accuracy >= 0")
+        if r.fix_type not in (3, 4, 5, 6):
+            raise AirframeError(f"gps.{name}.fix_type = {r.fix_type}: a receiver with a fix "
+                                "reports 3 (3D), 4 (DGPS), 5 (RTK float) or 6 (RTK fixed)")
+    af.gps()  # the fitted receiver is one of them
 
 
 def load_airframe(name: str = "f450", directory: Path = AIRFRAME_DIR) -> Airframe:
@@ -189,7 +232,7 @@ def load_airframe(name: str = "f450", directory: Path = AIRFRAME_DIR) -> Airfram
     path = directory / f"{name}.toml"
     with path.open("rb") as f:
         raw = tomllib.load(f)
-    expected = {"frame", "rotor", "power", "aero", "battery", "sensors"}
+    expected = {"frame", "rotor", "power", "aero", "battery", "sensors", "gps"}
     if raw.keys() != expected:
         raise AirframeError(f"{path}: sections must be exactly {sorted(expected)}")
     af = Airframe(
@@ -200,6 +243,7 @@ def load_airframe(name: str = "f450", directory: Path = AIRFRAME_DIR) -> Airfram
         aero=_section(Aero, raw["aero"], "aero"),
         battery=_section(Battery, raw["battery"], "battery"),
         sensors=_section(Sensors, raw["sensors"], "sensors"),
+        **_gps_section(raw["gps"]),
     )
     _validate(af)
     return af

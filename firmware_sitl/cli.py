@@ -104,6 +104,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="set a parameter at start (not persisted); repeatable")
     p.add_argument("--seed", type=int, default=0, help="noise seed of instance 0 (+i)")
     p.add_argument("--no-noise", action="store_true", help="ideal sensors")
+    p.add_argument("--gps", default=None, metavar="RECEIVER",
+                   help="GPS receiver from the airframe file: neo_m8 (fitted) or zed_f9p_rtk")
     p.add_argument("--duration", type=float, default=None, help="stop after this sim time (s)")
     p.add_argument("--ready-file", type=Path, default=None, help="write the ports here (JSON)")
     p.add_argument("--log-level", default="WARNING", help="Python logging level (WARNING)")
@@ -145,6 +147,7 @@ def _stored_key(store: KeyStore, sysid: int) -> bytes:
 
 
 def _build(args: argparse.Namespace) -> list[VehicleEndpoint]:
+    from firmware_sitl.airframe import AirframeError
     from firmware_sitl.vehicle import Vehicle, VehicleConfig
 
     home = _home(args.home)
@@ -159,9 +162,13 @@ def _build(args: argparse.Namespace) -> list[VehicleEndpoint]:
         state = None if args.no_persist else args.state_dir
         params_path = state / f"params_sysid{sysid}.json" if state else None
         key_path = state / f"signing_sysid{sysid}.key" if state else None
-        vehicle = Vehicle(VehicleConfig(sysid=sysid, home=_east_of(home, i * args.spacing),
-                                        seed=args.seed + i,
-                                        noise=not args.no_noise, params_path=params_path))
+        try:
+            vehicle = Vehicle(VehicleConfig(sysid=sysid, home=_east_of(home, i * args.spacing),
+                                            seed=args.seed + i,
+                                            noise=not args.no_noise, params_path=params_path,
+                                            gps_receiver=args.gps))
+        except AirframeError as exc:
+            raise CliError(f"--gps: {exc}") from None
         for name, value in overrides:
             try:
                 vehicle.params.set(name, value, persist=False)

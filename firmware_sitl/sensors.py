@@ -1,4 +1,5 @@
-"""Sensor models: MPU6050 IMU, HMC5883L heading, MS5611 barometer, NEO-M8 GPS over WGS-84.
+"""Sensor models: MPU6050 IMU, HMC5883L heading, MS5611 barometer, the airframe's GPS receiver
+(NEO-M8 by default, a ZED-F9P with RTK as the option) over WGS-84.
 
 Noise is seedable (numpy ``default_rng(seed)``, drawn in blocks so the 250 Hz path is cheap)
 and can be switched off (``noise=False``): then every
@@ -6,7 +7,8 @@ reading is exact, GPS included. GPS error is a slowly varying second-order Gauss
 (a first-order one of correlation time ``gps_correlation_time_s`` seen through a 20 s lag, so it
 is smooth: atmosphere and multipath change the solution gradually) plus a little white noise:
 that is how a NEO-M8 wanders, ~2 m horizontal RMS but only decimetres from one minute to the
-next, without the step-to-step jumps a first-order process would add at 10 Hz. Geodesy goes
+next, without the step-to-step jumps a first-order process would add at 10 Hz; the RTK receiver
+the same process at centimetres. Geodesy goes
 through pymap3d (in ``geodesy.py``).
 """
 
@@ -35,7 +37,7 @@ class GpsFix:
     instead of a geodetic round trip at every 10 Hz fix."""
 
     time_s: float
-    fix_type: int  # GPS_FIX_TYPE: 0 no GPS, 1 no fix, 3 3D fix
+    fix_type: int  # GPS_FIX_TYPE: 0 no GPS, 1 no fix, 3 3D fix, 6 RTK fixed
     satellites: int
     position_ned_m: tuple[float, float, float]
     velocity_ned_m_s: tuple[float, float, float]
@@ -169,20 +171,22 @@ def gps_error(block, next_block, state, drive, err, a, q, lag, sigma_h, sigma_v,
 class Sensors:
     """Produces sensor readings from the true state at each sensor's own rate."""
 
-    def __init__(self, af: Airframe, origin: GeoPoint, seed: int, noise: bool) -> None:
+    def __init__(self, af: Airframe, origin: GeoPoint, seed: int, noise: bool,
+                 gps_receiver: str | None = None) -> None:
         s = af.sensors
         self.cfg = s
+        self.gps_receiver = gr = af.gps(gps_receiver)
         self.origin = origin
         self.noise = noise
         self.rng = _Normals(seed)
         g = self.rng.gauss
         self.gyro_bias = tuple(g(0.0, s.gyro_bias_rad_s) if noise else 0.0 for _ in range(3))
         self.accel_bias = tuple(g(0.0, s.accel_bias_m_s2) if noise else 0.0 for _ in range(3))
-        self.gps_period_s = 1.0 / s.gps_rate_hz
+        self.gps_period_s = 1.0 / gr.rate_hz
         self.baro_period_s = 1.0 / s.baro_rate_hz
         self._gps_drive = np.array(
-            [g(0.0, s.gps_horizontal_sigma_m), g(0.0, s.gps_horizontal_sigma_m),
-             g(0.0, s.gps_vertical_sigma_m)] if noise else [0.0, 0.0, 0.0])  # m, NED
+            [g(0.0, gr.horizontal_sigma_m), g(0.0, gr.horizontal_sigma_m),
+             g(0.0, gr.vertical_sigma_m)] if noise else [0.0, 0.0, 0.0])  # m, NED
         self._gps_error = self._gps_drive.copy()  # m, NED
         self._next_gps_s = 0.0
         self.gps_enabled = True
@@ -222,19 +226,19 @@ class Sensors:
             return GpsFix(time_s, 0, 0, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
         if time_s < self.gps_first_fix_s:
             return GpsFix(time_s, 1, 3, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 99.99, 99.99)
-        vel = vel_ned
+        vel, gr = vel_ned, self.gps_receiver
         if self.noise:
-            s, r = self.cfg, self.rng
-            a = math.exp(-self.gps_period_s / s.gps_correlation_time_s)
+            r = self.rng
+            a = math.exp(-self.gps_period_s / gr.correlation_time_s)
             q = math.sqrt(1.0 - a * a)
             lag = self.gps_period_s / GPS_SMOOTHING_S
             n0, n1, n2, v0, v1, v2 = gps_error(
                 r.block, r.next_block, r.state, self._gps_drive, self._gps_error, a, q, lag,
-                s.gps_horizontal_sigma_m, s.gps_vertical_sigma_m, s.gps_white_noise_m,
-                s.gps_velocity_noise_m_s, *ned_m, *vel)
+                gr.horizontal_sigma_m, gr.vertical_sigma_m, gr.white_noise_m,
+                gr.velocity_noise_m_s, *ned_m, *vel)
             r.after_compiled()
             n, vel = (n0, n1, n2), (v0, v1, v2)
         else:
             n = ned_m
-        eph = 0.9 if self.noise else 0.5
-        return GpsFix(time_s, 3, self.cfg.gps_satellites, n, vel, eph, 1.5 * eph)
+        eph = gr.accuracy_h_m if self.noise else min(gr.accuracy_h_m, 0.5)
+        return GpsFix(time_s, gr.fix_type, gr.satellites, n, vel, eph, 1.5 * eph)

@@ -77,6 +77,7 @@ class VehicleConfig:
     noise: bool = True  # False: ideal sensors, the controller flies on the true state
     params_path: Path | None = None
     airframe: str = "f450"
+    gps_receiver: str | None = None  # one of the airframe's [gps.NAME]; None: the fitted one
     gains: str = "spirala"  # the flight set; "linie" is the thesis line set (yaw zeta 0.025)
     initial_yaw_rad: float = 0.0
 
@@ -127,7 +128,7 @@ class Vehicle:
         self._to_geodetic = NedToGeodetic(cfg.home)
         self.home: GeoPoint | None = None
         self._home_ned = (0.0, 0.0, 0.0)
-        self.sensors = Sensors(af, cfg.home, cfg.seed, cfg.noise)
+        self.sensors = Sensors(af, cfg.home, cfg.seed, cfg.noise, cfg.gps_receiver)
         self.params.on_change(lambda _n, _v: self._apply_params())
         self._apply_params()
         self.estimator = Estimator(cfg.home, cfg.initial_yaw_rad)

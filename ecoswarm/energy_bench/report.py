@@ -196,6 +196,9 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="SPD[,FROM_DEG[,TURB]]",
                    help="the windy case (5,30,0: 5 m/s from 30°); 0 flies calm only")
     p.add_argument("--repeats", type=int, default=1, help="flights per cell; medians (1)")
+    p.add_argument("--gps", default=None, metavar="RECEIVER",
+                   help="the airframe's GPS receiver to fly: neo_m8 (fitted; ~2 m) or "
+                        "zed_f9p_rtk (RTK fixed; ~1 cm), firmware_sitl/airframes/f450.toml")
     p.add_argument("--profile-mission", default=None,
                    help="mission of the speed/power plot (square250, or the first flown)")
     return p
@@ -243,11 +246,11 @@ def main(argv: list[str] | None = None) -> int:
     print(f"bench energy: {len(missions)} missions × {len(winds)} wind × {len(planners)} "
           f"planners × {args.repeats} at {args.speedup:g}×", file=sys.stderr, flush=True)
     rows = run_matrix(missions, planners, winds, args.repeats, args.speedup, profile_mission,
-                      progress)
+                      progress, gps=args.gps)
     settings = {"commit": _commit(), "speedup": args.speedup, "repeats": args.repeats,
                 "wall_s": time.monotonic() - t0, "missions": [m.name for m in missions],
                 "planners": planners, "winds": [w.label for w in winds],
-                "auto_params": AUTO_PLANNERS}
+                "auto_params": AUTO_PLANNERS, "gps": args.gps or "neo_m8"}
     md = write_report(rows, args.out, settings)
     print(md)
     print(f"\nwritten: {args.out}/energy.md, energy.json, energy.png, profile.png "

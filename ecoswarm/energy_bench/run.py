@@ -100,7 +100,7 @@ def time_limit_s(mission: Mission, planner: str) -> float:
 
 
 def fly_one(mission: Mission, planner: str, wind: Wind, repeat: int, speedup: float,
-            keep_profile: bool = False) -> Flight:
+            keep_profile: bool = False, gps: str | None = None) -> Flight:
     t0 = time.monotonic()
     rec = Flight(mission.name, wind.label, planner, repeat, "ok")
     params = dict(BASE_PARAMS)
@@ -111,7 +111,7 @@ def fly_one(mission: Mission, planner: str, wind: Wind, repeat: int, speedup: fl
         params.update(wind.params())
     params.update(AUTO_PLANNERS.get(planner, {}))
     try:
-        with InProcessSitl(speedup, params, seed=repeat) as sitl:
+        with InProcessSitl(speedup, params, seed=repeat, gps=gps) as sitl:
             if sitl.unknown_params:
                 rec.notes.append("SITL lacks " + ", ".join(sitl.unknown_params))
             limit = time_limit_s(mission, planner)
@@ -187,9 +187,11 @@ def median_flight(flights: list[Flight]) -> Flight:
 
 def run_matrix(missions: list[Mission], planners: list[str], winds: list[Wind], repeats: int,
                speedup: float, profile_mission: str | None,
-               progress: Callable[[Flight], None] = lambda f: None) -> list[Flight]:
+               progress: Callable[[Flight], None] = lambda f: None,
+               gps: str | None = None) -> list[Flight]:
     """Every combination, repeated; returns one median row per (mission, wind, planner).
-    A planner found "not available" once is not tried again."""
+    A planner found "not available" once is not tried again. ``gps``: the airframe's GPS
+    receiver to fly (None: the fitted one)."""
     rows: list[Flight] = []
     unavailable: dict[str, str] = {}
     for mission in missions:
@@ -204,7 +206,7 @@ def run_matrix(missions: list[Mission], planners: list[str], winds: list[Wind], 
                 for r in range(repeats):
                     f = fly_one(mission, planner, wind, r, speedup,
                                 keep_profile=(mission.name == profile_mission and
-                                              wind.speed_m_s == 0 and r == 0))
+                                              wind.speed_m_s == 0 and r == 0), gps=gps)
                     flights.append(f)
                     progress(f)
                     if f.status == "not available":

@@ -87,8 +87,9 @@ class InProcessSitl:
     """A fresh vehicle on a free TCP port, its server running in a daemon thread."""
 
     def __init__(self, speedup: float, params: Mapping[str, float], seed: int = 0,
-                 home: GeoPoint = THESIS_HOME, noise: bool = True) -> None:
-        self.vehicle = Vehicle(VehicleConfig(sysid=1, home=home, seed=seed, noise=noise))
+                 home: GeoPoint = THESIS_HOME, noise: bool = True, gps: str | None = None) -> None:
+        self.vehicle = Vehicle(VehicleConfig(sysid=1, home=home, seed=seed, noise=noise,
+                                             gps_receiver=gps))
         self.unknown_params: list[str] = []
         for name, value in params.items():
             if name in self.vehicle.params:

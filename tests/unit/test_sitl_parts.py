@@ -117,3 +117,36 @@ def test_pacer_keeps_simulated_time_at_the_speedup():
     assert fast.wait_until(1e6) == 0.0 and len(slept) == 1
     with pytest.raises(ValueError):
         Pacer(0.0)
+
+
+def test_gps_receivers_of_the_airframe(tmp_path: Path):
+    """The fitted NEO-M8 wanders by metres, the RTK ZED-F9P by centimetres and reports an RTK
+    fixed solution; an unknown receiver, or a fitted one the file lacks, is named."""
+    from firmware_sitl.sensors import Sensors
+    from firmware_sitl.types import GeoPoint
+
+    af = load_airframe()
+    assert af.gps().fix_type == 3 and af.gps("zed_f9p_rtk").fix_type == 6
+    home = GeoPoint(44.4, 26.1, 80.0)
+    worst = {}
+    for name in ("neo_m8", "zed_f9p_rtk"):
+        errors = []
+        for seed in range(5):
+            s = Sensors(af, home, seed, noise=True, gps_receiver=name)
+            for k in range(600):  # 60 s at 10 Hz, standing still at (10, -5, -20) m NED
+                fix = s.gps(2.0 + 0.1 * k, (10.0, -5.0, -20.0), (0.0, 0.0, 0.0))
+                if fix is not None:
+                    e = fix.position_ned_m
+                    errors.append(math.hypot(e[0] - 10.0, e[1] + 5.0))
+                    assert fix.fix_type == af.gps(name).fix_type
+        worst[name] = max(errors)
+    assert worst["zed_f9p_rtk"] < 0.1 and worst["neo_m8"] > 0.5
+    with pytest.raises(AirframeError, match="'zed_f9p'.*known"):
+        Sensors(af, home, 0, noise=True, gps_receiver="zed_f9p")
+    text = (Path(__file__).parents[2] / "firmware_sitl/airframes/f450.toml").read_text()
+    (tmp_path / "nogps.toml").write_text(text.replace('fitted = "neo_m8"', 'fitted = "m9n"'))
+    with pytest.raises(AirframeError, match="'m9n'"):
+        load_airframe("nogps", tmp_path)
+    (tmp_path / "badfix.toml").write_text(text.replace("fix_type = 6", "fix_type = 2"))
+    with pytest.raises(AirframeError, match="fix_type = 2"):
+        load_airframe("badfix", tmp_path)
