@@ -154,7 +154,8 @@ def write_report(rows: list[Flight], out: Path, settings: dict) -> str:
     text = ["# bench energy", "",
             f"Commit {settings['commit']}; speed-up {settings['speedup']:g}×; repeats "
             f"{settings['repeats']} (medians); limits v_max {V_MAX_M_S:g} m/s, a_max "
-            f"{A_MAX_M_S2:g} m/s²; SITL noise on; wall {settings['wall_s']:.0f} s.", "",
+            f"{A_MAX_M_S2:g} m/s²; SITL noise on, GPS receiver "
+            f"{settings.get('gps', 'neo_m8')}; wall {settings['wall_s']:.0f} s.", "",
             "Energy and duration: from arming to touchdown, the SITL battery's integrated "
             "energy read in-process. Distances: true position. Track RMS: true position against "
             "the streamed reference (includes the estimator's GPS error) / the companion's own "

@@ -1,6 +1,9 @@
 """`ecoswarm bench energy --quick`, end to end on one small mission: AUTO and one companion
 planner flown in the in-process SITL (noise on) with a real companion process. Checks that
-the report is written and its figures are sane and finite; no timing assertions."""
+the report is written and its figures are sane and finite; no timing assertions. With the RTK
+receiver (GPS error ~1 cm, so the true position is what the vehicle flies on) `minenergy` keeps
+issue 11's bounds on the true position: corridor_m + 0.5 from the polyline, waypoint_radius_m +
+0.5 of every waypoint, and at most 0.90x the energy of AUTO."""
 
 from __future__ import annotations
 
@@ -38,3 +41,19 @@ def test_bench_energy_quick_square40(tmp_path, capsys) -> None:
     assert (tmp_path / "energy.md").read_text().count("| square40 |") == 2
     assert (tmp_path / "energy.png").stat().st_size > 0
     assert (tmp_path / "profile.png").stat().st_size > 0
+
+
+def test_bench_energy_minenergy_rtk_true_position_bounds(tmp_path) -> None:
+    code = main(["--only", "square40,auto,minenergy,calm", "--gps", "zed_f9p_rtk",
+                 "--out", str(tmp_path), "--speedup", "6"])
+    assert code == 0
+    report = json.loads((tmp_path / "energy.json").read_text())
+    assert report["settings"]["gps"] == "zed_f9p_rtk"
+    flights = {f["planner"]: f for f in report["flights"]}
+    auto, me = flights["auto"], flights["minenergy"]
+    assert auto["status"] == "ok" and me["status"] == "ok", (auto, me)
+    assert me["gps_error_max_m"] < 0.3, me  # the RTK receiver, not the NEO-M8
+    corridor_m, waypoint_radius_m = 2.0, 1.0  # the scenario's defaults the bench flies
+    assert me["max_off_polyline_xy_m"] <= corridor_m + 0.5, me
+    assert me["max_wp_miss_m"] <= waypoint_radius_m + 0.5, me
+    assert me["energy_wh"] <= 0.90 * auto["energy_wh"], (me["energy_wh"], auto["energy_wh"])
