@@ -30,21 +30,23 @@ class Part:
 
 
 def parts(instances: int, speedup: float, gcs_port: int,
-          signing_keys: Path | None = None) -> list[Part]:
+          signing_keys: Path | None = None, tls: bool = False) -> list[Part]:
     autopilots: list[str] = []
     for i in range(instances):
         autopilots += ["--autopilot", f"tcp:127.0.0.1:{5760 + 10 * i}"]
-    if signing_keys is not None:  # the same key store for all three
-        return [Part(p.name, p.module, (*p.args, "--signing-keys", str(signing_keys)))
-                for p in parts(instances, speedup, gcs_port)]
+    # the same key store for all three; HTTPS with the GCS's kept self-signed certificate
+    signing = ("--signing-keys", str(signing_keys)) if signing_keys is not None else ()
+    https = ("--tls-self-signed",) if tls else ()
     return [
         Part("sitl", "firmware_sitl.cli",
-             ("--instances", str(instances), "--speedup", str(speedup), "--spacing", "5")),
+             ("--instances", str(instances), "--speedup", str(speedup), "--spacing", "5",
+              *signing)),
         Part("companion", "companion.cli",
-             (*autopilots, "--gcs", "udp:127.0.0.1:14550", "--api", "127.0.0.1:8100")),
+             (*autopilots, "--gcs", "udp:127.0.0.1:14550", "--api", "127.0.0.1:8100",
+              *signing)),
         Part("gcs", "gcs.cli", ("--host", "127.0.0.1", "--port", str(gcs_port),
                                 "--link", "udpin:127.0.0.1:14550",
-                                "--companion", "http://127.0.0.1:8100")),
+                                "--companion", "http://127.0.0.1:8100", *signing, *https)),
     ]
 
 
@@ -73,6 +75,9 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--signing", action="store_true",
                     help=f"MAVLink 2 signing: one key per vehicle in {DEMO_KEYS} (made on "
                          "first run), shared by SITL, companion and GCS")
+    ap.add_argument("--tls", action="store_true",
+                    help="the GCS on https with its self-signed certificate (made once in "
+                         "its state dir; the SHA-256 fingerprint is printed)")
     args = ap.parse_args(argv)
     procs: list[tuple[Part, subprocess.Popen]] = []
     # one fresh companion API token for this run, shared by companion and GCS through the
@@ -80,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
     token = secrets.token_urlsafe(32)
     env = dict(os.environ, ECOSWARM_COMPANION_API_TOKEN=token, ECOSWARM_GCS_COMPANION_TOKEN=token)
     keys = _signing_keys(args.instances) if args.signing else None
-    for part in parts(args.instances, args.speedup, args.port, keys):
+    for part in parts(args.instances, args.speedup, args.port, keys, args.tls):
         if not _available(part.module):
             print(f"ecoswarm demo: {part.name} is not built yet ({part.module}); skipping",
                   file=sys.stderr)
@@ -94,7 +99,8 @@ def main(argv: list[str] | None = None) -> int:
     names = ", ".join(p.name for p, _ in procs)
     print(f"\necoswarm demo running ({names}).")
     if any(p.name == "gcs" for p, _ in procs):
-        print(f"  Ground station: http://127.0.0.1:{args.port}/  (first log-in: admin / admin,"
+        print(f"  Ground station: {'https' if args.tls else 'http'}://127.0.0.1:{args.port}/"
+              "  (first log-in: admin / admin,"
               " you will be asked to change it)")
     for i in range(args.instances):
         print(f"  SITL vehicle {i + 1}: MAVLink TCP 127.0.0.1:{5760 + 10 * i}"

@@ -25,6 +25,7 @@ from gcs.login_limit import LimitConfig, LoginLimiter
 from gcs.telemetry.commands import Commander
 from gcs.telemetry.hub import TelemetryHub, load_signing_keys
 from gcs.tlog import FlightRecorder
+from gcs.tls import resolve_tls
 
 API = "/api/v1"
 
@@ -32,6 +33,7 @@ API = "/api/v1"
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     companion_token = settings.resolved_companion_token()  # a bad token file fails here
+    tls = resolve_tls(settings)  # a bad certificate or key, or clashing options, fail here
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
@@ -63,6 +65,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Browser ground control station: vehicles, commands, missions, "
                               "plan preview, execution, files, flight logs.")
     app.state.settings = settings
+    app.state.tls = tls  # gcs.tls.TlsFiles or None: what `ecoswarm gcs` gives uvicorn
     app.state.login_limiter = LoginLimiter(LimitConfig(
         settings.login_max_failures_per_user, settings.login_max_failures_per_address,
         settings.login_window_s))
@@ -70,7 +73,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(CORSMiddleware, allow_origins=settings.cors_origins,
                        allow_methods=["GET", "POST", "PUT", "PATCH", "DELETE"],
                        allow_headers=["Authorization", "Content-Type"], max_age=600)
-    app.add_middleware(SecurityHeaders, tile_url=settings.tile_url)
+    app.add_middleware(SecurityHeaders, tile_url=settings.tile_url,
+                       hsts_max_age_s=settings.hsts_max_age_s)
 
     @app.exception_handler(GcsError)
     async def _gcs_error(_: Request, exc: GcsError) -> JSONResponse:

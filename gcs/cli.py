@@ -25,6 +25,16 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tile-url", default=None, help="map tiles; '' for the offline grid only")
     p.add_argument("--signing-keys", default=None, metavar="DIR",
                    help="MAVLink 2 key store (sysid<N>.key), shared with companion and SITL")
+    p.add_argument("--tls-cert", default=None, metavar="FILE",
+                   help="serve HTTPS with this PEM certificate (chain); needs --tls-key")
+    p.add_argument("--tls-key", default=None, metavar="FILE",
+                   help="the certificate's unencrypted PEM private key")
+    p.add_argument("--tls-self-signed", action="store_true", default=None,
+                   help="serve HTTPS with a self-signed certificate made once and kept in "
+                        "<state dir>/tls; its SHA-256 fingerprint is printed")
+    p.add_argument("--tls-name", action="append", default=None, metavar="NAME",
+                   help="another host name or address for the self-signed certificate "
+                        "(besides localhost, 127.0.0.1, this host's name); repeatable")
     p.add_argument("--log-level", default="warning")
     return p
 
@@ -36,7 +46,10 @@ def main(argv: list[str] | None = None) -> int:
                                    "companion_token_file": a.companion_token_file,
                                    "database_url": a.database_url,
                                    "state_dir": a.state_dir, "tile_url": a.tile_url,
-                                   "signing_keys": a.signing_keys}.items()
+                                   "signing_keys": a.signing_keys,
+                                   "tls_cert_file": a.tls_cert, "tls_key_file": a.tls_key,
+                                   "tls_self_signed": a.tls_self_signed,
+                                   "tls_names": a.tls_name}.items()
                  if v is not None}
     settings = Settings(**overrides)
     if settings.signing_keys is not None:
@@ -55,16 +68,22 @@ def main(argv: list[str] | None = None) -> int:
     from ecoswarm_common.log_redact import uvicorn_log_config
     from gcs.app import create_app
 
-    print(f"ecoswarm gcs on http://{settings.host}:{settings.port}/  links: "
-          f"{', '.join(settings.links)}  database: "
-          f"{make_url(settings.resolved_database_url).render_as_string(hide_password=True)}")
     try:
         app = create_app(settings)
-    except ValueError as exc:  # e.g. an unreadable companion token file
+    except ValueError as exc:  # an unreadable companion token file, a bad TLS file (TlsError)
         print(f"ecoswarm gcs: {exc}", file=sys.stderr)
         return 2
+    tls = app.state.tls
+    print(f"ecoswarm gcs on {'https' if tls else 'http'}://{settings.host}:{settings.port}/  "
+          f"links: {', '.join(settings.links)}  database: "
+          f"{make_url(settings.resolved_database_url).render_as_string(hide_password=True)}")
+    if tls:
+        print(f"TLS: {'self-signed ' if tls.self_signed else ''}certificate {tls.cert_path} "
+              f"({tls.note}), valid until {tls.not_after_utc:%Y-%m-%d %H:%M} UTC\n"
+              f"TLS SHA-256 fingerprint: {tls.fingerprint_sha256}", flush=True)
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=a.log_level,
-                log_config=uvicorn_log_config())  # tokens out of DEBUG handshake lines
+                log_config=uvicorn_log_config(),  # tokens out of DEBUG handshake lines
+                ssl_certfile=tls and str(tls.cert_path), ssl_keyfile=tls and str(tls.key_path))
     return 0
 
 

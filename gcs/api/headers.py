@@ -3,7 +3,8 @@
 The Content-Security-Policy allows exactly what the page in web/ loads: its own scripts and
 styles (``/static``, ``/vendor``), inline ``style=`` attributes (progress bars, vehicle icons),
 map tiles from the configured tile server, fetch/WebSocket to its own origin; it may not be
-framed (``frame-ancestors 'none'``, X-Frame-Options DENY).
+framed (``frame-ancestors 'none'``, X-Frame-Options DENY). Over https every response also
+carries Strict-Transport-Security (``hsts_max_age_s``; never over plain http, RFC 6797 §7.2).
 """
 
 from __future__ import annotations
@@ -37,8 +38,9 @@ def content_security_policy(tile_url: str) -> str:
 class SecurityHeaders:
     """Pure ASGI middleware (streams untouched): adds the headers unless a route set them."""
 
-    def __init__(self, app: ASGIApp, tile_url: str) -> None:
+    def __init__(self, app: ASGIApp, tile_url: str, hsts_max_age_s: int) -> None:
         self.app = app
+        self.hsts = (b"strict-transport-security", f"max-age={hsts_max_age_s}".encode())
         self.headers = [
             (b"content-security-policy", content_security_policy(tile_url).encode()),
             (b"x-content-type-options", b"nosniff"),
@@ -52,10 +54,12 @@ class SecurityHeaders:
             await self.app(scope, receive, send)
             return
 
+        headers = [*self.headers, self.hsts] if scope.get("scheme") == "https" else self.headers
+
         async def send_with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
                 have = {k.lower() for k, _ in message.get("headers", [])}
-                extra = [(k, v) for k, v in self.headers if k not in have]
+                extra = [(k, v) for k, v in headers if k not in have]
                 message = {**message, "headers": [*message.get("headers", []), *extra]}
             await send(message)
 

@@ -62,6 +62,14 @@ class Settings(BaseSettings):
     # MAVLink 2 signing key store (sysid<N>.key, `ecoswarm keys`), shared with companion and
     # SITL; None = signing off
     signing_keys: Path | None = None
+    # HTTPS (gcs/tls.py): a PEM certificate and its key, or a self-signed pair made once and
+    # kept in <state_dir>/tls (its SHA-256 fingerprint printed at start, in /health); neither =
+    # plain HTTP. tls_names: more names/addresses for the self-signed one (a LAN name or IP)
+    tls_cert_file: Path | None = None
+    tls_key_file: Path | None = None
+    tls_self_signed: bool = False
+    tls_names: list[str] = Field(default_factory=list)
+    hsts_max_age_s: int = Field(365 * 24 * 3600, ge=0)  # Strict-Transport-Security on https
 
     @property
     def resolved_database_url(self) -> str:
@@ -72,6 +80,10 @@ class Settings(BaseSettings):
     @property
     def tlog_dir(self) -> Path:
         return self.state_dir / "tlogs"
+
+    @property
+    def tls_dir(self) -> Path:
+        return self.state_dir / "tls"
 
     def resolved_companion_token(self) -> str:
         """``companion_token``, else the first line of ``companion_token_file``, else ''."""

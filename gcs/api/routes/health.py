@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter
+from datetime import datetime
+
+from fastapi import APIRouter, Request
 from pydantic import BaseModel
 
 from gcs.api.deps import HubDep, SettingsDep
@@ -16,10 +18,19 @@ class LinkOut(BaseModel):
     error: str | None
 
 
+class TlsOut(BaseModel):
+    """The served certificate, for a client to compare with what it pinned (gcs/tls.py)."""
+
+    fingerprint_sha256: str  # of the DER certificate, "AB:CD:…"
+    self_signed: bool
+    not_after_utc: datetime
+
+
 class HealthOut(BaseModel):
     status: str
     vehicles: int
     links: list[LinkOut]
+    tls: TlsOut | None  # None: plain HTTP
 
 
 class PageConfigOut(BaseModel):
@@ -31,10 +42,14 @@ class PageConfigOut(BaseModel):
 
 
 @router.get("/health", response_model=HealthOut)
-async def health(hub: HubDep) -> HealthOut:
+async def health(hub: HubDep, request: Request) -> HealthOut:
     links = [LinkOut(uri=k.uri, up=k.writable or k.connected.is_set(), error=k.error)
              for k in hub.links]
-    return HealthOut(status="ok", vehicles=len(hub.vehicles), links=links)
+    tls = request.app.state.tls
+    return HealthOut(status="ok", vehicles=len(hub.vehicles), links=links,
+                     tls=tls and TlsOut(fingerprint_sha256=tls.fingerprint_sha256,
+                                        self_signed=tls.self_signed,
+                                        not_after_utc=tls.not_after_utc))
 
 
 @router.get("/config", response_model=PageConfigOut)
