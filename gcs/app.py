@@ -11,11 +11,11 @@ from collections.abc import AsyncIterator
 from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
-from fastapi.responses import FileResponse, JSONResponse
-from fastapi.staticfiles import StaticFiles
+from fastapi.responses import JSONResponse
 
 from gcs.api.headers import SecurityHeaders
 from gcs.api.main import api_router
+from gcs.api.page import mount_page
 from gcs.core.config import Settings
 from gcs.core.errors import GcsError
 from gcs.db.recovery import recover
@@ -94,14 +94,5 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                              "detail": detail}, status_code=422)
 
     app.include_router(api_router, prefix=API)
-    web = settings.web_dir
-    if (web / "node_modules").is_dir():
-        app.mount("/vendor", StaticFiles(directory=web / "node_modules"), name="vendor")
-    if web.is_dir():
-        app.mount("/static", StaticFiles(directory=web), name="static")
-
-        @app.get("/", include_in_schema=False)
-        async def index() -> FileResponse:
-            return FileResponse(web / "index.html")
-
+    mount_page(app, settings.web_dir)  # warns, and says so on the page, without node_modules
     return app
