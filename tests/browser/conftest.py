@@ -56,8 +56,10 @@ def stop_process(proc: subprocess.Popen) -> None:
         proc.kill()
 
 
-def start_gcs(links: list[str], state_dir: Path) -> tuple[subprocess.Popen, str]:
-    """`ecoswarm gcs` on a free port; ``links`` are link URIs or extra ``--option=value``s.
+def start_gcs(links: list[str], state_dir: Path,
+              env: dict[str, str] | None = None) -> tuple[subprocess.Popen, str]:
+    """`ecoswarm gcs` on a free port; ``links`` are link URIs or extra ``--option``s (with
+    ``--tls-self-signed`` or ``--tls-cert=…`` the URL is https); ``env`` adds variables.
 
     Heartbeats at 10 Hz: the vehicles and the companion run 5x faster than the wall clock and
     their GCS-loss timers (5 s) run on simulated time."""
@@ -67,15 +69,17 @@ def start_gcs(links: list[str], state_dir: Path) -> tuple[subprocess.Popen, str]
     for link in links:
         cmd += [link] if link.startswith("--") else ["--link", link]
     log = open(state_dir / "gcs.log", "wb")  # noqa: SIM115 - the child owns it
-    env = dict(os.environ, ECOSWARM_GCS_HEARTBEAT_HZ="10")
+    env = {**os.environ, "ECOSWARM_GCS_HEARTBEAT_HZ": "10", **(env or {})}
     proc = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=REPO, env=env,
                             start_new_session=True)
     log.close()
-    url = f"http://127.0.0.1:{port}"
+    tls = any(a == "--tls-self-signed" or a.startswith("--tls-cert") for a in links)
+    url = f"{'https' if tls else 'http'}://127.0.0.1:{port}"
     deadline = time.monotonic() + 60  # the planners' imports take ~25 s on 2 busy cores
     while time.monotonic() < deadline:
-        try:
-            if httpx.get(f"{url}/api/v1/health", timeout=0.5).status_code == 200:
+        try:  # readiness only: a TLS test checks the served certificate itself
+            if httpx.get(f"{url}/api/v1/health", timeout=0.5,
+                         verify=not tls).status_code == 200:
                 return proc, url
         except httpx.HTTPError:
             pass

@@ -181,3 +181,12 @@ def test_hsts_only_over_https_and_health_shows_the_fingerprint(tmp_path: Path) -
         r = c.get("/api/v1/health")
         assert "strict-transport-security" not in r.headers and r.json()["tls"] is None
 
+
+
+def test_demo_tls_flag_reaches_the_gcs_only() -> None:
+    from ecoswarm.demo import parts
+
+    args = {p.name: p.args for p in parts(2, 1.0, 8000, tls=True)}
+    assert args["gcs"][-1] == "--tls-self-signed"
+    assert all("--tls-self-signed" not in a for name, a in args.items() if name != "gcs")
+    assert all("--tls-self-signed" not in p.args for p in parts(2, 1.0, 8000))
