@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 
 from gcs.api.headers import SecurityHeaders
 from gcs.api.main import api_router
+from gcs.api.routes.ws import OpenSockets
 from gcs.core.config import Settings
 from gcs.core.errors import GcsError
 from gcs.db.recovery import recover
@@ -63,6 +64,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                   description="Browser ground control station: vehicles, commands, missions, "
                               "plan preview, execution, files, flight logs.")
     app.state.settings = settings
+    app.state.open_sockets = OpenSockets()  # so disabling a user closes their WebSockets
     app.state.login_limiter = LoginLimiter(LimitConfig(
         settings.login_max_failures_per_user, settings.login_max_failures_per_address,
         settings.login_window_s))

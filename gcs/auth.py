@@ -5,6 +5,9 @@ also manage users. A user with ``must_change_password`` may only change the pass
 
 Tokens expire ``token_ttl_s`` after log-in (absolute, no sliding renewal: see gcs/README.md,
 "Security"); log-out revokes the token, a password change revokes the user's other tokens.
+Every request looks its token and its user up: a disabled user's tokens (``disabled_at`` set)
+are refused from the next request on, and disabling, deleting or resetting the password of a
+user revokes all their tokens (gcs.users).
 """
 
 from __future__ import annotations
@@ -72,7 +75,8 @@ def user_for_token(session: Session, token: str) -> User | None:
     expires = row.expires_at if row.expires_at.tzinfo else row.expires_at.replace(tzinfo=UTC)
     if expires <= datetime.now(UTC):
         return None
-    return session.get(User, row.user_id)
+    user = session.get(User, row.user_id)
+    return user if user is not None and user.disabled_at is None else None
 
 
 def revoke_token(session: Session, token: str) -> None:
@@ -85,6 +89,12 @@ def revoke_other_tokens(session: Session, user_id: int, keep: str) -> int:
     result = session.execute(delete(Token).where(Token.user_id == user_id,
                                                  Token.token_hash != _digest(keep)))
     session.commit()
+    return int(result.rowcount or 0)  # type: ignore[attr-defined]
+
+
+def revoke_all_tokens(session: Session, user_id: int) -> int:
+    """Delete every token of ``user_id`` (in the caller's transaction); returns how many."""
+    result = session.execute(delete(Token).where(Token.user_id == user_id))
     return int(result.rowcount or 0)  # type: ignore[attr-defined]
 
 

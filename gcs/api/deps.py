@@ -32,6 +32,8 @@ PUBLIC_MOUNTS = frozenset({"/static", "/vendor"})  # the files of web/
 # every other POST/PUT/PATCH/DELETE is for operators (or admins) only.
 VIEWER_POSTS = frozenset({"/api/v1/auth/logout", "/api/v1/auth/password",
                           "/api/v1/files/parse", "/api/v1/plans"})
+# every route under these (any method, reads too) is for admins: viewers and operators get 403
+ADMIN_PREFIXES = ("/api/v1/users", "/api/v1/signing/keys")
 
 
 def get_settings(request: Request) -> Settings:

@@ -2,9 +2,21 @@
 
 from fastapi import APIRouter
 
-from gcs.api.routes import auth, execution, files, flights, health, missions, plans, vehicles, ws
+from gcs.api.routes import (
+    auth,
+    execution,
+    files,
+    flights,
+    health,
+    missions,
+    plans,
+    users,
+    vehicles,
+    ws,
+)
 from gcs.api.routes import signing as signing_routes
 
 api_router = APIRouter()
-for r in (health, auth, vehicles, files, missions, execution, plans, flights, ws, signing_routes):
+for r in (health, auth, users, vehicles, files, missions, execution, plans, flights, ws,
+          signing_routes):
     api_router.include_router(r.router)

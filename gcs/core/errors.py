@@ -43,6 +43,12 @@ class Conflict(GcsError):
     cause = "conflict"
 
 
+class LastAdmin(Conflict):
+    """The change would leave no enabled admin (delete, disable or demote the last one)."""
+
+    cause = "last_admin"
+
+
 class Unauthorized(GcsError):
     status_code = 401
     cause = "unauthorized"
@@ -51,6 +57,12 @@ class Unauthorized(GcsError):
 class Forbidden(GcsError):
     status_code = 403
     cause = "forbidden"
+
+
+class AccountDisabled(Forbidden):
+    """The right password of a user an admin has disabled."""
+
+    cause = "account_disabled"
 
 
 class VehicleUnavailable(GcsError):

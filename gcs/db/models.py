@@ -25,6 +25,9 @@ class User(Base):
     role: Mapped[str] = mapped_column(String(16))  # "viewer" | "operator" | "admin"
     must_change_password: Mapped[bool] = mapped_column(default=False)
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
+    # set by an admin (PATCH /users/{name} {"disabled": true}): no log-in, no token works;
+    # NULL = enabled (and in rows from before 0.3)
+    disabled_at: Mapped[datetime | None] = mapped_column(DateTime(timezone=True), nullable=True)
 
 
 class Token(Base):

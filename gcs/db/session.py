@@ -16,7 +16,8 @@ from gcs.db.models import Base, User
 
 # columns added after the first release: (table, column, SQL type); created on start-up in a
 # database made before them (create_all adds tables, never columns). Nullable, no default.
-ADDED_COLUMNS = (("flights", "end_reason", "VARCHAR(128)"),)
+ADDED_COLUMNS = (("flights", "end_reason", "VARCHAR(128)"),
+                 ("users", "disabled_at", "TIMESTAMP WITH TIME ZONE"))
 
 
 def make_engine(url: str) -> Engine:

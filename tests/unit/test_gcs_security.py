@@ -1,8 +1,9 @@
 """Web security in process (Starlette's TestClient is the ASGI app itself): every route walked
-from ``app.routes`` answers 401 without, with an expired and with a revoked token and 403 to a
-viewer when it changes state; expiry, log-out and password change revoke; the log-in limiter;
-CORS and the page's security headers; the WebSocket's token and Origin rules; the companion
-API's bearer token and the GCS side that sends it."""
+from ``app.routes`` answers 401 without, with an expired, a revoked, a disabled user's and a
+deleted user's token, 403 to a viewer when it changes state and 403 to a viewer and an
+operator under the admin prefixes (users, signing keys); expiry, log-out and password change
+revoke; the log-in limiter; CORS and the page's security headers; the WebSocket's token and
+Origin rules; the companion API's bearer token and the GCS side that sends it."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from fastapi.testclient import TestClient
 from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.websockets import WebSocketDisconnect
 
-from gcs.api.deps import PUBLIC_MOUNTS, PUBLIC_ROUTES, VIEWER_POSTS
+from gcs.api.deps import ADMIN_PREFIXES, PUBLIC_MOUNTS, PUBLIC_ROUTES, VIEWER_POSTS
 from gcs.api.routes.ws import ws_subprotocols
 from gcs.app import create_app
 from gcs.auth import authenticate, issue_token
@@ -113,8 +114,14 @@ def test_every_route_needs_a_live_token_and_viewers_cannot_change_state(
         client: TestClient) -> None:
     admin = first_admin(client)
     viewer = add_user(client, admin, "vera", "viewer")
+    operator = add_user(client, admin, "otto", "operator")
     revoked = login(client, "admin", PASSWORD)
     assert client.post(f"{API}/auth/logout", headers=bearer(revoked)).status_code == 204
+    disabled = add_user(client, admin, "dora", "admin")
+    deleted = add_user(client, admin, "dave", "operator")
+    assert client.patch(f"{API}/users/dora", headers=bearer(admin),
+                        json={"disabled": True}).status_code == 200
+    assert client.delete(f"{API}/users/dave", headers=bearer(admin)).status_code == 204
     sessions = client.app.state.sessions  # type: ignore[attr-defined]
     with sessions() as s:
         user = s.query(User).filter_by(username="admin").one()
@@ -123,10 +130,16 @@ def test_every_route_needs_a_live_token_and_viewers_cannot_change_state(
     guarded = [(m, p) for m, p in routes if (m, p) not in PUBLIC]
     assert len(guarded) >= 25, routes  # the walk really walks the API
     assert {(m, p) for m, p in routes} >= PUBLIC - {("GET", "/")}
+    admin_only = [(m, p) for m, p in guarded if p.startswith(ADMIN_PREFIXES)]
+    assert {("PATCH", f"{API}/users/{{username}}"), ("DELETE", f"{API}/users/{{username}}"),
+            ("POST", f"{API}/users/{{username}}/password"), ("GET", f"{API}/users"),
+            ("POST", f"{API}/users")} <= set(admin_only), admin_only
     for method, path in guarded:
         url = concrete(path)
         for label, headers in (("no token", {}), ("garbage", bearer("x" * 43)),
                                ("expired", bearer(expired)), ("revoked", bearer(revoked)),
+                               ("disabled user", bearer(disabled)),
+                               ("deleted user", bearer(deleted)),
                                ("basic auth", {"Authorization": "Basic YWRtaW46YWRtaW4="})):
             r = client.request(method, url, headers=headers)
             assert r.status_code == 401, (method, path, label, r.status_code, r.text)
@@ -134,6 +147,10 @@ def test_every_route_needs_a_live_token_and_viewers_cannot_change_state(
         if method in MUTATING and path not in VIEWER_POSTS:
             r = client.request(method, url, headers=bearer(viewer))
             assert r.status_code == 403, (method, path, "viewer", r.status_code, r.text)
+        if (method, path) in admin_only:
+            for label, token in (("viewer", viewer), ("operator", operator)):
+                r = client.request(method, url, headers=bearer(token))
+                assert r.status_code == 403, (method, path, label, r.status_code, r.text)
         # and a live admin token is not refused by the auth layer (fresh: log-out revokes)
         with sessions() as s:
             live = bearer(issue_token(s, user, ttl_s=600.0))
@@ -144,7 +161,7 @@ def test_every_route_needs_a_live_token_and_viewers_cannot_change_state(
     assert ws_routes(client.app) == [f"{API}/ws/telemetry"]
     for path in ws_routes(client.app):
         assert ws_close_code(client, path) == 4401
-        for bad in ("x" * 43, expired, revoked):
+        for bad in ("x" * 43, expired, revoked, disabled, deleted):
             assert ws_close_code(client, path, subprotocols=ws_subprotocols(bad)) == 4401
             assert ws_close_code(client, path, headers=bearer(bad)) == 4401
         assert ws_close_code(client, f"{path}?token={admin}") == 4401  # not in the URL

@@ -1,4 +1,4 @@
-"""Log-in, log-out, password change, users (admin) and the audit log."""
+"""Log-in, log-out, password change and the audit log (users: routes/users.py)."""
 
 from __future__ import annotations
 
@@ -6,7 +6,6 @@ from fastapi import APIRouter, Query, Request
 from sqlalchemy import select
 
 from gcs.api.deps import (
-    AdminUser,
     AnyUser,
     LoginLimiterDep,
     SessionDep,
@@ -22,9 +21,9 @@ from gcs.auth import (
     revoke_token,
     verify_password,
 )
-from gcs.core.errors import Conflict, InvalidField, Unauthorized
+from gcs.core.errors import AccountDisabled, InvalidField, Unauthorized
 from gcs.db.models import AuditEntry, User
-from gcs.schemas.auth import AuditOut, LoginIn, PasswordIn, TokenOut, UserIn, UserOut
+from gcs.schemas.auth import AuditOut, LoginIn, PasswordIn, TokenOut, UserOut
 
 router = APIRouter(tags=["auth"])
 
@@ -50,6 +49,8 @@ def login(body: LoginIn, request: Request, session: SessionDep, settings: Settin
                                                f"failures from {address}"))
             session.commit()
         raise Unauthorized("wrong user name or password", field="password")
+    if user.disabled_at is not None:  # only said to whoever knows the password
+        raise AccountDisabled(f"user {user.username!r} is disabled: an admin can enable it")
     limiter.succeed(body.username)
     token = issue_token(session, user, settings.token_ttl_s)
     return TokenOut(access_token=token, username=user.username, role=user.role,
@@ -84,24 +85,6 @@ def change_password(body: PasswordIn, user: AnyUser, token: TokenDep,
     session.commit()
     revoke_other_tokens(session, row.id, keep=token)
     return UserOut(username=row.username, role=row.role, must_change_password=False)
-
-
-@router.get("/users", response_model=list[UserOut])
-def list_users(_: AdminUser, session: SessionDep) -> list[UserOut]:
-    return [UserOut(username=u.username, role=u.role, must_change_password=u.must_change_password)
-            for u in session.scalars(select(User).order_by(User.username))]
-
-
-@router.post("/users", response_model=UserOut, status_code=201)
-def create_user(body: UserIn, admin: AdminUser, session: SessionDep) -> UserOut:
-    if session.scalar(select(User).where(User.username == body.username)) is not None:
-        raise Conflict(f"user {body.username!r} exists", field="username")
-    session.add(User(username=body.username, password_hash=hash_password(body.password),
-                     role=body.role, must_change_password=False))
-    session.add(AuditEntry(username=admin.username, action="user.create", target=body.username,
-                           detail={"role": body.role}))
-    session.commit()
-    return UserOut(username=body.username, role=body.role, must_change_password=False)
 
 
 @router.get("/audit", response_model=list[AuditOut])

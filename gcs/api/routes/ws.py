@@ -6,7 +6,10 @@ answers ``ecoswarm.telemetry``, never echoing the token); other clients may send
 ``Authorization: Bearer <token>`` instead. A foreign ``Origin`` is refused at the handshake
 (403); a missing, unknown or expired token is accepted then closed with 4401, a user who must
 change the first-run password with 4403; the token is re-checked every ``ws_token_check_s``,
-so log-out, a password change elsewhere or expiry closes an open socket with 4401.
+so log-out, a password change elsewhere or expiry closes an open socket with 4401. An admin
+disabling or deleting a user, or resetting their password, re-checks that user's sockets at
+once (``OpenSockets``, this process; another GCS process on the same database within
+``ws_token_check_s``).
 
 Each frame is one message ``{"type": "vehicle", "vehicle": {...}}``, or, when several are
 waiting for a slow client, ``{"type": "batch", "items": [message, ...]}`` in order: one frame
@@ -18,6 +21,7 @@ from __future__ import annotations
 import asyncio
 import contextlib
 import json
+import threading
 import time
 from collections.abc import AsyncIterator, Callable
 
@@ -31,6 +35,37 @@ router = APIRouter(tags=["telemetry"])
 MAX_BATCH = 64
 SUBPROTOCOL = "ecoswarm.telemetry"
 TOKEN_PREFIX = "bearer."
+
+
+class OpenSockets:
+    """The open telemetry sockets by user id: ``revoke(user_id)`` (from any thread) makes
+    each re-check its token now instead of at its next ``ws_token_check_s``."""
+
+    def __init__(self) -> None:
+        self._by_user: dict[int, list[tuple[asyncio.AbstractEventLoop, asyncio.Event]]] = {}
+        self._lock = threading.Lock()  # revoke() runs in the threadpool
+
+    def add(self, user_id: int) -> asyncio.Event:
+        event = asyncio.Event()
+        with self._lock:
+            self._by_user.setdefault(user_id, []).append((asyncio.get_running_loop(), event))
+        return event
+
+    def remove(self, user_id: int, event: asyncio.Event) -> None:
+        with self._lock:
+            entries = [e for e in self._by_user.get(user_id, []) if e[1] is not event]
+            if entries:
+                self._by_user[user_id] = entries
+            else:
+                self._by_user.pop(user_id, None)
+
+    def revoke(self, user_id: int) -> int:
+        """Wake every socket of ``user_id``; how many (thread-safe)."""
+        with self._lock:
+            entries = list(self._by_user.get(user_id, ()))
+        for loop, event in entries:
+            loop.call_soon_threadsafe(event.set)
+        return len(entries)
 
 
 def ws_subprotocols(token: str) -> list[str]:
@@ -91,6 +126,8 @@ async def telemetry(ws: WebSocket) -> None:
         await ws.close(code=4403, reason="change the first-run password first")
         return
     hub = ws.app.state.hub
+    sockets: OpenSockets = ws.app.state.open_sockets
+    revoked = sockets.add(user.id)
     sub = hub.subscribe()
 
     async def drain() -> None:
@@ -111,7 +148,9 @@ async def telemetry(ws: WebSocket) -> None:
 
     async def watch() -> None:
         while True:
-            await asyncio.sleep(settings.ws_token_check_s)
+            with contextlib.suppress(TimeoutError):
+                await asyncio.wait_for(revoked.wait(), settings.ws_token_check_s)
+            revoked.clear()
             if await run_in_threadpool(_user, ws.app.state.sessions, token) is None:
                 await ws.close(code=4401, reason="the token expired or was revoked")
                 return
@@ -122,6 +161,7 @@ async def telemetry(ws: WebSocket) -> None:
         await asyncio.wait(tasks, return_when=asyncio.FIRST_COMPLETED)
     finally:
         hub.unsubscribe(sub)
+        sockets.remove(user.id, revoked)
         for t in tasks:
             t.cancel()
         with contextlib.suppress(BaseException):
