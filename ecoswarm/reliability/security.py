@@ -1,10 +1,12 @@
 """Web security, measured against real `ecoswarm gcs` and `ecoswarm companion` processes.
 
-Figures: operations walked and unauthenticated (or viewer) successes (goal 0), expired-token
-acceptance (goal 0), log-in failures before lock-out and time to unlock, CORS allows for a
-foreign origin (goal 0), secrets found in the DEBUG logs and audit rows (goal 0), scrypt
-verify cost (ms). ``quick``: token TTL 2 s (full 5 s), log-in window 5 s (full: the default
-60 s), 20 scrypt verifications timed (full 100). About 1 minute quick, 3 minutes full.
+Figures: operations walked and unauthenticated (or viewer; or, on admin routes, viewer and
+operator) successes (goal 0), expired-token acceptance (goal 0), how soon a disabled, deleted
+or reset user's token is refused and their WebSocket closed (goal within 1 s), log-in failures
+before lock-out and time to unlock, CORS allows for a foreign origin (goal 0), secrets found in
+the DEBUG logs and audit rows (goal 0), scrypt verify cost (ms). ``quick``: token TTL 2 s (full
+5 s), log-in window 5 s (full: the default 60 s), 20 scrypt verifications timed (full 100).
+About 1 minute quick, 3 minutes full.
 """
 
 from __future__ import annotations
@@ -19,6 +21,7 @@ from ecoswarm.reliability import Section
 from ecoswarm.reliability.security_probes import (
     CorsResult,
     LockoutResult,
+    RevocationResult,
     WalkResult,
     api,
     audit_rows,
@@ -27,6 +30,7 @@ from ecoswarm.reliability.security_probes import (
     expiry,
     find_secrets,
     lockout,
+    revocation,
     secret,
     start_companion,
     start_gcs,
@@ -36,6 +40,7 @@ from ecoswarm.reliability.security_probes import (
 )
 
 APP_ORIGIN = "http://gcs.example:8000"
+REVOKE_GOAL_S = 1.0
 FOREIGN = ["http://evil.example", "null", "http://127.0.0.1:9999"]
 
 
@@ -59,6 +64,7 @@ class GcsFigures:
     cors: CorsResult
     lock: LockoutResult
     window_s: float  # the log-in window the GCS ran with
+    revocations: tuple[RevocationResult, ...]
     secrets_searched: int
     log_bytes: int
     found: list[str]  # "secret in where": goal empty
@@ -73,21 +79,28 @@ def _gcs_figures(root: Path, quick: bool) -> GcsFigures:
     KeyStore(keys).generate(1)
     first, ct = secret("first-"), secret("ct-")
     window_s = 5.0 if quick else 60.0
+    # an hour between the WebSockets' own token checks: only the admin's change closes them
     gcs = start_gcs(root / "gcs", first, signing_keys=str(keys), cors_origins=[APP_ORIGIN],
                     companion_url="http://127.0.0.1:9", companion_token=ct,
-                    login_window_s=str(window_s))
+                    login_window_s=str(window_s), ws_token_check_s="3600")
     try:
         used, _ = exercise(gcs, first, keys)
         used["companion token"] = ct
         admin = token_of(gcs.url, "admin", used["admin password"])
-        for name, role in (("vera", "viewer"), ("lock", "operator")):
+        users = (("vera", "viewer"), ("lock", "operator"), ("otto", "operator"),
+                 ("dora", "operator"), ("rita", "viewer"), ("dave", "operator"))
+        for name, role in users:
             api(gcs.url, admin).post("/users", json={"username": name, "role": role,
                                                      "password": f"{name}-pass-123"}
                                      ).raise_for_status()
         viewer = token_of(gcs.url, "vera", "vera-pass-123")
         revoked = token_of(gcs.url, "admin", used["admin password"])
         api(gcs.url, revoked).post("/auth/logout").raise_for_status()
-        walked = walk_gcs(gcs.url, viewer, revoked)
+        walked = walk_gcs(gcs.url, viewer, revoked, token_of(gcs.url, "otto", "otto-pass-123"))
+        revocations = tuple(revocation(gcs.url, admin, name, f"{name}-pass-123", change)
+                            for name, change in (("dora", "disable"), ("rita", "password reset"),
+                                                 ("dave", "delete")))
+        used |= {f"{r.change} password": r.password_set for r in revocations if r.password_set}
         corsr = cors(gcs.url, admin, APP_ORIGIN, FOREIGN)
         lock = lockout(gcs.url, admin, "lock", "lock-pass-123", ("vera", "vera-pass-123"))
     finally:
@@ -95,7 +108,7 @@ def _gcs_figures(root: Path, quick: bool) -> GcsFigures:
     log = gcs.log_text()
     found = find_secrets(used, {"GCS log": log,
                                 "audit rows": audit_rows(root / "gcs" / "gcs.sqlite3")})
-    return GcsFigures(walked, corsr, lock, window_s, len(used), len(log), found)
+    return GcsFigures(walked, corsr, lock, window_s, revocations, len(used), len(log), found)
 
 
 def run(quick: bool) -> Section:
@@ -117,9 +130,17 @@ def run(quick: bool) -> Section:
     med, p95 = scrypt_cost_ms(20 if quick else 100)
     w, c, lock = g.walk, g.cors, g.lock
     unauth = len(w.accepted_without_token) + len(cw.accepted_without_token)
+    rv = g.revocations
+    late = [f"{r.change}: next request {r.status_after} after {r.refused_after_s:.3f} s, "
+            f"WebSocket {r.ws} after {r.ws_closed_after_s:.3f} s" for r in rv
+            if r.status_before != 200 or r.status_after != 401 or r.ws != "close 4401"
+            or max(r.refused_after_s, r.ws_closed_after_s) > REVOKE_GOAL_S]
     figures: dict[str, float | int | str] = {
         "gcs_routes_checked": w.routes, "companion_routes_checked": cw.routes,
         "unauthenticated_successes": unauth, "viewer_state_changes_allowed": len(w.viewer_allowed),
+        "admin_routes_allowed_to_viewer_or_operator": len(w.admin_allowed),
+        "revoked_user_refused_s_max": round(max(r.refused_after_s for r in rv), 3),
+        "revoked_user_ws_closed_s_max": round(max(r.ws_closed_after_s for r in rv), 3),
         "expired_token_acceptances": len(exp.accepted_after_ttl),
         "login_failures_before_lockout": lock.failures_before_lock,
         "unlock_s": round(lock.unlock_s, 1), "cors_foreign_allows": len(c.foreign_allowed),
@@ -133,6 +154,12 @@ def run(quick: bool) -> Section:
          len(cw.accepted_without_token), f"{cw.routes} operations, {cw.requests} requests"),
         ("state-changing GCS operations a viewer got past 403", len(w.viewer_allowed),
          f"{w.viewer_checked} operations"),
+        ("admin-only GCS operations (users, signing keys) a viewer or operator got past 403",
+         len(w.admin_allowed), f"{w.admin_checked} operations × 2 roles"),
+        (f"users disabled, deleted or reset whose token or WebSocket still worked, or was "
+         f"refused later than {REVOKE_GOAL_S:g} s", len(late),
+         "; ".join(f"{r.change}: refused after {1000 * r.refused_after_s:.0f} ms, WebSocket "
+                   f"{r.ws} after {1000 * r.ws_closed_after_s:.0f} ms" for r in rv)),
         (f"operations accepting a token {exp.ttl_s:g} s past its TTL",
          len(exp.accepted_after_ttl), f"{exp.routes} operations; WebSocket: {exp.ws_after_ttl}"),
         ("CORS responses allowing a foreign origin", len(c.foreign_allowed),
@@ -165,6 +192,7 @@ def run(quick: bool) -> Section:
               f"scrypt verify (the log-in cost, n=2^14 r=8 p=1): median {med:.1f} ms, "
               f"p95 {p95:.1f} ms ({20 if quick else 100} verifications, this process).", ""]
     misses = [*w.accepted_without_token, *cw.accepted_without_token, *w.viewer_allowed,
+              *w.admin_allowed, *late,
               *exp.accepted_after_ttl, *c.foreign_allowed, *found]
     if not exp.accepted_before_ttl:
         misses.append("the short-TTL token was refused right after log-in")

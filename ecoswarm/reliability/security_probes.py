@@ -16,7 +16,7 @@ import sqlite3
 import subprocess
 import sys
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import httpx
@@ -30,7 +30,7 @@ from ecoswarm.reliability.stack import (
     stop_process,
     wait_until,
 )
-from gcs.api.deps import PUBLIC_ROUTES, VIEWER_POSTS
+from gcs.api.deps import ADMIN_PREFIXES, PUBLIC_ROUTES, VIEWER_POSTS
 from gcs.api.routes.ws import ws_subprotocols
 
 MUTATING = frozenset({"POST", "PUT", "PATCH", "DELETE"})
@@ -167,14 +167,19 @@ class WalkResult:
     accepted_without_token: list[str]  # "METHOD path (why)": goal empty
     viewer_checked: int  # state-changing operations tried with a viewer token
     viewer_allowed: list[str]  # goal empty
+    admin_checked: int = 0  # admin-only operations tried with a viewer and an operator token
+    admin_allowed: tuple[str, ...] = ()  # goal empty
 
 
 def walk(url: str, public: frozenset, bad_tokens: dict[str, str],
-         viewer: str | None = None, viewer_posts: frozenset = frozenset()) -> WalkResult:
+         viewer: str | None = None, viewer_posts: frozenset = frozenset(),
+         operator: str | None = None) -> WalkResult:
     """Every operation not in ``public``: with no token and each of ``bad_tokens`` (label ->
-    token) it must answer 401; with ``viewer`` every state-changing one must answer 403."""
+    token) it must answer 401; with ``viewer`` every state-changing one must answer 403, and
+    with ``viewer`` and ``operator`` every one under ``ADMIN_PREFIXES``."""
     ops = [(m, p) for m, p in operations(url) if (m, p) not in public]
     accepted, allowed, sent, checked = [], [], 0, 0
+    admin_checked, admin_allowed = 0, []
     with httpx.Client(base_url=url, timeout=20.0) as c:
         for method, path in ops:
             for label, token in {"no token": "", **bad_tokens}.items():
@@ -189,12 +194,75 @@ def walk(url: str, public: frozenset, bad_tokens: dict[str, str],
                                                                 f"Bearer {viewer}"})
                 if r.status_code != 403:
                     allowed.append(f"{method} {path} (viewer: {r.status_code})")
-    return WalkResult(len(ops), sent, accepted, checked, allowed)
+            if operator and path.startswith(ADMIN_PREFIXES):
+                admin_checked += 1
+                for label, token in (("viewer", viewer), ("operator", operator)):
+                    r = c.request(method, concrete(path),
+                                  headers={"Authorization": f"Bearer {token}"})
+                    if r.status_code != 403:
+                        admin_allowed.append(f"{method} {path} ({label}: {r.status_code})")
+    return WalkResult(len(ops), sent, accepted, checked, allowed, admin_checked,
+                      tuple(admin_allowed))
 
 
-def walk_gcs(url: str, viewer: str, revoked: str) -> WalkResult:
-    return walk(url, PUBLIC_ROUTES, {"garbage": secret("g"), "revoked": revoked}, viewer,
-                VIEWER_POSTS)
+def walk_gcs(url: str, viewer: str, revoked: str, operator: str | None = None,
+             **bad_tokens: str) -> WalkResult:
+    """``bad_tokens``: more tokens that must be refused (a disabled user's, ...)."""
+    return walk(url, PUBLIC_ROUTES, {"garbage": secret("g"), "revoked": revoked, **bad_tokens},
+                viewer, VIEWER_POSTS, operator)
+
+
+@dataclass(frozen=True)
+class RevocationResult:
+    change: str  # "disable", "delete", "password reset"
+    status_before: int  # the user's request before the change (goal 200)
+    status_after: int  # their first request after the admin's change returned (goal 401)
+    refused_after_s: float  # admin's answer -> that refusal, wall seconds
+    ws: str  # their open WebSocket afterwards: goal "close 4401"
+    ws_closed_after_s: float  # admin's answer -> the close, wall seconds
+    password_set: str = field(default="", repr=False)  # by a reset: to grep the logs for
+
+
+def revocation(url: str, admin: str, user: str, password: str, change: str,
+               wait_s: float = 30.0) -> RevocationResult:
+    """``user`` (logged in, WebSocket open) loses access by an admin's ``change``; how soon."""
+    import websockets
+
+    token = token_of(url, user, password)
+    before = api(url, token).get("/auth/me").status_code
+    ws_url = url.replace("http", "ws", 1) + WS_PATH
+
+    new_password = secret("reset-") if change == "password reset" else ""
+
+    async def go() -> tuple[int, float, str, float]:
+        async with websockets.connect(ws_url, subprotocols=ws_subprotocols(token),
+                                      open_timeout=10) as ws:
+            calls = {"disable": ("PATCH", f"/users/{user}", {"disabled": True}),
+                     "delete": ("DELETE", f"/users/{user}", None),
+                     "password reset": ("POST", f"/users/{user}/password",
+                                        {"new_password": new_password})}
+            method, path, body = calls[change]
+            async with httpx.AsyncClient(base_url=f"{url}/api/v1", timeout=20.0) as c:
+                r = await c.request(method, path, json=body,
+                                    headers={"Authorization": f"Bearer {admin}"})
+                done = time.monotonic()
+                if r.status_code not in (200, 204):
+                    raise StackError(f"{change} of {user} refused ({r.status_code}): {r.text}")
+                after = await c.get("/auth/me", headers={"Authorization": f"Bearer {token}"})
+                refused_s = time.monotonic() - done
+            outcome, deadline = "open", done + wait_s
+            while time.monotonic() < deadline:  # frames may still come before the close
+                try:
+                    await asyncio.wait_for(ws.recv(), max(0.01, deadline - time.monotonic()))
+                except TimeoutError:
+                    break
+                except websockets.ConnectionClosed as exc:
+                    outcome = f"close {exc.rcvd.code if exc.rcvd else 0}"
+                    break
+            return after.status_code, refused_s, outcome, time.monotonic() - done
+
+    status, refused_s, outcome, closed_s = asyncio.run(go())
+    return RevocationResult(change, before, status, refused_s, outcome, closed_s, new_password)
 
 
 def walk_companion(url: str) -> WalkResult:
