@@ -6,7 +6,9 @@ Incoming frames are verified here rather than by pymavlink, because pymavlink re
 stream's timestamp before checking the signature (a forged frame could then lock the
 stream out). Replay rule: a timestamp must be newer than the last one seen for the same
 (link id, sysid, compid); a stream never seen before may be at most 60 s behind our clock.
-Rejections are counted per reason: ``unsigned``, ``bad_signature``, ``replay``.
+Rejections are counted per reason: ``unsigned``, ``bad_signature``, ``replay``; a receiver
+in keyed-only mode also drops every frame from a sysid it has no key for, counted as
+``unsigned`` or ``unknown_key`` (signed, but with a key it does not hold).
 """
 
 from __future__ import annotations
@@ -24,6 +26,8 @@ UNSIGNED = "unsigned"
 BAD_SIGNATURE = "bad_signature"
 REPLAY = "replay"
 REASONS = (UNSIGNED, BAD_SIGNATURE, REPLAY)
+UNKNOWN_KEY = "unknown_key"
+NO_KEY_REASONS = (UNSIGNED, UNKNOWN_KEY)  # keyed-only: frames from a sysid without a key
 
 # messages a vehicle with a key still takes unsigned (ArduPilot: radio status only)
 UNSIGNED_ALLOWED = frozenset({109, 166})  # RADIO_STATUS, RADIO

@@ -44,7 +44,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                                      settings.tlog_dir)
         hub = TelemetryHub(settings.links, settings.gcs_sysid, settings.gcs_compid,
                            settings.request_rate_hz, settings.heartbeat_hz,
-                           load_signing_keys(settings.signing_keys))
+                           load_signing_keys(settings.signing_keys), settings.keyed_only)
         app.state.hub = hub
         app.state.commander = Commander(hub, settings.command_timeout_s)
         app.state.executor = Executor(hub, app.state.commander, settings.companion_url,

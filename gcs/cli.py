@@ -25,6 +25,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tile-url", default=None, help="map tiles; '' for the offline grid only")
     p.add_argument("--signing-keys", default=None, metavar="DIR",
                    help="MAVLink 2 key store (sysid<N>.key), shared with companion and SITL")
+    p.add_argument("--keyed-only", action="store_true", default=None,
+                   help="with --signing-keys: drop and count every frame from a sysid that has "
+                        "no key (it never becomes a vehicle)")
     p.add_argument("--log-level", default="warning")
     return p
 
@@ -36,9 +39,14 @@ def main(argv: list[str] | None = None) -> int:
                                    "companion_token_file": a.companion_token_file,
                                    "database_url": a.database_url,
                                    "state_dir": a.state_dir, "tile_url": a.tile_url,
-                                   "signing_keys": a.signing_keys}.items()
+                                   "signing_keys": a.signing_keys,
+                                   "keyed_only": a.keyed_only}.items()
                  if v is not None}
-    settings = Settings(**overrides)
+    try:
+        settings = Settings(**overrides)
+    except ValueError as exc:  # pydantic's ValidationError: the field and why
+        print(f"ecoswarm gcs: {exc}", file=sys.stderr)
+        return 2
     if settings.signing_keys is not None:
         from ecoswarm_common.keys import KeyStore, KeyStoreError
 
@@ -48,7 +56,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"ecoswarm gcs: {exc}", file=sys.stderr)
             return 2
         print("signing keys: " + (", ".join(f"sysid {k.sysid} {k.fingerprint}" for k in keys)
-                                  or "none yet"))
+                                  or "none yet")
+              + ("; keyed-only: frames from other sysids are dropped" if settings.keyed_only
+                 else ""))
     import uvicorn
     from sqlalchemy.engine import make_url
 

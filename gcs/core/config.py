@@ -9,7 +9,7 @@ from __future__ import annotations
 from functools import lru_cache
 from pathlib import Path
 
-from pydantic import Field
+from pydantic import Field, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -62,6 +62,16 @@ class Settings(BaseSettings):
     # MAVLink 2 signing key store (sysid<N>.key, `ecoswarm keys`), shared with companion and
     # SITL; None = signing off
     signing_keys: Path | None = None
+    # drop (and count per sysid) every frame from a sysid that has no key in signing_keys:
+    # such a sysid never becomes a vehicle; needs signing_keys
+    keyed_only: bool = False
+
+    @model_validator(mode="after")
+    def _keyed_only_needs_keys(self) -> Settings:
+        if self.keyed_only and self.signing_keys is None:
+            raise ValueError("keyed_only needs signing_keys (--signing-keys DIR): without a "
+                             "key store every frame would be dropped")
+        return self
 
     @property
     def resolved_database_url(self) -> str:

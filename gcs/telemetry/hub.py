@@ -5,7 +5,10 @@ Fan-out: a vehicle's snapshot is serialised once and put on every subscriber's b
 Message waiters (``wait_for``) let the command layer await COMMAND_ACK and mission replies.
 Signing (``signing_keys``, one key per vehicle sysid): each link signs and verifies with them
 (gcs.telemetry.link, link id = the link's index); rejected frames are counted here per
-vehicle and reason (``signing_view``) and never reach the state cache or the waiters.
+vehicle and reason (``signing_view``) and never reach the state cache or the waiters. With
+``keyed_only``, frames from a sysid without a key are dropped as well and counted per sysid
+(``unknown_view``); subscribers get ``{"type": "rejected_sysid", "sysid", "rejected",
+"total"}`` for each such sysid at most every ``UNKNOWN_PUBLISH_S`` while its count grows.
 """
 
 from __future__ import annotations
@@ -20,11 +23,12 @@ from pathlib import Path
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from ecoswarm_common.keys import KeyStore
-from ecoswarm_common.signing import REASONS, fingerprint
+from ecoswarm_common.signing import NO_KEY_REASONS, REASONS, fingerprint
 from gcs.telemetry.link import MavLink
 from gcs.telemetry.state import VehicleState
 
 SUBSCRIBER_QUEUE = 64
+UNKNOWN_PUBLISH_S = 0.5  # rejected-sysid counts go to the page at most this often
 STREAMS_HZ = {M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 1.0,
               M.MAVLINK_MSG_ID_VFR_HUD: 0.5, M.MAVLINK_MSG_ID_SYS_STATUS: 0.2,
               M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.2, M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.2}
@@ -57,11 +61,17 @@ class Waiter:
 class TelemetryHub:
     def __init__(self, uris: list[str], sysid: int = 255, compid: int = 190,
                  request_rate_hz: float = 10.0, heartbeat_hz: float = 1.0,
-                 signing_keys: dict[int, bytes] | None = None) -> None:
+                 signing_keys: dict[int, bytes] | None = None,
+                 keyed_only: bool = False) -> None:
         self.heartbeat_hz = heartbeat_hz
         self.signing_keys = dict(signing_keys or {})
         self.signing_rejected: dict[int, dict[str, int]] = {
             s: dict.fromkeys(REASONS, 0) for s in self.signing_keys}
+        self.keyed_only = keyed_only
+        # keyed-only: sysid without a key -> frames dropped by reason (at most 256 sysids)
+        self.unknown_rejected: dict[int, dict[str, int]] = {}
+        self._unknown_changed: set[int] = set()
+        self._publish_pending = False
         self.uris = list(uris)
         self.sysid, self.compid = sysid, compid
         self.request_rate_hz = request_rate_hz
@@ -76,7 +86,8 @@ class TelemetryHub:
     async def start(self) -> None:
         for i, uri in enumerate(self.uris):
             link = MavLink(uri, self.sysid, self.compid, self._on_message, self._on_frame,
-                           self.heartbeat_hz, self.signing_keys, i, self._on_rejected)
+                           self.heartbeat_hz, self.signing_keys, i, self._on_rejected,
+                           self.keyed_only)
             link.start()
             self.links.append(link)
 
@@ -91,8 +102,30 @@ class TelemetryHub:
             hook(sysid, raw, incoming)
 
     def _on_rejected(self, sysid: int, reason: str) -> None:
+        if sysid not in self.signing_keys:  # keyed-only: a sysid without a key
+            counts = self.unknown_rejected.setdefault(sysid, dict.fromkeys(NO_KEY_REASONS, 0))
+            counts[reason] = counts.get(reason, 0) + 1
+            self._unknown_changed.add(sysid)
+            if not self._publish_pending:
+                with contextlib.suppress(RuntimeError):  # no loop: nobody to tell
+                    asyncio.get_running_loop().call_later(UNKNOWN_PUBLISH_S,
+                                                          self._publish_unknown)
+                    self._publish_pending = True
+            return
         counts = self.signing_rejected.setdefault(sysid, dict.fromkeys(REASONS, 0))
         counts[reason] = counts.get(reason, 0) + 1
+
+    def unknown_view(self) -> list[dict]:
+        """Keyed-only rejections of sysids without a key: ``{"sysid", "rejected", "total"}``."""
+        return [{"type": "rejected_sysid", "sysid": s, "rejected": dict(c),
+                 "total": sum(c.values())} for s, c in sorted(self.unknown_rejected.items())]
+
+    def _publish_unknown(self) -> None:
+        self._publish_pending = False
+        changed, self._unknown_changed = self._unknown_changed, set()
+        for item in self.unknown_view():
+            if item["sysid"] in changed:
+                self.broadcast(item)
 
     def signing_view(self, sysid: int) -> dict:
         """The vehicle view's ``signing`` part: on/off, key fingerprint, rejections."""
@@ -158,6 +191,8 @@ class TelemetryHub:
             snap = state.snapshot()
             snap["server_time"] = time.time()
             sub.put(json.dumps({"type": "vehicle", "vehicle": snap}))
+        for item in self.unknown_view():
+            sub.put(json.dumps(item, separators=(",", ":")))
         return sub
 
     def unsubscribe(self, sub: Subscriber) -> None:

@@ -11,7 +11,9 @@ The GCS heartbeat goes once per keyed vehicle heard on this link (``vehicles``, 
 hub), signed with its key, plus one unsigned copy when there are no keys or a vehicle without
 one is heard here (so no keyed vehicle sees the others' copies as forgeries). A frame from a
 keyed sysid that is unsigned, wrongly signed or replayed is dropped and reported to
-``on_rejected(sysid, reason)``. Sysids without a key pass as before.
+``on_rejected(sysid, reason)``. Sysids without a key pass, unless ``keyed_only``: then their
+frames are dropped too and reported as ``unsigned`` or ``unknown_key``, and no unsigned
+HEARTBEAT is sent.
 """
 
 from __future__ import annotations
@@ -24,7 +26,14 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import ardupilotmega as M
 
 from ecoswarm_common.link_uri import parse_link_uri
-from ecoswarm_common.signing import FreshMAVLink, SignatureChecker, configure_outgoing, is_signed
+from ecoswarm_common.signing import (
+    UNKNOWN_KEY,
+    UNSIGNED,
+    FreshMAVLink,
+    SignatureChecker,
+    configure_outgoing,
+    is_signed,
+)
 
 log = logging.getLogger(__name__)
 RECONNECT_S = 1.0
@@ -72,7 +81,8 @@ class MavLink:
                  on_frame: Callable[[int, bytes, bool], None] | None = None,
                  heartbeat_hz: float = 1.0, keys: dict[int, bytes] | None = None,
                  link_id: int = 0,
-                 on_rejected: Callable[[int, str], None] | None = None) -> None:
+                 on_rejected: Callable[[int, str], None] | None = None,
+                 keyed_only: bool = False) -> None:
         self.heartbeat_period_s = 1.0 / heartbeat_hz
         self.uri = uri
         link = parse_link_uri(uri, SCHEMES)  # LinkError if malformed
@@ -83,6 +93,7 @@ class MavLink:
         self.mav = _Encoder(self, sysid, compid, keys, link_id)
         self._checkers = {s: SignatureChecker(k) for s, k in keys.items()}
         self.on_rejected = on_rejected
+        self.keyed_only = keyed_only
         self.vehicles: set[int] = set()  # vehicle sysids heard on this link (the hub adds them)
         self._parser = M.MAVLink(None, srcSystem=sysid, srcComponent=compid)
         self._parser.robust_parsing = True
@@ -158,7 +169,7 @@ class MavLink:
         for sysid in sorted(self.vehicles & signed.keys()):
             self.target_sysid = sysid
             signed[sysid].send(msg)
-        if not signed or any(s not in signed for s in self.vehicles):
+        if not self.keyed_only and (not signed or any(s not in signed for s in self.vehicles)):
             self.mav.send(msg)
 
     # -- data ----
@@ -174,7 +185,7 @@ class MavLink:
         for msg in msgs:
             if msg.get_type() == "BAD_DATA":
                 continue
-            if self._checkers and not self._verified(msg):
+            if (self._checkers or self.keyed_only) and not self._verified(msg):
                 continue
             accepted = accepted or not self._checkers or msg.get_srcSystem() in self._checkers
             if self.on_frame is not None:
@@ -184,10 +195,13 @@ class MavLink:
 
     def _verified(self, msg: M.MAVLink_message) -> bool:
         checker = self._checkers.get(msg.get_srcSystem())
-        if checker is None:
+        if checker is None and not self.keyed_only:
             return True
         raw = bytes(msg.get_msgbuf())
-        reason = checker.check(raw, msg.get_msgId(), is_signed(raw))
+        if checker is None:  # keyed-only: no key for this sysid, whatever the frame
+            reason: str | None = UNKNOWN_KEY if is_signed(raw) else UNSIGNED
+        else:
+            reason = checker.check(raw, msg.get_msgId(), is_signed(raw))
         if reason is not None and self.on_rejected is not None:
             self.on_rejected(msg.get_srcSystem(), reason)
         return reason is None

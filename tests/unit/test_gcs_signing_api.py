@@ -69,7 +69,7 @@ def test_admin_generates_and_rotates_keys_by_fingerprint(tmp_path: Path) -> None
 def test_signing_off_is_a_conflict(tmp_path: Path) -> None:
     with _client(tmp_path, None) as c:
         admin = _admin(c)
-        assert c.get("/api/v1/signing", headers=admin).json() == {"enabled": False,
-                                                                  "vehicles": []}
+        assert c.get("/api/v1/signing", headers=admin).json() == {
+            "enabled": False, "keyed_only": False, "vehicles": [], "unknown": []}
         r = c.post("/api/v1/signing/keys/1", headers=admin)
         assert r.status_code == 409 and "--signing-keys" in r.json()["message"]

@@ -50,8 +50,24 @@ export function connectTelemetry() {
     const m = JSON.parse(e.data);
     for (const item of m.type === 'batch' ? m.items : [m]) {
       if (item.type === 'vehicle') onVehicle(item.vehicle);
+      else if (item.type === 'rejected_sysid') onRejected(item);
     }
   };
+}
+
+// keyed-only signing: a sysid without a key is never a vehicle card, only this line
+function onRejected(r) {
+  const list = $('rejected-list');
+  let el = list.querySelector(`[data-sysid="${Number(r.sysid)}"]`);
+  if (!el) {
+    el = document.createElement('div');
+    el.className = 'rejected-sysid';
+    el.dataset.sysid = Number(r.sysid);
+    list.append(el);
+  }
+  const n = r.rejected || {};
+  el.innerHTML = `<b>unknown sysid ${Number(r.sysid)} rejected</b> <small data-k="count">${Number(r.total)} frames`
+    + ` (${Number(n.unsigned || 0)} unsigned, ${Number(n.unknown_key || 0)} signed with an unknown key)</small>`;
 }
 
 const alerted = new Map(); // sysid -> last alert id shown

@@ -4,6 +4,8 @@ Keys never leave the store: the API names them by fingerprint (first 8 hex of SH
 A new or rotated key is written to the store the GCS was started with (``--signing-keys``);
 the GCS, companion and SITL all read the store at start, so the new key takes effect when
 the three are restarted (``restart_required``): a link never switches keys mid-flight.
+With ``keyed_only`` the view also lists the sysids without a key whose frames were dropped
+(``unknown``), by reason (``unsigned``, ``unknown_key``).
 """
 
 from __future__ import annotations
@@ -44,9 +46,17 @@ class VehicleSigningOut(BaseModel):
     rejected: dict[str, int]
 
 
+class UnknownSysidOut(BaseModel):
+    sysid: int
+    rejected: dict[str, int]  # "unsigned", "unknown_key" -> frames dropped
+    total: int
+
+
 class SigningOut(BaseModel):
     enabled: bool
+    keyed_only: bool
     vehicles: list[VehicleSigningOut]
+    unknown: list[UnknownSysidOut]  # keyed-only: sysids without a key, rejected
 
 
 def _store(settings: Settings) -> KeyStore:
@@ -71,7 +81,10 @@ async def signing(_: ViewerUser, hub: HubDep, settings: SettingsDep) -> SigningO
         view = hub.signing_view(s)
         out.append(VehicleSigningOut(sysid=s, active_fingerprint=view["fingerprint"],
                                      stored_fingerprint=stored.get(s), rejected=view["rejected"]))
-    return SigningOut(enabled=bool(hub.signing_keys), vehicles=out)
+    unknown = [UnknownSysidOut(sysid=u["sysid"], rejected=u["rejected"], total=u["total"])
+               for u in hub.unknown_view()]
+    return SigningOut(enabled=bool(hub.signing_keys), keyed_only=hub.keyed_only, vehicles=out,
+                      unknown=unknown)
 
 
 @router.post("/keys/{sysid}", response_model=KeyOut)
