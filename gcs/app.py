@@ -16,6 +16,7 @@ from fastapi.responses import JSONResponse
 from gcs.api.headers import SecurityHeaders
 from gcs.api.main import api_router
 from gcs.api.page import mount_page
+from gcs.api.routes.ws import OpenSockets
 from gcs.core.config import Settings
 from gcs.core.errors import GcsError
 from gcs.db.recovery import recover
@@ -45,7 +46,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                                                      settings.tlog_dir)
         hub = TelemetryHub(settings.links, settings.gcs_sysid, settings.gcs_compid,
                            settings.request_rate_hz, settings.heartbeat_hz,
-                           load_signing_keys(settings.signing_keys))
+                           load_signing_keys(settings.signing_keys), settings.keyed_only)
         app.state.hub = hub
         app.state.commander = Commander(hub, settings.command_timeout_s)
         app.state.executor = Executor(hub, app.state.commander, settings.companion_url,
@@ -66,6 +67,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
                               "plan preview, execution, files, flight logs.")
     app.state.settings = settings
     app.state.tls = tls  # gcs.tls.TlsFiles or None: what `ecoswarm gcs` gives uvicorn
+    app.state.open_sockets = OpenSockets()  # so disabling a user closes their WebSockets
     app.state.login_limiter = LoginLimiter(LimitConfig(
         settings.login_max_failures_per_user, settings.login_max_failures_per_address,
         settings.login_window_s))

@@ -35,6 +35,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tls-name", action="append", default=None, metavar="NAME",
                    help="another host name or address for the self-signed certificate "
                         "(besides localhost, 127.0.0.1, this host's name); repeatable")
+    p.add_argument("--keyed-only", action="store_true", default=None,
+                   help="with --signing-keys: drop and count every frame from a sysid that has "
+                        "no key (it never becomes a vehicle)")
     p.add_argument("--log-level", default="warning")
     return p
 
@@ -49,9 +52,14 @@ def main(argv: list[str] | None = None) -> int:
                                    "signing_keys": a.signing_keys,
                                    "tls_cert_file": a.tls_cert, "tls_key_file": a.tls_key,
                                    "tls_self_signed": a.tls_self_signed,
-                                   "tls_names": a.tls_name}.items()
+                                   "tls_names": a.tls_name,
+                                   "keyed_only": a.keyed_only}.items()
                  if v is not None}
-    settings = Settings(**overrides)
+    try:
+        settings = Settings(**overrides)
+    except ValueError as exc:  # pydantic's ValidationError: the field and why
+        print(f"ecoswarm gcs: {exc}", file=sys.stderr)
+        return 2
     if settings.signing_keys is not None:
         from ecoswarm_common.keys import KeyStore, KeyStoreError
 
@@ -61,7 +69,9 @@ def main(argv: list[str] | None = None) -> int:
             print(f"ecoswarm gcs: {exc}", file=sys.stderr)
             return 2
         print("signing keys: " + (", ".join(f"sysid {k.sysid} {k.fingerprint}" for k in keys)
-                                  or "none yet"))
+                                  or "none yet")
+              + ("; keyed-only: frames from other sysids are dropped" if settings.keyed_only
+                 else ""))
     import uvicorn
     from sqlalchemy.engine import make_url
 
