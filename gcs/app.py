@@ -13,11 +13,13 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from sqlalchemy.exc import DataError, IntegrityError
 
 from gcs.api.headers import SecurityHeaders
 from gcs.api.main import api_router
 from gcs.core.config import Settings
-from gcs.core.errors import GcsError
+from gcs.core.errors import Conflict, GcsError, InvalidField
+from gcs.db.ownership import gcs_id
 from gcs.db.recovery import recover
 from gcs.db.session import init_db, make_engine
 from gcs.execution import Executor
@@ -32,15 +34,19 @@ API = "/api/v1"
 def create_app(settings: Settings | None = None) -> FastAPI:
     settings = settings or Settings()
     companion_token = settings.resolved_companion_token()  # a bad token file fails here
+    engine = make_engine(settings.resolved_database_url)  # an unsupported URL fails here
 
     @contextlib.asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.state_dir.mkdir(parents=True, exist_ok=True)
-        engine = make_engine(settings.resolved_database_url)
-        app.state.sessions = init_db(engine, settings.first_admin_password)
-        # close what a GCS that died left open (flights, executing missions): gcs.db.recovery
+        owner = app.state.gcs_id = gcs_id(settings.state_dir, settings.gcs_id)
+        # migrations wait for any other GCS migrating the same database: gcs.db.migrate
+        app.state.sessions = await asyncio.to_thread(init_db, engine,
+                                                     settings.first_admin_password)
+        # close what this GCS left open when it died (flights, executing missions), never
+        # another GCS's rows in a shared database: gcs.db.recovery
         app.state.recovery = await asyncio.to_thread(recover, app.state.sessions,
-                                                     settings.tlog_dir)
+                                                     settings.tlog_dir, owner)
         hub = TelemetryHub(settings.links, settings.gcs_sysid, settings.gcs_compid,
                            settings.request_rate_hz, settings.heartbeat_hz,
                            load_signing_keys(settings.signing_keys))
@@ -48,7 +54,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.commander = Commander(hub, settings.command_timeout_s)
         app.state.executor = Executor(hub, app.state.commander, settings.companion_url,
                                       companion_token=companion_token)
-        app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions)
+        app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions,
+                                            owner=owner)
         await hub.start()
         try:
             yield
@@ -76,6 +83,19 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def _gcs_error(_: Request, exc: GcsError) -> JSONResponse:
         return JSONResponse(exc.to_dict(), status_code=exc.status_code,
                             headers=getattr(exc, "headers", None))
+
+    # the database's own refusals, typed: a unique key taken by a concurrent write (another
+    # GCS on the same PostgreSQL), a value the server cannot store (PostgreSQL: a NUL character)
+    @app.exception_handler(IntegrityError)
+    async def _integrity(_: Request, exc: IntegrityError) -> JSONResponse:
+        err = Conflict("the change conflicts with one made at the same time (try again): "
+                       f"{str(exc.orig).splitlines()[0][:300]}")
+        return JSONResponse(err.to_dict(), status_code=err.status_code)
+
+    @app.exception_handler(DataError)
+    async def _data(_: Request, exc: DataError) -> JSONResponse:
+        err = InvalidField(f"the database refused a value: {str(exc.orig).splitlines()[0][:300]}")
+        return JSONResponse(err.to_dict(), status_code=err.status_code)
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -20,7 +20,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--companion-token-file", default=None, metavar="FILE",
                    help="the companion API's bearer token, e.g. its <state dir>/api_token "
                         "(or ECOSWARM_GCS_COMPANION_TOKEN)")
-    p.add_argument("--database-url", default=None, help="SQLAlchemy URL (SQLite in state dir)")
+    p.add_argument("--database-url", default=None, metavar="URL",
+                   help="SQLAlchemy URL: sqlite:///FILE (default: gcs.sqlite3 in the state "
+                        "dir) or postgresql+psycopg://USER:PASSWORD@HOST:PORT/DB, shared by "
+                        "several GCS processes (or ECOSWARM_GCS_DATABASE_URL)")
     p.add_argument("--state-dir", default=None, help="database and tlogs directory")
     p.add_argument("--tile-url", default=None, help="map tiles; '' for the offline grid only")
     p.add_argument("--signing-keys", default=None, metavar="DIR",
@@ -60,7 +63,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{make_url(settings.resolved_database_url).render_as_string(hide_password=True)}")
     try:
         app = create_app(settings)
-    except ValueError as exc:  # e.g. an unreadable companion token file
+    except ValueError as exc:  # an unreadable companion token file, an unsupported database
         print(f"ecoswarm gcs: {exc}", file=sys.stderr)
         return 2
     uvicorn.run(app, host=settings.host, port=settings.port, log_level=a.log_level,

@@ -130,9 +130,10 @@ class FlightRecorder:
     """Hooks into the hub: opens a .tlog when a vehicle arms, closes it on disarm."""
 
     def __init__(self, hub: TelemetryHub, directory: Path,
-                 sessions: sessionmaker[Session]) -> None:
+                 sessions: sessionmaker[Session], owner: str | None = None) -> None:
         self.dir = directory
         self.sessions = sessions
+        self.owner = owner  # this GCS's gcs_id: the flights' recorded_by (gcs.db.ownership)
         self.open: dict[int, tuple[int | None, BinaryIO, list[int]]] = {}
         self._flushed_s: dict[int, float] = {}  # time.monotonic() of each log's last flush
         hub.frame_hooks.append(self.on_frame)
@@ -168,7 +169,7 @@ class FlightRecorder:
 
     def _create(self, sysid: int, path: Path) -> None:
         with self.sessions() as s:
-            row = Flight(sysid=sysid, path=str(path))
+            row = Flight(sysid=sysid, path=str(path), recorded_by=self.owner)
             s.add(row)
             s.commit()
             entry = self.open.get(sysid)

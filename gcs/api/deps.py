@@ -47,7 +47,12 @@ def get_session(request: Request) -> Iterator[Session]:
         yield s
 
 
+def get_gcs_id(request: Request) -> str:
+    return request.app.state.gcs_id
+
+
 SettingsDep = Annotated[Settings, Depends(get_settings)]
+GcsIdDep = Annotated[str, Depends(get_gcs_id)]  # this GCS in a shared database
 SessionsDep = Annotated[sessionmaker[Session], Depends(get_sessions)]
 SessionDep = Annotated[Session, Depends(get_session)]
 

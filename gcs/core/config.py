@@ -27,7 +27,10 @@ class Settings(BaseSettings):
     host: str = "127.0.0.1"
     port: int = Field(8000, ge=1, le=65535)
     state_dir: Path = Field(default_factory=_default_state_dir)
-    database_url: str = ""  # empty = SQLite file in state_dir
+    # SQLAlchemy URL: empty = SQLite file in state_dir; postgresql+psycopg://USER:PW@HOST/DB
+    # for a database shared by several GCS processes (gcs/README.md, "PostgreSQL")
+    database_url: str = Field("", repr=False)
+    gcs_id: str = Field("", max_length=64)  # name in a shared database; "" = state_dir/gcs_id
     web_dir: Path = REPO_ROOT / "web"
     # MAVLink links, one reader task each: tcp:HOST:PORT (client) or udpin:HOST:PORT (listen)
     links: list[str] = Field(default_factory=lambda: ["udpin:127.0.0.1:14550"])

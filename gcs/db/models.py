@@ -1,4 +1,8 @@
-"""Tables: operators and their tokens, missions, the audit log, recorded flights (tlogs)."""
+"""Tables: operators and their tokens, missions, the audit log, recorded flights (tlogs).
+
+The schema is made and changed by the Alembic migrations in gcs/db/migrations (run at start-up
+by gcs.db.migrate); a change here needs a new revision there (tests/unit/test_db_migrations.py
+checks that upgrade head equals these models on SQLite and PostgreSQL)."""
 
 from __future__ import annotations
 
@@ -45,6 +49,8 @@ class Mission(Base):
     created_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(DateTime(timezone=True), default=utcnow)
     state: Mapped[str] = mapped_column(String(16), default="draft")
+    # the GCS (gcs.db.ownership.gcs_id) executing it, or that last did; NULL before 0002
+    run_by: Mapped[str | None] = mapped_column(String(64), nullable=True)
 
 
 class AuditEntry(Base):
@@ -72,3 +78,5 @@ class Flight(Base):
     # why it ended: "disarmed", "gcs stopped", or "interrupted: …" (closed at the next start-up
     # after the GCS died with it open); NULL while recording (and in rows from before 0.2)
     end_reason: Mapped[str | None] = mapped_column(String(128), nullable=True)
+    # the GCS (gcs.db.ownership.gcs_id) that recorded it; NULL in rows from before 0002
+    recorded_by: Mapped[str | None] = mapped_column(String(64), nullable=True)

@@ -9,7 +9,12 @@
   ``interrupted`` with an audit entry: the new process holds no run for it, and the companion
   or the vehicles went on under their own rules (GCS-loss action, failsafes). Nothing resumes.
 
-Blocking (SQLite, file reads): run it in a worker thread from async code.
+Several GCS processes may share one database (PostgreSQL): each recovers only its own rows,
+the flights it recorded and the missions it ran (``recorded_by`` / ``run_by`` = its ``gcs_id``,
+gcs.db.ownership; rows from before revision 0002 have none and count as its own), so a GCS
+starting never closes the flights or interrupts the missions of another one still running.
+
+Blocking (database, file reads): run it in a worker thread from async code.
 """
 
 from __future__ import annotations
@@ -22,9 +27,8 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 
 from gcs.db.models import AuditEntry, Flight, Mission
+from gcs.db.ownership import ACTIVE_MISSION_STATES, owned_by
 from gcs.tlog import scan_tlog
-
-ACTIVE_MISSION_STATES = ("uploading", "running", "paused", "returning", "lost")
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,8 +56,11 @@ def _close(row: Flight, why: str, adopted: bool = False) -> None:
                                                if extent.torn_bytes else ""))[:128]
 
 
-def close_open_flights(s: Session, tlog_dir: Path | None = None) -> list[int]:
-    rows = list(s.scalars(select(Flight).where(Flight.ended_at.is_(None))))
+def close_open_flights(s: Session, tlog_dir: Path | None = None,
+                       owner: str | None = None) -> list[int]:
+    rows = list(s.scalars(select(Flight).where(Flight.ended_at.is_(None),
+                                               owned_by(Flight.recorded_by, owner))
+                          .with_for_update()))
     for row in rows:
         _close(row, "the GCS stopped while recording")
     if tlog_dir is not None and tlog_dir.is_dir():
@@ -62,7 +69,7 @@ def close_open_flights(s: Session, tlog_dir: Path | None = None) -> list[int]:
             sysid = path.stem.rpartition("_sys")[2]
             if path.resolve() in known or not sysid.isdigit():
                 continue
-            row = Flight(sysid=int(sysid), path=str(path),
+            row = Flight(sysid=int(sysid), path=str(path), recorded_by=owner,
                          started_at=datetime.fromtimestamp(path.stat().st_mtime, UTC))
             _close(row, "the GCS stopped before registering this log", adopted=True)
             s.add(row)
@@ -71,9 +78,11 @@ def close_open_flights(s: Session, tlog_dir: Path | None = None) -> list[int]:
     return [row.id for row in rows]
 
 
-def interrupt_missions(s: Session) -> list[int]:
+def interrupt_missions(s: Session, owner: str | None = None) -> list[int]:
     ids = []
-    for row in s.scalars(select(Mission).where(Mission.state.in_(ACTIVE_MISSION_STATES))):
+    for row in s.scalars(select(Mission).where(Mission.state.in_(ACTIVE_MISSION_STATES),
+                                               owned_by(Mission.run_by, owner))
+                         .order_by(Mission.id).with_for_update()):
         s.add(AuditEntry(username="gcs", action="mission.interrupted", target=f"mission {row.id}",
                          detail={"previous_state": row.state}, outcome="interrupted",
                          message=f"the GCS restarted while the mission was {row.state}; the "
@@ -84,11 +93,12 @@ def interrupt_missions(s: Session) -> list[int]:
     return ids
 
 
-def recover(sessions: sessionmaker[Session], tlog_dir: Path | None = None) -> Recovery:
-    """Close open flights (and adopt unregistered logs in ``tlog_dir``), interrupt active
-    missions; one transaction."""
+def recover(sessions: sessionmaker[Session], tlog_dir: Path | None = None,
+            owner: str | None = None) -> Recovery:
+    """Close the open flights of ``owner`` (and adopt unregistered logs in ``tlog_dir``),
+    interrupt its active missions; one transaction. ``owner`` None: rows that name no GCS."""
     with sessions() as s:
-        flights = close_open_flights(s, tlog_dir)
-        missions = interrupt_missions(s)
+        flights = close_open_flights(s, tlog_dir, owner)
+        missions = interrupt_missions(s, owner)
         s.commit()
     return Recovery(tuple(flights), tuple(missions))

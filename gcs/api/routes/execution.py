@@ -7,11 +7,12 @@ from typing import Annotated, Literal
 from fastapi import APIRouter, Body, Path
 from fastapi.concurrency import run_in_threadpool
 
-from gcs.api.deps import ExecutorDep, OperatorUser, SessionsDep, ViewerUser
+from gcs.api.deps import ExecutorDep, GcsIdDep, OperatorUser, SessionsDep, ViewerUser
 from gcs.api.routes.missions import MissionId, get_row
 from gcs.audit import record
 from gcs.core.errors import GcsError
 from gcs.db.models import AuditEntry
+from gcs.db.ownership import claim_mission, release_mission
 from gcs.schemas.mission import ExecuteIn, ExecutionOut, MissionIn
 
 router = APIRouter(prefix="/missions", tags=["execution"])
@@ -42,13 +43,18 @@ def _out(run, message: str = "") -> ExecutionOut:  # noqa: ANN001
 
 @router.post("/{mission_id}/start", response_model=ExecutionOut)
 async def start(mission_id: MissionId, user: OperatorUser, ex: ExecutorDep,
-                sessions: SessionsDep, body: Annotated[ExecuteIn | None, Body()] = None,
-                ) -> ExecutionOut:
+                sessions: SessionsDep, me: GcsIdDep,
+                body: Annotated[ExecuteIn | None, Body()] = None) -> ExecutionOut:
     via = (body or ExecuteIn()).via
     mission = await run_in_threadpool(_load, sessions, mission_id)
+    previous = None
     try:
+        # taken in the database first: another GCS on a shared database cannot start it too
+        previous = await run_in_threadpool(claim_mission, sessions, mission_id, me)
         run = await ex.start(mission_id, mission, via)
     except GcsError as exc:
+        if previous is not None:
+            await run_in_threadpool(release_mission, sessions, mission_id, me, previous)
         await run_in_threadpool(record, sessions, user.username, "mission.start",
                                 f"mission {mission_id}", {"via": via}, exc.cause, exc.message)
         raise

@@ -1,0 +1,1 @@
+"""One module per revision: 0001 the baseline (gcs.db.baseline), then one change each."""
