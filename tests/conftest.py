@@ -1,17 +1,55 @@
-"""Shared pytest configuration: the SITL fixtures (`sitl_factory`, `sitl_vehicle`), and the
-grouping of files for parallel runs (pytest-xdist).
+"""Shared pytest configuration: the SITL fixtures (`sitl_factory`, `sitl_vehicle`), the
+databases (`pg_cluster`, `database_url`: each database test runs on SQLite and on a real
+PostgreSQL), and the grouping of files for parallel runs (pytest-xdist).
 
 MAVLINK20 is set before anything imports pymavlink, so `mavutil` speaks MAVLink 2 (and uses
 the v2 dialect for `mavutil.mavlink`) from the first byte, as our vehicles do.
 """
 
 import os
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
 
 import pytest  # pytest itself imports no pymavlink
 
 os.environ.setdefault("MAVLINK20", "1")
 
 pytest_plugins = ["firmware_sitl.testing"]
+
+
+@pytest.fixture(scope="session")
+def pg_cluster():  # noqa: ANN201 - a gcs.db.pgcluster.PgCluster
+    """One PostgreSQL server per test session (per xdist worker), in a temporary directory:
+    Debian's binaries, initdb + pg_ctl on a free loopback port, stopped and removed at the end.
+    Without PostgreSQL installed the PostgreSQL tests fail under CI=true (tools/test.sh
+    installs it: tools/setup_postgres.sh) and are skipped, saying why, elsewhere."""
+    from gcs.db.pgcluster import PgCluster, PgUnavailable
+
+    try:
+        cluster = PgCluster.start()
+    except PgUnavailable as exc:
+        if os.environ.get("CI") == "true":
+            pytest.fail(f"PostgreSQL is required in CI: {exc}", pytrace=False)
+        pytest.skip(f"no PostgreSQL here ({exc}); CI=true makes this a failure")
+    with cluster:
+        yield cluster
+
+
+@pytest.fixture(params=["sqlite", "postgresql"])
+def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    """A fresh, empty GCS database: a SQLite file in tmp_path, then a new database on the
+    session's PostgreSQL (dropped after the test, sessions left by a killed GCS too)."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'gcs.sqlite3'}"
+        return
+    pg = request.getfixturevalue("pg_cluster")
+    name = f"t_{uuid.uuid4().hex[:16]}"
+    url = pg.create_database(name)
+    try:
+        yield url
+    finally:
+        pg.drop_database(name)
 
 
 # Under pytest-xdist (`tools/test.sh`: -n 2 --dist loadgroup) these files run one after the

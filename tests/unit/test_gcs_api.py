@@ -32,8 +32,9 @@ def mission(**kw) -> dict:
 
 
 @pytest.fixture
-def client(tmp_path: Path):
-    app = create_app(Settings(state_dir=tmp_path, links=[], tile_url=""))
+def client(tmp_path: Path, database_url: str):  # SQLite, then PostgreSQL (tests/conftest.py)
+    app = create_app(Settings(state_dir=tmp_path, links=[], tile_url="",
+                              database_url=database_url))
     with TestClient(app) as c:
         yield c
 

@@ -61,8 +61,9 @@ def test_geofence_plan_gives_an_obstacle_and_no_waypoints() -> None:
 
 
 @pytest.fixture
-def client(tmp_path: Path):
-    with TestClient(create_app(Settings(state_dir=tmp_path, links=[]))) as c:
+def client(tmp_path: Path, database_url: str):  # SQLite, then PostgreSQL (tests/conftest.py)
+    with TestClient(create_app(Settings(state_dir=tmp_path, links=[],
+                                        database_url=database_url))) as c:
         h = {"Authorization": "Bearer " + c.post("/api/v1/auth/login", json={
             "username": "admin", "password": "admin"}).json()["access_token"]}
         c.post("/api/v1/auth/password", headers=h,

@@ -39,8 +39,11 @@ def bearer(token: str) -> dict:
     return {"Authorization": f"Bearer {token}"}
 
 
-def make_client(tmp_path: Path, **settings: object) -> TestClient:
+def make_client(tmp_path: Path, database_url: str = "", **settings: object) -> TestClient:
+    """The GCS in process on ``database_url`` ("" = SQLite in tmp_path; the ``database_url``
+    fixture gives SQLite and PostgreSQL in turn)."""
     return TestClient(create_app(Settings(state_dir=tmp_path, links=[], tile_url="",
+                                          database_url=database_url,
                                           **settings)))  # type: ignore[arg-type]
 
 
@@ -66,8 +69,8 @@ def add_user(c: TestClient, admin: str, name: str, role: str) -> str:
 
 
 @pytest.fixture
-def client(tmp_path: Path):
-    with make_client(tmp_path) as c:
+def client(tmp_path: Path, database_url: str):
+    with make_client(tmp_path, database_url) as c:
         yield c
 
 
@@ -164,8 +167,9 @@ def test_websocket_takes_the_token_from_the_subprotocol_or_the_header(
         assert ws.accepted_subprotocol is None
 
 
-def test_open_websocket_is_closed_when_its_token_is_revoked(tmp_path: Path) -> None:
-    with make_client(tmp_path, ws_token_check_s=0.2) as c:
+def test_open_websocket_is_closed_when_its_token_is_revoked(tmp_path: Path,
+                                                            database_url: str) -> None:
+    with make_client(tmp_path, database_url, ws_token_check_s=0.2) as c:
         admin = first_admin(c)
         with c.websocket_connect(f"{API}/ws/telemetry",
                                  subprotocols=ws_subprotocols(admin)) as ws:
@@ -175,9 +179,9 @@ def test_open_websocket_is_closed_when_its_token_is_revoked(tmp_path: Path) -> N
             assert exc.value.code == 4401
 
 
-def test_token_expires_after_its_ttl(tmp_path: Path) -> None:
+def test_token_expires_after_its_ttl(tmp_path: Path, database_url: str) -> None:
     ttl_s = 3.0
-    with make_client(tmp_path, token_ttl_s=ttl_s) as c:
+    with make_client(tmp_path, database_url, token_ttl_s=ttl_s) as c:
         issued = time.monotonic()
         token = login(c, "admin", "admin")
         assert c.get(f"{API}/auth/me", headers=bearer(token)).status_code == 200
@@ -206,8 +210,9 @@ def test_logout_revokes_and_password_change_revokes_the_other_tokens(
     assert ws_close_code(client, f"{API}/ws/telemetry", subprotocols=ws_subprotocols(b)) == 4401
 
 
-def test_login_locks_a_user_name_after_5_failures_not_other_users(tmp_path: Path) -> None:
-    with make_client(tmp_path) as c:
+def test_login_locks_a_user_name_after_5_failures_not_other_users(tmp_path: Path,
+                                                                 database_url: str) -> None:
+    with make_client(tmp_path, database_url) as c:
         admin = first_admin(c)
         add_user(c, admin, "bob", "operator")
         add_user(c, admin, "alice", "operator")
@@ -226,9 +231,11 @@ def test_login_locks_a_user_name_after_5_failures_not_other_users(tmp_path: Path
         assert all("wrong" not in str(e) for e in audit)  # the password tried is nowhere
 
 
-def test_login_locks_an_address_and_unlocks_after_the_window(tmp_path: Path) -> None:
+def test_login_locks_an_address_and_unlocks_after_the_window(tmp_path: Path,
+                                                            database_url: str) -> None:
     window_s = 2.0
-    with make_client(tmp_path, login_window_s=window_s, login_max_failures_per_address=4) as c:
+    with make_client(tmp_path, database_url, login_window_s=window_s,
+                     login_max_failures_per_address=4) as c:
         first_admin(c)
         for i in range(4):  # a password typed as the user name is not audited
             c.post(f"{API}/auth/login", json={"username": f"Secret{i}!", "password": "x"})

@@ -16,9 +16,9 @@ pytestmark = pytest.mark.unit
 PASSWORD = "signing-admin-1"
 
 
-def _client(tmp_path: Path, keys: Path | None) -> TestClient:
+def _client(tmp_path: Path, keys: Path | None, database_url: str = "") -> TestClient:
     return TestClient(create_app(Settings(state_dir=tmp_path, links=[], tile_url="",
-                                          signing_keys=keys)))
+                                          signing_keys=keys, database_url=database_url)))
 
 
 def _admin(c: TestClient) -> dict:
@@ -29,10 +29,11 @@ def _admin(c: TestClient) -> dict:
     return h
 
 
-def test_admin_generates_and_rotates_keys_by_fingerprint(tmp_path: Path) -> None:
+def test_admin_generates_and_rotates_keys_by_fingerprint(tmp_path: Path,
+                                                        database_url: str) -> None:
     store = KeyStore(tmp_path / "keys")
     store.generate(1)
-    with _client(tmp_path, store.root) as c:
+    with _client(tmp_path, store.root, database_url) as c:
         admin = _admin(c)
         view = c.get("/api/v1/signing", headers=admin).json()
         assert view["enabled"] and view["vehicles"][0]["sysid"] == 1
