@@ -72,6 +72,7 @@ WALL_CLOCK_FILES = frozenset({
     "tests/integration/test_fault_links.py",
     "tests/integration/test_gcs_execution.py",
     "tests/integration/test_gcs_formation.py",
+    "tests/integration/test_gcs_postgres.py",
     "tests/integration/test_signing_end_to_end.py",
     "tests/integration/test_sitl_guided.py",
     "tests/integration/test_sitl_robustness.py",

@@ -1,7 +1,8 @@
 """Reliability and security checks that print figures (`ecoswarm bench reliability`).
 
-Each section module (``signing``, ``links``, ``fuzz``, ``crash``, ``security``, ``soak``)
-exposes ``run(quick: bool) -> Section``; ``report`` runs them and writes one markdown file.
+Each section module (``signing``, ``links``, ``fuzz``, ``crash``, ``shared_db``, ``security``,
+``soak``) exposes ``run(quick: bool) -> Section``; ``report`` runs them and writes one
+markdown file.
 """
 
 from __future__ import annotations

@@ -137,25 +137,65 @@ def _fly_once(c: httpx.Client, name: str, obs: Observer | None, timeout_s: float
         time.sleep(0.3)
 
 
-def db_rows(path: Path) -> dict[str, set]:
-    """Row keys in the GCS database file: mission ids, audit ids, flight ids (read-only)."""
-    con = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=15)
+def db_read(url: str, sql: str, **params: object) -> list[tuple]:
+    """Rows of ``sql`` from the GCS database as a fresh reader sees it (SQLite: read-only)."""
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.engine import make_url
+
+    u = make_url(url)
+    if u.get_backend_name() == "sqlite":
+        u = u.set(database=f"file:{u.database}", query={"mode": "ro", "uri": "true"})
+    engine = create_engine(u)
     try:
-        return {"missions": {r[0] for r in con.execute("SELECT id FROM missions")},
-                "audit": {r[0] for r in con.execute("SELECT id FROM audit")},
-                "flights": {r[0] for r in con.execute("SELECT id FROM flights")}}
+        with engine.connect() as conn:
+            return [tuple(r) for r in conn.execute(text(sql), params)]
     finally:
-        con.close()
+        engine.dispose()
 
 
-def db_checks(path: Path) -> tuple[str, str]:
-    """(PRAGMA integrity_check, PRAGMA journal_mode) of the file, as a fresh reader sees it."""
-    con = sqlite3.connect(path, timeout=15)
+def db_rows(url: str) -> dict[str, set]:
+    """Row keys in the GCS database: mission ids, audit ids, flight ids (read-only)."""
+    return {t: {r[0] for r in db_read(url, f"SELECT id FROM {t}")}
+            for t in ("missions", "audit", "flights")}
+
+
+def db_checks(url: str) -> tuple[str, str]:
+    """(integrity, durability) as a fresh reader sees it. SQLite: PRAGMA integrity_check and
+    journal_mode ("wal"). PostgreSQL: amcheck's bt_index_check of every B-tree index of the
+    GCS tables, heap included ("ok" or the error), and "synchronous_commit=<setting>"."""
+    if not url.startswith("postgresql"):
+        path = url.removeprefix("sqlite:///")
+        con = sqlite3.connect(path, timeout=15)
+        try:
+            return (con.execute("PRAGMA integrity_check").fetchone()[0],
+                    con.execute("PRAGMA journal_mode").fetchone()[0])
+        finally:
+            con.close()
+    from sqlalchemy import create_engine, text
+    from sqlalchemy.exc import DBAPIError
+
+    engine = create_engine(url)
     try:
-        return (con.execute("PRAGMA integrity_check").fetchone()[0],
-                con.execute("PRAGMA journal_mode").fetchone()[0])
+        with engine.begin() as conn:
+            sync = conn.scalar(text("SHOW synchronous_commit"))
+            try:
+                conn.execute(text("CREATE EXTENSION IF NOT EXISTS amcheck"))
+                indexes = conn.scalars(text(
+                    "SELECT c.oid::regclass::text FROM pg_index i JOIN pg_class c ON "
+                    "c.oid = i.indexrelid JOIN pg_am a ON a.oid = c.relam WHERE a.amname = "
+                    "'btree' AND i.indrelid::regclass::text IN ('users', 'tokens', "
+                    "'missions', 'audit', 'flights')")).all()
+                for ix in indexes:
+                    conn.execute(text("SELECT bt_index_check(CAST(:ix AS regclass), true)"),
+                                 {"ix": ix})
+            except DBAPIError as exc:
+                return f"failed: {str(exc.orig).splitlines()[0]}", f"synchronous_commit={sync}"
+        return ("ok" if indexes else "no indexes"), f"synchronous_commit={sync}"
     finally:
-        con.close()
+        engine.dispose()
+
+
+DURABLE = ("wal", "synchronous_commit=on")  # db_checks' second value when commits survive
 
 
 def wait_hold(obs: Observer, kill: Sample, mode: str | None, timeout_s: float) -> None:
@@ -240,7 +280,7 @@ class GcsKill:
 def kill_gcs(stack: Stack, obs: Observer, name: str = "gcs-kill") -> GcsKill:
     c, notes = stack.client(), []
     mid = fly_mission(c, name, obs, notes)
-    db = stack.gcs_dir / "gcs.sqlite3"
+    db = stack.db_url
     wait_until(lambda: any(f["ended_at"] is None for f in c.get("/flights").json()), 30,
                "an open flight")
     flight = next(f for f in c.get("/flights").json() if f["ended_at"] is None)
@@ -260,15 +300,11 @@ def kill_gcs(stack: Stack, obs: Observer, name: str = "gcs-kill") -> GcsKill:
     after = db_rows(db)
     missing = {k: len(before[k] - after[k]) for k in before}
     row = next(f for f in c.get("/flights").json() if f["id"] == flight["id"])
-    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-    try:
-        path, ended = con.execute("SELECT path, ended_at FROM flights WHERE id = ?",
-                                  (flight["id"],)).fetchone()
-    finally:
-        con.close()
+    (path, ended), = db_read(db, "SELECT path, ended_at FROM flights WHERE id = :i",
+                             i=flight["id"])
     data = Path(path).read_bytes()
     extent = scan_tlog(data)
-    ended_s = _iso_s(ended)
+    ended_s = _iso_s(ended) if isinstance(ended, str) else ended.timestamp()
     rate = _tail_rate_hz(data)
     gap = t_kill - (extent.last_t_s or t_kill)
     track = c.get(f"/flights/{flight['id']}/track").json()["points"]
@@ -357,22 +393,28 @@ def _ws_reader(url: str, token: str, counter: list[int], stop: threading.Event) 
 
 
 def kill_gcs_writing(stack: Stack, round_no: int, writers: int = 2,
-                     load_s: tuple[float, float] = (1.0, 2.5)) -> WriteKill:
+                     load_s: tuple[float, float] = (1.0, 2.5),
+                     ws_client: bool = True) -> WriteKill:
+    """REST writers (and a WebSocket client: it needs a vehicle's telemetry) on the GCS,
+    SIGKILL at a random moment of the load, then every acknowledged write looked up in the
+    database (``stack.db_url``: SQLite or PostgreSQL) and the GCS restarted."""
     c = stack.client()
     token = c.headers["Authorization"].split()[1]
     body = mission_body(44.418163, 26.086555, "w")
-    db = stack.gcs_dir / "gcs.sqlite3"
+    db = stack.db_url
     out, stop, ws_count = _Writes(), threading.Event(), [0]
     ws_url = stack.gcs_url.replace("http", "ws") + "/api/v1/ws/telemetry"
-    threads = [threading.Thread(target=_ws_reader, args=(ws_url, token, ws_count, stop))]
+    threads = []
+    if ws_client:
+        threads.append(threading.Thread(target=_ws_reader,
+                                        args=(ws_url, token, ws_count, stop)))
+        threads[0].start()
+        wait_until(lambda: ws_count[0] > 0, 30, "the first WebSocket message")
     for i in range(writers):
         client = httpx.Client(base_url=str(c.base_url), headers=dict(c.headers), timeout=10)
         threads.append(threading.Thread(target=_writer,
                                         args=(client, body, f"r{round_no}w{i}", out, stop)))
-    threads[0].start()
-    wait_until(lambda: ws_count[0] > 0, 30, "the first WebSocket message")
-    for t in threads[1:]:
-        t.start()
+        threads[-1].start()
     wait_until(lambda: out.creates, 30, "the first acknowledged write")
     time.sleep(random.uniform(*load_s))  # then kill at a random moment of the load
     stack.kill("gcs")
@@ -380,16 +422,7 @@ def kill_gcs_writing(stack: Stack, round_no: int, writers: int = 2,
     for t in threads:
         t.join(15)
     integrity, journal = db_checks(db)
-    con = sqlite3.connect(f"file:{db}?mode=ro", uri=True)
-    try:
-        rows = dict(con.execute("SELECT id, name FROM missions WHERE name LIKE ?",
-                                (f"r{round_no}w%",)).fetchall())
-        audits = con.execute("SELECT action, target FROM audit WHERE action IN "
-                             "('mission.create', 'mission.update') AND "
-                             "json_extract(detail, '$.name') LIKE ?",
-                             (f"r{round_no}w%",)).fetchall()
-    finally:
-        con.close()
+    rows, audits = round_rows(db, f"r{round_no}w")
     created = {int(t.split()[1]) for a, t in audits if a == "mission.create"}
     updated = {int(t.split()[1]) for a, t in audits if a == "mission.update"}
     # a mission row and its audit entry are one transaction: one without the other is half
@@ -400,6 +433,20 @@ def kill_gcs_writing(stack: Stack, round_no: int, writers: int = 2,
     restart = stack.start_gcs()
     return WriteKill(len(out.creates), len(out.updates), len(rows), lost_c, lost_u, half,
                      integrity, journal, ws_count[0], restart)
+
+
+def round_rows(url: str, prefix: str) -> tuple[dict[int, str], list[tuple[str, str]]]:
+    """Missions named ``prefix…`` (id -> name) and the (action, target) of their create and
+    update audit entries (the name is in the entry's JSON detail)."""
+    rows = dict(db_read(url, "SELECT id, name FROM missions WHERE name LIKE :p", p=prefix + "%"))
+    audits = []
+    for action, target, detail in db_read(url, "SELECT action, target, detail FROM audit "
+                                               "WHERE action IN ('mission.create', "
+                                               "'mission.update')"):
+        name = (json.loads(detail) if isinstance(detail, str) else detail or {}).get("name")
+        if str(name).startswith(prefix):
+            audits.append((action, target))
+    return rows, audits
 
 
 # -- the report section -----------------------------------------------------------------------
@@ -474,7 +521,7 @@ def _section(comp: list[CompanionKill], gcs: list[GcsKill], writes: list[WriteKi
         if (k.integrity != "ok" or lost or v.disarmed_in_air or not k.reconnected
                 or v.failsafe_mode != "RTL" or v.final_armed
                 or k.flight_frames_db != k.flight_frames_file
-                or not k.flight_end_matches_last_frame or k.journal_mode != "wal"):
+                or not k.flight_end_matches_last_frame or k.journal_mode not in DURABLE):
             misses.append(f"GCS kill {i}: integrity {k.integrity}, rows lost {lost}, frames "
                           f"{k.flight_frames_db}/{k.flight_frames_file}, journal "
                           f"{k.journal_mode}, reconnected {k.reconnected}")
@@ -489,7 +536,7 @@ def _section(comp: list[CompanionKill], gcs: list[GcsKill], writes: list[WriteKi
                      f"{w.restart_wall_s:.1f} |")
     lost_w = sum(w.lost_creates + w.lost_updates for w in writes)
     half_w = sum(w.half_missions for w in writes)
-    bad_db = sum(1 for w in writes if w.integrity != "ok" or w.journal_mode != "wal")
+    bad_db = sum(1 for w in writes if w.integrity != "ok" or w.journal_mode not in DURABLE)
     if lost_w or half_w or bad_db:
         misses.append(f"write kills: {lost_w} acknowledged writes lost, {half_w} half "
                       f"missions, {bad_db} files not ok/WAL (goal 0 each)")

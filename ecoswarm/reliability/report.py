@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ecoswarm.reliability import Section
 
-SECTIONS = ("signing", "links", "fuzz", "crash", "security", "soak")
+SECTIONS = ("signing", "links", "fuzz", "crash", "shared_db", "security", "soak")
 
 
 def _run_section(name: str, quick: bool) -> Section:

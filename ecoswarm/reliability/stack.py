@@ -7,7 +7,9 @@
 
 Wiring: SITL instance 0 (TCP, free port) ← companion (``--autopilot tcp:…``, ``--gcs
 udp:127.0.0.1:U``, API on a free port) → GCS (``--link udpin:127.0.0.1:U``, ``--companion``).
-Ports are chosen once per Stack, so a restarted part is found where it was; the companion's
+Ports are chosen once per Stack, so a restarted part is found where it was; the GCS uses the
+SQLite file in its state dir unless ``database_url`` is given (PostgreSQL, shared by several
+stacks; ``start_gcs`` alone runs a GCS without SITL or companion); the companion's
 API token is one random string per Stack given to both (environment). The GCS sends
 heartbeats at ``gcs_heartbeat_hz`` wall (the companion's and SITL's GCS-loss timers run on
 simulated time, ``speedup`` times faster). ``Observer`` is a passive pymavlink client on the
@@ -87,8 +89,9 @@ class Stack:
 
     def __init__(self, state_dir: Path, speedup: float = 5.0,
                  sitl_params: Mapping[str, float] | None = None, gcs_loss_action: str = "rtl",
-                 gcs_heartbeat_hz: float = 10.0) -> None:
+                 gcs_heartbeat_hz: float = 10.0, database_url: str = "") -> None:
         self.dir = state_dir
+        self.database_url = database_url  # "" = the GCS's SQLite file in gcs/
         self.speedup = speedup
         self.sitl_params = dict(sitl_params if sitl_params is not None
                                 else {"FS_GCS_ENABLE": 0})
@@ -127,6 +130,11 @@ class Stack:
         return self.dir / "gcs"
 
     @property
+    def db_url(self) -> str:
+        """The GCS's database: ``database_url``, else its SQLite file."""
+        return self.database_url or f"sqlite:///{self.gcs_dir / 'gcs.sqlite3'}"
+
+    @property
     def companion_dir(self) -> Path:
         return self.dir / "companion"
 
@@ -149,6 +157,8 @@ class Stack:
         cmd = [sys.executable, "-m", "ecoswarm.cli", "gcs", "--port", str(self.gcs_port),
                "--state-dir", str(self.gcs_dir), "--link", f"udpin:127.0.0.1:{self.udp_port}",
                "--companion", self.companion_url]
+        if self.database_url:
+            cmd += ["--database-url", self.database_url]
         env = {"ECOSWARM_GCS_HEARTBEAT_HZ": str(self.gcs_heartbeat_hz),
                "ECOSWARM_GCS_COMPANION_TOKEN": self.companion_token}
         return self._spawn("gcs", cmd, env, self.gcs_url)

@@ -4,12 +4,12 @@ killed with SIGKILL (kill -9) mid-mission or under write load, then restarted on
 The scenarios live in ecoswarm.reliability.crash (the bench section tabulates the same facts);
 here they are asserted. Order: companion kill (vehicle left in LOITER), GCS kill (from the air;
 the companion's RTL lands it), GCS kills under write load. Plus the .tlog reader on torn files
-and the start-up column migration, without processes.
+and recovery, without processes (the schema migrations: tests/unit/test_db_migrations.py; the
+same kill under writes on a shared PostgreSQL: tests/integration/test_gcs_postgres.py).
 """
 
 from __future__ import annotations
 
-import sqlite3
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -120,30 +120,6 @@ def test_torn_tlog_is_read_up_to_the_tear() -> None:
         assert len(read_track(torn, 1)) == 29
     garbage = data[:100] + b"\x00\xfd\x07" + data[100:]  # a corrupt middle: resync, no crash
     assert 28 <= len(list(iter_tlog(garbage))) <= 30
-
-
-def test_database_from_before_end_reason_gets_the_column(tmp_path: Path) -> None:
-    db = tmp_path / "old.sqlite3"
-    con = sqlite3.connect(db)
-    con.execute("CREATE TABLE flights (id INTEGER PRIMARY KEY, sysid INTEGER, started_at "
-                "DATETIME, ended_at DATETIME, path VARCHAR(512), frames INTEGER)")
-    con.execute("INSERT INTO flights VALUES (1, 1, '2026-01-01 00:00:00', NULL, '/gone', 0)")
-    con.commit()
-    con.close()
-    engine = make_engine(f"sqlite:///{db}")
-    try:
-        sessions = init_db(engine, "admin")
-        with engine.connect() as conn:
-            cols = [r[1] for r in conn.exec_driver_sql("PRAGMA table_info(flights)")]
-            assert "end_reason" in cols
-        assert recover(sessions).flights_closed == (1,)  # left open, its tlog is gone
-        with engine.connect() as conn:
-            ended, reason = conn.exec_driver_sql(
-                "SELECT ended_at, end_reason FROM flights").one()
-            assert ended is not None and reason.startswith("interrupted: tlog unreadable")
-        assert recover(sessions).flights_closed == ()  # once
-    finally:
-        engine.dispose()
 
 
 def test_recorder_flushes_so_a_kill_loses_at_most_the_flush_period(tmp_path: Path) -> None:
