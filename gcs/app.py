@@ -13,12 +13,12 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.middleware.cors import CORSMiddleware
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
-from sqlalchemy.exc import DataError, IntegrityError
+from sqlalchemy.exc import DataError, IntegrityError, OperationalError
 
 from gcs.api.headers import SecurityHeaders
 from gcs.api.main import api_router
 from gcs.core.config import Settings
-from gcs.core.errors import Conflict, GcsError, InvalidField
+from gcs.core.errors import Conflict, DatabaseUnavailable, GcsError, InvalidField
 from gcs.db.ownership import gcs_id
 from gcs.db.recovery import recover
 from gcs.db.session import init_db, make_engine
@@ -96,6 +96,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     async def _data(_: Request, exc: DataError) -> JSONResponse:
         err = InvalidField(f"the database refused a value: {str(exc.orig).splitlines()[0][:300]}")
         return JSONResponse(err.to_dict(), status_code=err.status_code)
+
+    @app.exception_handler(OperationalError)
+    async def _db_down(_: Request, exc: OperationalError) -> JSONResponse:
+        err = DatabaseUnavailable("the database does not answer (try again): "
+                                  f"{str(exc.orig).splitlines()[0][:300]}")
+        return JSONResponse(err.to_dict(), status_code=err.status_code,
+                            headers={"Retry-After": "2"})
 
     @app.exception_handler(RequestValidationError)
     async def _validation_error(_: Request, exc: RequestValidationError) -> JSONResponse:

@@ -79,3 +79,10 @@ class PlanFailed(GcsError):
 
     status_code = 422
     cause = "plan_failed"
+
+
+class DatabaseUnavailable(GcsError):
+    """The database server does not answer (PostgreSQL down or unreachable): try again."""
+
+    status_code = 503
+    cause = "database_unavailable"

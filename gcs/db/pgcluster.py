@@ -100,9 +100,7 @@ class PgCluster:
             for attempt in range(tries):  # a free port can be taken before the server binds
                 cluster.port = _free_port()
                 try:
-                    cluster._pg_ctl("start", "-w", "-t", "60", "-l", str(cluster.log_path),
-                                    "-o", f"-k {root / 'sock'} -p {cluster.port} "
-                                          "-c listen_addresses=127.0.0.1")
+                    cluster.resume()
                     break
                 except PgFailed:
                     if attempt == tries - 1:
@@ -142,6 +140,12 @@ class PgCluster:
 
     def _pg_ctl(self, *args: str) -> str:
         return self._run([str(self.bin_dir / "pg_ctl"), "-D", str(self.data_dir), *args])
+
+    def resume(self) -> None:
+        """Start the server (again, after ``stop``) on its port."""
+        self._pg_ctl("start", "-w", "-t", "60", "-l", str(self.log_path),
+                     "-o", f"-k {self.root / 'sock'} -p {self.port} "
+                           "-c listen_addresses=127.0.0.1")
 
     def stop(self) -> None:
         if (self.data_dir / "postmaster.pid").exists():

@@ -249,3 +249,26 @@ def test_a_value_the_database_cannot_store_is_422_never_500(tmp_path: Path,
             assert "NUL" in r.json()["message"] and missions == []
         else:
             assert r.status_code == 201 and len(missions) == 1
+
+
+def test_postgresql_down_is_503_and_the_gcs_recovers_when_it_is_back(tmp_path: Path,
+                                                                     pg_cluster) -> None:  # noqa: ANN001
+    """Its own server (the session's stays up): stopped under a running GCS, a request is a
+    typed 503 naming the cause; started again, the pool replaces its dead connections."""
+    from gcs.app import create_app
+    from gcs.core.config import Settings
+    from gcs.db.pgcluster import PgCluster
+
+    with PgCluster.start() as pg, TestClient(create_app(Settings(
+            state_dir=tmp_path, links=[], tile_url="",
+            database_url=pg.create_database("gcs")))) as c:
+        token = c.post("/api/v1/auth/login", json={"username": "admin", "password": "admin"}
+                       ).json()["access_token"]
+        h = {"Authorization": f"Bearer {token}"}
+        assert c.get("/api/v1/auth/me", headers=h).status_code == 200
+        pg.stop()
+        r = c.get("/api/v1/auth/me", headers=h)
+        assert r.status_code == 503 and r.json()["cause"] == "database_unavailable", r.text
+        assert r.headers["retry-after"] == "2" and pg.password not in r.text
+        pg.resume()
+        assert c.get("/api/v1/auth/me", headers=h).status_code == 200
