@@ -20,7 +20,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--companion-token-file", default=None, metavar="FILE",
                    help="the companion API's bearer token, e.g. its <state dir>/api_token "
                         "(or ECOSWARM_GCS_COMPANION_TOKEN)")
-    p.add_argument("--database-url", default=None, help="SQLAlchemy URL (SQLite in state dir)")
+    p.add_argument("--database-url", default=None, metavar="URL",
+                   help="SQLAlchemy URL: sqlite:///FILE (default: gcs.sqlite3 in the state "
+                        "dir) or postgresql+psycopg://USER:PASSWORD@HOST:PORT/DB, shared by "
+                        "several GCS processes (or ECOSWARM_GCS_DATABASE_URL)")
     p.add_argument("--state-dir", default=None, help="database and tlogs directory")
     p.add_argument("--tile-url", default=None, help="map tiles; '' for the offline grid only")
     p.add_argument("--signing-keys", default=None, metavar="DIR",
@@ -80,7 +83,8 @@ def main(argv: list[str] | None = None) -> int:
 
     try:
         app = create_app(settings)
-    except ValueError as exc:  # an unreadable companion token file, a bad TLS file (TlsError)
+    except ValueError as exc:  # an unreadable companion token file, a bad TLS file (TlsError),
+        # an unsupported database
         print(f"ecoswarm gcs: {exc}", file=sys.stderr)
         return 2
     tls = app.state.tls
