@@ -20,8 +20,8 @@ pytestmark = pytest.mark.unit
 
 
 @pytest.fixture
-def client(tmp_path: Path):
-    with make_client(tmp_path) as c:
+def client(tmp_path: Path, database_url: str):  # SQLite, then PostgreSQL (tests/conftest.py)
+    with make_client(tmp_path, database_url) as c:
         yield c
 
 
@@ -111,9 +111,11 @@ def test_the_last_enabled_admin_cannot_be_removed(client: TestClient) -> None:
     assert len(refused) == 7 and {a[1] for a in refused} == {"admin", "ada"}
 
 
-def test_two_admins_demoting_each_other_at_once_leave_one(tmp_path: Path) -> None:
-    """Real threads on the real SQLite file, many rounds: never zero admins."""
-    with make_client(tmp_path) as c:
+def test_two_admins_demoting_each_other_at_once_leave_one(tmp_path: Path,
+                                                          database_url: str) -> None:
+    """Real threads on the real database (a SQLite file; PostgreSQL, where the admins' rows
+    are locked FOR UPDATE), many rounds: never zero admins."""
+    with make_client(tmp_path, database_url) as c:
         admin = first_admin(c)
         add_user(c, admin, "ada", "admin")
         tokens = {"admin": login(c, "admin", PASSWORD), "ada": login(c, "ada", "ada-pass-1")}
