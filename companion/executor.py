@@ -46,12 +46,15 @@ from companion.planning.geometry import point_distance
 from companion.preflight import PreflightError, at_altitude, measure_frame, preflight_problem
 from companion.replanning import Replanner
 from companion.timewarp import TimeWarp, WarpState
+from ecoswarm_common.guided import GUIDED_CARRY_ON_S
 
 __all__ = ["Command", "ExecutorSettings", "MissionFailure", "MissionRun", "measure_frame",
            "preflight_problem"]
 
 log = logging.getLogger(__name__)
-EXTRAPOLATION_S = 0.1  # how long an autopilot carries a setpoint on (SITL StreamGoal: 0.1 s)
+# how long an autopilot flies a stalled stream on along its last setpoint (the SITL's
+# GUID_CARRY_ON default): how far past its newest telemetry a vehicle's clock is taken to run
+EXTRAPOLATION_S = GUIDED_CARRY_ON_S
 
 
 class MissionRun(threading.Thread):

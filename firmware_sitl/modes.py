@@ -110,7 +110,9 @@ class FlightModes:
         elif isinstance(self.goal, StreamGoal):
             self.goal.update(target, t_s)
         else:
-            self.goal = StreamGoal(target, t_s)
+            p = self.v.params
+            self.goal = StreamGoal(target, t_s, p["GUID_CARRY_ON"], p["WPNAV_ACCEL"],
+                                   p["PSC_JERK_XY"])
         self.guided_stream_s = t_s
 
     def _current_target_point(self, est: NavEstimate) -> tuple[float, float, float]:

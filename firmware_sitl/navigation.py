@@ -166,20 +166,77 @@ class VelocityGoal:
         return all(abs(v) < 0.05 for v in self.vel) and all(c == 0.0 for c in self.command)
 
 
+class BrakeGoal:
+    """Stop from where the vehicle is, along the velocity it has, and hold where it stopped.
+
+    The deceleration ramps at ``jerk_m_s3`` from ``decel0_m_s2`` (the reference's; negative
+    while it was still speeding up) to ``accel_m_s2`` and back to zero as the speed runs out:
+    an S-curve stop, as ArduCopter's position controller shapes a zero velocity target within
+    WPNAV_ACCEL and PSC_JERK_XY. From speed v, starting at zero deceleration, it stops after
+    v²/(2a) + v·a/(2j).
+    """
+
+    def __init__(self, start: Vec3, velocity: Vec3, yaw_rad: float, accel_m_s2: float,
+                 jerk_m_s3: float, t0_s: float, decel0_m_s2: float = 0.0) -> None:
+        speed = math.sqrt(sum(c * c for c in velocity))
+        moving = speed > 1e-6
+        self.start, self.yaw, self._t = start, yaw_rad, t0_s
+        self.u: Vec3 = (velocity[0] / speed, velocity[1] / speed, velocity[2] / speed) \
+            if moving else (0.0, 0.0, 0.0)
+        self.speed_m_s = speed if moving else 0.0
+        self.accel, self.jerk = accel_m_s2, jerk_m_s3
+        self.decel_m_s2 = max(-accel_m_s2, min(accel_m_s2, decel0_m_s2))
+        self.s_m = 0.0  # distance along u so far
+        self._rest: PositionTarget | None = None
+
+    def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
+        if self._rest is not None:
+            return self._rest
+        dt, self._t = max(0.0, t_s - self._t), t_s
+        w, d0 = self.speed_m_s, self.decel_m_s2
+        j = self.jerk
+        if d0 > 0.0 and w <= d0 * d0 / (2.0 * j):  # ramping out: d and w reach zero together
+            d = max(0.0, d0 - j * dt)
+            w_new = min(w, d * d / (2.0 * j))
+        else:  # up at the jerk limit to the acceleration limit
+            d = min(self.accel, d0 + j * dt)
+            w_new = max(0.0, w - d * dt)
+        self.s_m += 0.5 * (w + w_new) * dt
+        self.speed_m_s, self.decel_m_s2 = w_new, d
+        u, p0, s = self.u, self.start, self.s_m
+        point = (p0[0] + u[0] * s, p0[1] + u[1] * s, p0[2] + u[2] * s)
+        if w_new == 0.0:
+            self._rest = PositionTarget(point, yaw_rad=self.yaw)
+            return self._rest
+        jerk = -(d - d0) / dt if dt > 0.0 else 0.0
+        return PositionTarget(point, (u[0] * w_new, u[1] * w_new, u[2] * w_new),
+                              (-u[0] * d, -u[1] * d, -u[2] * d), self.yaw, 0.0,
+                              (u[0] * jerk, u[1] * jerk, u[2] * jerk))
+
+    def finished(self, t_s: float, est: NavEstimate) -> bool:
+        return self._rest is not None
+
+
 class StreamGoal:
     """Follow streamed GUIDED setpoints (position + velocity + acceleration + yaw).
 
     Between two setpoints (25-50 Hz) the last one is extrapolated with its velocity,
     acceleration and estimated jerk, so the 250 Hz loop sees a smooth reference. A stream that
-    stalls (a companion descheduled for a few frames) is carried on for up to 0.3 s; after that
-    the vehicle holds the extrapolated point at rest until the stream resumes or GUID_TIMEOUT
-    sends it to LOITER.
+    stalls (a companion descheduled for a few frames) is carried on like that for up to
+    ``carry_on_s`` (GUID_CARRY_ON). After that the vehicle brakes from where it is, along the
+    velocity it has, within ``brake_accel_m_s2`` (WPNAV_ACCEL) and ``brake_jerk_m_s3``
+    (PSC_JERK_XY), and holds the point where it stopped (``BrakeGoal``: ArduCopter's stop on a
+    stale velocity target, whose velocity goes to zero through the position controller's
+    shaping; no return to an earlier point) until the stream resumes or GUID_TIMEOUT sends it
+    to LOITER, which holds there.
     """
 
-    EXTRAPOLATE_S = 0.3
-
-    def __init__(self, target: PositionTarget, received_s: float) -> None:
+    def __init__(self, target: PositionTarget, received_s: float, carry_on_s: float,
+                 brake_accel_m_s2: float, brake_jerk_m_s3: float) -> None:
         self.last, self.received_s = target, received_s
+        self.carry_on_s = carry_on_s
+        self.brake_accel_m_s2, self.brake_jerk_m_s3 = brake_accel_m_s2, brake_jerk_m_s3
+        self.brake: BrakeGoal | None = None  # the stop, once the stream went stale
 
     def update(self, target: PositionTarget, received_s: float) -> None:
         """Take a new setpoint; the reference jerk and yaw acceleration are estimated from
@@ -193,29 +250,45 @@ class StreamGoal:
                                     target.acceleration_ned_m_s2, target.yaw_rad,
                                     target.yaw_rate_rad_s, jerk, yaw_accel)
         self.last, self.received_s = target, received_s
+        self.brake = None
 
     def target(self, t_s: float, est: NavEstimate) -> PositionTarget:
         age = max(0.0, t_s - self.received_s)
         if age == 0.0:
             return self.last
-        tau = min(self.EXTRAPOLATE_S, age)
-        last = self.last
+        if age > self.carry_on_s:  # stale: brake along the vehicle's velocity, hold at rest
+            if self.brake is None:
+                self.brake = self._start_brake(t_s, est)
+            return self.brake.target(t_s, est)
+        last, tau = self.last, age
         p, v, a, j = (last.position_ned_m, last.velocity_ned_m_s, last.acceleration_ned_m_s2,
                       last.jerk_ned_m_s3)
-        point = tuple(p[i] + (v[i] + (0.5 * a[i] + j[i] * tau / 6.0) * tau) * tau
-                      for i in range(3))
-        yaw = last.yaw_rad + (last.yaw_rate_rad_s + 0.5 * last.yaw_accel_rad_s2 * tau) * tau
-        if age > self.EXTRAPOLATE_S:  # stalled stream: hold where the reference had got to
-            return PositionTarget(point, yaw_rad=yaw)
         return PositionTarget(
-            point,
+            tuple(p[i] + (v[i] + (0.5 * a[i] + j[i] * tau / 6.0) * tau) * tau for i in range(3)),
             tuple(v[i] + (a[i] + 0.5 * j[i] * tau) * tau for i in range(3)),
             tuple(a[i] + j[i] * tau for i in range(3)),
-            yaw,
+            self._yaw(tau),
             last.yaw_rate_rad_s + last.yaw_accel_rad_s2 * tau,
             j,
             last.yaw_accel_rad_s2,
         )
+
+    def _yaw(self, tau: float) -> float:
+        last = self.last
+        return last.yaw_rad + (last.yaw_rate_rad_s + 0.5 * last.yaw_accel_rad_s2 * tau) * tau
+
+    def _start_brake(self, t_s: float, est: NavEstimate) -> BrakeGoal:
+        """The stop from the vehicle's estimate; its deceleration starts from the carried-on
+        reference's along the velocity, so the acceleration feed-forward does not jump."""
+        last, tau = self.last, self.carry_on_s
+        a_ref = [a + j * tau for a, j in zip(last.acceleration_ned_m_s2, last.jerk_ned_m_s3,
+                                             strict=True)]
+        vel = est.velocity_ned_m_s
+        speed = math.sqrt(sum(c * c for c in vel))
+        along = sum(a * c for a, c in zip(a_ref, vel, strict=True)) / speed \
+            if speed > 1e-6 else 0.0
+        return BrakeGoal(est.position_ned_m, vel, self._yaw(tau), self.brake_accel_m_s2,
+                         self.brake_jerk_m_s3, t_s, -along)
 
     def finished(self, t_s: float, est: NavEstimate) -> bool:
         return False

@@ -20,6 +20,7 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from ecoswarm_common.guided import GUIDED_CARRY_ON_S
 from firmware_sitl.gains import GainSet, load_gains
 
 
@@ -70,6 +71,11 @@ def _specs() -> list[ParamSpec]:
           "home, disarm if landed)", integer=True),
         s("FS_GCS_TIMEOUT", 5.0, 2.0, 120.0, "GCS heartbeat loss timeout (s)"),
         s("GUID_TIMEOUT", 3.0, 0.5, 60.0, "GUIDED setpoint staleness timeout before LOITER (s)"),
+        s("GUID_CARRY_ON", GUIDED_CARRY_ON_S, 0.0, 3.0, "a stalled GUIDED trajectory stream is "
+          "flown on along its last setpoint this long, then the vehicle brakes along its "
+          "velocity within WPNAV_ACCEL and PSC_JERK_XY and holds where it stopped (s)"),
+        s("PSC_JERK_XY", 5.0, 0.5, 50.0, "jerk limit of the stop on a stale GUIDED stream "
+          "(m/s^3; ArduCopter's position-controller jerk, same default)"),
         s("BATT_CAPACITY", 3000, 100, 100000, "battery capacity (mAh)", integer=True),
         s("BATT_LOW_VOLT", 10.5, 0.0, 60.0, "battery low voltage, resting (V); 0 disables"),
         s("BATT_CRT_VOLT", 10.2, 0.0, 60.0, "battery critical voltage, resting (V); 0 disables"),

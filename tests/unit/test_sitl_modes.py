@@ -117,6 +117,73 @@ def test_stale_guided_stream_falls_back_to_loiter():
     assert v.modes.mode == FlightMode.GUIDED
 
 
+def _stream_north(v: Vehicle, speed_m_s: float, cruise_s: float, rate_hz: float = 25.0,
+                  accel_m_s2: float = 2.0) -> tuple[float, float, float]:
+    """Stream a straight trajectory north (rest, ramp at ``accel_m_s2``, cruise): position +
+    velocity + acceleration setpoints at ``rate_hz``, as the companion does; returns the last
+    setpoint's position."""
+    p0, t_ramp, t = v.est.position_ned_m, speed_m_s / accel_m_s2, 0.0
+    n_steps = round(1.0 / rate_hz / v.STEP_S)
+    while t < t_ramp + cruise_s:
+        tr = min(t, t_ramp)
+        s = 0.5 * accel_m_s2 * tr * tr + speed_m_s * (t - tr)
+        sd, sdd = (accel_m_s2 * t, accel_m_s2) if t < t_ramp else (speed_m_s, 0.0)
+        point = (p0[0] + s, p0[1], p0[2])
+        assert v.commands.set_guided_target(GuidedTarget(point, (sd, 0.0, 0.0),
+                                                         (sdd, 0.0, 0.0), 0.0)).accepted
+        v.step(n_steps)
+        t += n_steps * v.STEP_S
+    return point
+
+
+def test_stale_trajectory_stream_brakes_along_its_velocity_and_holds_where_it_stopped():
+    """A companion that dies at 8 m/s: GUID_CARRY_ON s flown on, then a stop along the
+    velocity within WPNAV_ACCEL and PSC_JERK_XY, no fly-back; LOITER at GUID_TIMEOUT holds the
+    stop point."""
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=10.0, settle_s=1.0)
+    carry, accel, jerk = (v.params[n] for n in ("GUID_CARRY_ON", "WPNAV_ACCEL", "PSC_JERK_XY"))
+    assert (carry, accel, jerk) == pytest.approx((0.3, 2.5, 5.0))
+    _stream_north(v, 8.0, 4.0)
+    north0, speed0 = v.true_position_ned_m[0], v.true_velocity_ned_m_s[0]
+    alt0 = v.true_position_ned_m[2]
+    v.drain_events()
+    norths, speeds, modes = [], [], []
+    for _ in range(int(12.0 / 0.02)):
+        v.step(5)
+        norths.append(v.true_position_ned_m[0])
+        speeds.append(v.true_velocity_ned_m_s[0])
+        modes.append(v.modes.mode)
+    i_peak = max(range(len(norths)), key=norths.__getitem__)
+    stop_m = norths[i_peak] - north0
+    bound_m = speed0 ** 2 / (2 * accel) + speed0 * accel / (2 * jerk) + carry * speed0
+    assert bound_m - 1.0 < stop_m < bound_m + 0.5, (stop_m, bound_m)  # braked, not stopped hard
+    # no fly-back: afterwards within a few cm of the stop point, and still there in LOITER
+    assert norths[i_peak] - min(norths[i_peak:]) < 0.2
+    assert max(norths[-250:]) - min(norths[-250:]) < 0.1
+    assert abs(v.true_position_ned_m[2] - alt0) < 0.5
+    # carried on at speed first, then decelerated within WPNAV_ACCEL (+ the loop's own lag)
+    k = int(carry / 0.02)
+    assert min(speeds[:k]) > speed0 - 0.3
+    decel = max((speeds[i - 5] - speeds[i]) / 0.1 for i in range(k + 5, i_peak))
+    assert accel * 0.8 < decel < accel * 1.2, decel
+    assert modes[int(2.5 / 0.02)] == FlightMode.GUIDED and modes[-1] == FlightMode.LOITER
+    assert any("stale" in t and "LOITER" in t for t in texts(v))
+
+
+def test_a_stall_shorter_than_the_carry_on_keeps_the_speed_and_a_resumed_stream_is_flown():
+    v = hover_vehicle(VehicleConfig(noise=False), altitude_m=10.0, settle_s=1.0)
+    _stream_north(v, 6.0, 2.0)
+    v.step(int(0.2 / v.STEP_S))  # a 0.2 s stall: flown on along the last setpoint
+    assert v.true_velocity_ned_m_s[0] == pytest.approx(6.0, abs=0.2)
+    v.step(int(1.0 / v.STEP_S))  # stale: braking
+    slowed = v.true_velocity_ned_m_s[0]
+    assert slowed < 4.5
+    point = _stream_north(v, 3.0, 3.0)  # the stream comes back: followed again, GUIDED
+    assert v.modes.mode == FlightMode.GUIDED
+    assert abs(v.true_position_ned_m[0] - point[0]) < 0.5
+    assert v.true_velocity_ned_m_s[0] == pytest.approx(3.0, abs=0.3)
+
+
 def test_battery_low_rtl_then_critical_land():
     v = hover_vehicle(VehicleConfig(noise=False), altitude_m=5.0, settle_s=1.0)
     used = v.battery.state.consumed_mah

@@ -117,3 +117,45 @@ def test_pacer_keeps_simulated_time_at_the_speedup():
     assert fast.wait_until(1e6) == 0.0 and len(slept) == 1
     with pytest.raises(ValueError):
         Pacer(0.0)
+
+
+@pytest.mark.parametrize("speed_m_s,decel0_m_s2", [(8.0, 0.0), (3.0, -2.0), (0.4, 1.0)])
+def test_brake_goal_is_an_s_curve_stop_within_its_limits(speed_m_s, decel0_m_s2):
+    """BrakeGoal (a stale GUIDED stream): along the velocity, |accel| ≤ a, |jerk| ≤ j, at rest
+    after v²/(2a) + v·a/(2j) (from zero deceleration), then the same point for good."""
+    from firmware_sitl.estimator import NavEstimate
+    from firmware_sitl.navigation import BrakeGoal
+
+    a, j, dt = 2.5, 5.0, 0.004
+    u = (0.6, -0.8, 0.0)
+    est = NavEstimate((1.0, 2.0, -10.0), tuple(c * speed_m_s for c in u), 0.0, 0.0, 0.0,
+                      (0.0, 0.0, 0.0))
+    g = BrakeGoal(est.position_ned_m, est.velocity_ned_m_s, 0.3, a, j, 0.0, decel0_m_s2)
+    prev, t, targets = None, 0.0, []
+    while not g.finished(t, est) and t < 30.0:
+        t += dt
+        tg = g.target(t, est)
+        targets.append(tg)
+        acc = math.hypot(*tg.acceleration_ned_m_s2)
+        assert acc <= a + 1e-9 and tg.yaw_rad == 0.3
+        if prev is not None:
+            da = [x - y for x, y in zip(tg.acceleration_ned_m_s2, prev.acceleration_ned_m_s2,
+                                        strict=True)]
+            assert math.hypot(*da) / dt <= j * 1.02 or tg.velocity_ned_m_s == (0, 0, 0)
+            dv = [x - y for x, y in zip(tg.velocity_ned_m_s, prev.velocity_ned_m_s,
+                                        strict=True)]
+            slowing = sum(a0 * c for a0, c in zip(prev.acceleration_ned_m_s2, u,
+                                                  strict=True)) <= 0.0
+            if slowing:  # speeds up only while the deceleration ramps in from below zero
+                assert sum(x * c for x, c in zip(dv, u, strict=True)) <= 1e-9
+        assert sum(x * c for x, c in zip(tg.velocity_ned_m_s, u, strict=True)) >= 0.0  # never back
+        prev = tg
+    end = targets[-1].position_ned_m
+    off = [e - s for e, s in zip(end, est.position_ned_m, strict=True)]
+    dist = math.hypot(*off)
+    assert off[0] * u[1] - off[1] * u[0] == pytest.approx(0.0, abs=1e-9)  # on the velocity line
+    if decel0_m_s2 == 0.0:
+        assert dist == pytest.approx(speed_m_s ** 2 / (2 * a) + speed_m_s * a / (2 * j),
+                                     rel=0.02)
+    assert g.target(t + 5.0, est) is targets[-1]  # holds where it stopped
+    assert targets[-1].velocity_ned_m_s == (0.0, 0.0, 0.0)
