@@ -2,9 +2,10 @@
 
 States: planned → flying ⇄ paused → done | aborted | failed (with its reason). A companion
 that starts and finds a mission it left ``flying`` or ``paused`` marks it ``failed`` with the
-reason "companion restarted while …" and keeps its record: it knows what was happening and
-never resumes flying without an operator (who starts a new mission; the vehicles meanwhile
-fell back on their own failsafes: GUIDED stream stale → LOITER).
+reason "companion restarted while …" (also appended to its events) and keeps its record: it
+knows what was happening and never resumes flying without an operator (who starts a new
+mission; the vehicles meanwhile fell back on their own failsafes: GUIDED stream stale → brake
+to a stop, hold, LOITER).
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ log = logging.getLogger(__name__)
 STATES = ("planned", "flying", "paused", "done", "aborted", "failed")
 ACTIVE = ("flying", "paused")
 FINAL = ("done", "aborted", "failed")
+MAX_EVENTS = 100  # a record keeps its newest events
 
 
 @dataclass(frozen=True)
@@ -89,10 +91,11 @@ class MissionStore:
                 log.warning("mission record %s unreadable, skipped: %s", path, exc)
                 continue
             if rec.state in ACTIVE:
-                rec = replace(rec, previous_state=rec.state, state="failed",
-                              reason=f"companion restarted while {rec.state} (phase "
-                                     f"{rec.phase}); not resumed: an operator must start a "
-                                     "new mission", updated_at=time.time())
+                reason = (f"companion restarted while {rec.state} (phase {rec.phase}); not "
+                          "resumed: an operator must start a new mission")
+                rec = replace(rec, previous_state=rec.state, state="failed", reason=reason,
+                              events=(rec.events + (f"failed: {reason}",))[-MAX_EVENTS:],
+                              updated_at=time.time())
                 self._write(rec)
             self._records[rec.id] = rec
 
@@ -132,7 +135,7 @@ class MissionStore:
         with self._lock:
             rec = self.get(mission_id)
             if event:
-                changes["events"] = (rec.events + (event,))[-100:]
+                changes["events"] = (rec.events + (event,))[-MAX_EVENTS:]
             rec = replace(rec, updated_at=time.time(), **changes)  # type: ignore[arg-type]
             self._records[mission_id] = rec
             if persist:
