@@ -4,9 +4,10 @@ files hold.
 
 Scenarios (each a function on a running ``Stack`` that returns its facts; the integration
 test asserts on them, ``run`` tabulates them):
-- ``kill_companion``: mid-mission (GCS → companion → SITL); the vehicle must fall back on its
-  GUIDED-stream failsafe (→ LOITER) and hold; the GCS must show the mission lost; the restarted
-  companion marks it failed, nothing resumes, GCS row and audit log agree.
+- ``kill_companion``: mid-mission at 8 m/s (GCS → companion → SITL); the vehicle must brake
+  along its path within its braking distance, not fly back, hold, fall back on its
+  GUIDED-stream failsafe (→ LOITER); the GCS must show the mission lost; the restarted
+  companion marks it failed (reason and an event), nothing resumes, GCS row and audit agree.
 - ``kill_gcs``: mid-mission; the companion applies its GCS-loss action (RTL by default); after
   the restart the database is intact, the open flight is closed as interrupted with its frames
   counted from the .tlog, and the GCS sees the vehicle again.
@@ -36,11 +37,16 @@ import httpx
 
 from ecoswarm.reliability import Section
 from ecoswarm.reliability.stack import Observer, Sample, Stack, StackError, wait_until
+from firmware_sitl.params import ParameterStore
 from gcs.tlog import iter_records, scan_tlog
 
 HOLD_VEHICLE_S = 10.0  # vehicle seconds the failsafe hold is watched
 DRIFT_GOAL_M = 2.0  # horizontal drift allowed while holding in LOITER
 ALT_LOSS_GOAL_M = 1.0
+KILL_SPEED_M_S = 8.0  # the companion is killed once the vehicle flies at least this fast
+STOP_MARGIN_M = 1.0  # beyond the braking distance: the kill instant is known to ~0.1 s
+FLYBACK_GOAL_M = 0.5  # how far back along its path the vehicle may come after stopping
+HOLD_GOAL_M = 1.0  # how far from its stop point it may wander while holding
 
 
 # -- vehicle behaviour after a kill ------------------------------------------------------------
@@ -79,13 +85,50 @@ def vehicle_outcome(samples: list[Sample], kill: Sample) -> VehicleOutcome:
         math.hypot(last.north_m, last.east_m))
 
 
+@dataclass(frozen=True, slots=True)
+class StopOutcome:
+    """How the vehicle stopped once its stream died, along its velocity at the kill."""
+
+    speed_at_kill_m_s: float  # horizontal
+    stop_m: float  # furthest it got along that velocity from the kill point
+    braking_m: float  # v²/(2a) + v·a/(2j) + carry-on·v, from the SITL's parameters
+    flyback_m: float  # how far it came back along the line after the furthest point
+    hold_m: float  # largest horizontal distance from the furthest point afterwards
+    cross_m: float  # largest horizontal distance off the line
+
+
+def braking_distance_m(speed_m_s: float, sitl_params: dict[str, float]) -> float:
+    """The SITL's stop on a stale GUIDED stream (firmware_sitl.navigation.BrakeGoal): flown on
+    for GUID_CARRY_ON, then an S-curve stop within WPNAV_ACCEL and PSC_JERK_XY."""
+    p = ParameterStore()
+    carry, a, j = (float(sitl_params.get(n, p[n]))
+                   for n in ("GUID_CARRY_ON", "WPNAV_ACCEL", "PSC_JERK_XY"))
+    return speed_m_s ** 2 / (2 * a) + speed_m_s * a / (2 * j) + carry * speed_m_s
+
+
+def stop_outcome(samples: list[Sample], kill: Sample, sitl_params: dict[str, float],
+                 ) -> StopOutcome:
+    v = kill.speed_m_s
+    un, ue = (kill.v_north_m_s / v, kill.v_east_m_s / v) if v > 0.1 else (1.0, 0.0)
+    after = [s for s in samples if s.t_boot_s >= kill.t_boot_s]
+    along = [(s.north_m - kill.north_m) * un + (s.east_m - kill.east_m) * ue for s in after]
+    cross = [abs(-(s.north_m - kill.north_m) * ue + (s.east_m - kill.east_m) * un)
+             for s in after]
+    i = max(range(len(after)), key=along.__getitem__)
+    top = after[i]
+    return StopOutcome(v, along[i], braking_distance_m(v, sitl_params),
+                       along[i] - min(along[i:]),
+                       max(math.hypot(s.north_m - top.north_m, s.east_m - top.east_m)
+                           for s in after[i:]), max(cross))
+
+
 # -- shared steps ------------------------------------------------------------------------------
 def mission_body(lat: float, lon: float, name: str, north_m: float = 150.0,
-                 alt_m: float = 6.0) -> dict:
+                 alt_m: float = 6.0, v_max_m_s: float = 3.0) -> dict:
     """A straight leg north of (lat, lon), flown through the companion, held at the end."""
     dlat = math.degrees(north_m / 6_371_000.0)
     return {"name": name, "planner": "minjerk", "altitude_m": alt_m, "finish": "hold",
-            "limits": {"v_max_m_s": 3.0, "a_max_m_s2": 1.5},
+            "limits": {"v_max_m_s": v_max_m_s, "a_max_m_s2": 1.5},
             "vehicles": [{"sysid": 1, "waypoints": [{"lat": lat, "lon": lon, "alt_m": alt_m},
                                                     {"lat": lat + dlat, "lon": lon,
                                                      "alt_m": alt_m}]}]}
@@ -96,15 +139,16 @@ class MissionNeverTracked(StackError):
 
 
 def fly_mission(c: httpx.Client, name: str, obs: Observer | None = None,
-                notes: list[str] | None = None, attempts: int = 2) -> int:
+                notes: list[str] | None = None, attempts: int = 2, **leg: float) -> int:
     """Create and start a mission through the companion; return once it tracks (GCS id).
 
     A mission that fails before tracking (on a loaded machine the companion's stream can
     stall past GUID_TIMEOUT / speed-up) is tried again up to ``attempts`` times; each
-    failure is appended to ``notes`` so the report shows it."""
+    failure is appended to ``notes`` so the report shows it. ``leg``: ``mission_body``'s
+    ``north_m`` / ``v_max_m_s``."""
     for attempt in range(attempts):
         try:
-            return _fly_once(c, f"{name}-{attempt}" if attempt else name, obs)
+            return _fly_once(c, f"{name}-{attempt}" if attempt else name, obs, leg=leg)
         except MissionNeverTracked as exc:
             if notes is not None:
                 notes.append(str(exc))
@@ -114,11 +158,12 @@ def fly_mission(c: httpx.Client, name: str, obs: Observer | None = None,
 
 
 def _fly_once(c: httpx.Client, name: str, obs: Observer | None, timeout_s: float = 120.0,
-              ) -> int:
+              leg: dict[str, float] | None = None) -> int:
     v = wait_until(lambda: next((v for v in c.get("/vehicles").json() if v["sysid"] == 1
                                  and v["connected"] and v["gps_fix"] >= 3), None),
                    60, "the GCS to see vehicle 1")
-    r = c.post("/missions", json=mission_body(v["lat"], v["lon"], name))  # type: ignore[index]
+    body = mission_body(v["lat"], v["lon"], name, **(leg or {}))  # type: ignore[index]
+    r = c.post("/missions", json=body)
     if r.status_code != 201:
         raise StackError(f"mission create refused ({r.status_code}): {r.text[:300]}")
     mid = r.json()["id"]
@@ -183,19 +228,26 @@ class CompanionKill:
     fs_gcs_enable: int  # the SITL's GCS-loss failsafe (its GCS heartbeats came via the companion)
     gcs_row_state: str
     audit_last_state: str | None  # "to" of the last mission.state audit entry of the mission
+    stop: StopOutcome  # how it stopped from the speed it had at the kill
+    record_last_event: str  # the companion record's last event after the restart
     notes: tuple[str, ...] = ()  # missions that failed before tracking and were tried again
 
 
-def kill_companion(stack: Stack, obs: Observer, name: str = "companion-kill") -> CompanionKill:
+def kill_companion(stack: Stack, obs: Observer, name: str = "companion-kill",
+                   speed_m_s: float = KILL_SPEED_M_S) -> CompanionKill:
+    """Fly a 200 m leg planned at ``speed_m_s`` + 0.5 m/s, SIGKILL the companion once the
+    vehicle flies at ``speed_m_s`` (the Observer should sample at 25 Hz: ``position_hz``)."""
     c, notes = stack.client(), []
-    mid = fly_mission(c, name, obs, notes)
+    mid = fly_mission(c, name, obs, notes, north_m=200.0, v_max_m_s=speed_m_s + 0.5)
     companion_id = next(m["id"] for m in reversed(stack.companion().get("/missions").json())
                         if m["state"] == "flying")
-    kill = obs.last()
+    obs.wait(lambda s: s.speed_m_s >= speed_m_s, 120, f"the vehicle to fly at {speed_m_s:g} m/s")
+    kill = obs.last()  # the newest sample before the kill: where the stop is measured from
     stack.kill("companion")
     wait_hold(obs, kill, None, 120)
     p = c.get(f"/missions/{mid}/progress").json()
     outcome = vehicle_outcome(obs.since(kill.t_wall_s), kill)
+    stop = stop_outcome(obs.since(kill.t_wall_s), kill, stack.sitl_params)
     mode_before = obs.last().mode
     restart = stack.start_companion()
     rec = stack.companion().get(f"/missions/{companion_id}").json()
@@ -211,7 +263,7 @@ def kill_companion(stack: Stack, obs: Observer, name: str = "companion-kill") ->
                          rec.get("reason") or "", start.status_code, mode_before,
                          obs.last().mode, int(stack.sitl_params.get("FS_GCS_ENABLE", 1)),
                          row["state"], audits[0]["detail"].get("to") if audits else None,
-                         tuple(notes))
+                         stop, (rec.get("events") or [""])[-1], tuple(notes))
 
 
 # -- scenario 2: GCS killed mid-mission ---------------------------------------------------------
@@ -415,7 +467,7 @@ def run(quick: bool) -> Section:
     n_comp, n_gcs, n_write = (1, 1, 1) if quick else (3, 2, 10)
     with tempfile.TemporaryDirectory(prefix="ecoswarm-crash-") as tmp, \
             Stack(Path(tmp), speedup=5.0) as stack:
-        obs = Observer(stack.sitl_url)
+        obs = Observer(stack.sitl_url, position_hz=25.0)
         try:
             comp = [kill_companion(stack, obs, f"companion-kill-{i}") for i in range(n_comp)]
             gcs = [kill_gcs(stack, obs, f"gcs-kill-{i}") for i in range(n_gcs)]
@@ -425,7 +477,7 @@ def run(quick: bool) -> Section:
     if not quick:  # the SITL's own GCS-loss failsafe on: its GCS heartbeats die with the companion
         with tempfile.TemporaryDirectory(prefix="ecoswarm-crash-") as tmp, \
                 Stack(Path(tmp), speedup=5.0, sitl_params={"FS_GCS_ENABLE": 1}) as stack:
-            obs = Observer(stack.sitl_url)
+            obs = Observer(stack.sitl_url, position_hz=25.0)
             try:
                 comp.append(kill_companion(stack, obs, "companion-kill-fs-gcs"))
             finally:
@@ -437,21 +489,39 @@ def _section(comp: list[CompanionKill], gcs: list[GcsKill], writes: list[WriteKi
     misses: list[str] = []
     lines = ["Real processes (SITL ×5 speed-up, companion, GCS) on loopback; each kill is "
              "SIGKILL. Vehicle seconds are simulated time.", "",
-             "### Companion killed mid-mission", "",
-             "| # | FS_GCS_ENABLE | modes after kill | to failsafe (vehicle s) | drift (m) | "
+             f"### Companion killed mid-mission at ≥ {KILL_SPEED_M_S:g} m/s", "",
+             "Stop: how far the vehicle flew on along its velocity at the kill (goal: within "
+             "its braking distance v²/(2a) + v·a/(2j) + GUID_CARRY_ON·v, + "
+             f"{STOP_MARGIN_M:g} m for the kill instant), came back after that (goal ≤ "
+             f"{FLYBACK_GOAL_M:g} m) and wandered from that point while holding (goal ≤ "
+             f"{HOLD_GOAL_M:g} m).", "",
+             "| # | FS_GCS_ENABLE | speed at kill (m/s) | stop (m) | braking distance (m) | "
+             "fly-back (m) | hold (m) | off path (m) | modes after kill | "
+             "to failsafe (vehicle s) | drift (m) | "
              "alt loss (m) | disarmed in air | GCS shows | record after restart | resumed | "
-             "row = audit |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "restart in events | row = audit |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for i, k in enumerate(comp):
-        v = k.vehicle
+        v, st = k.vehicle, k.stop
         resumed = k.mode_after_restart != k.mode_before_restart or k.record_state != "failed"
         agree = k.gcs_row_state == k.audit_last_state == "failed"
-        lines.append(f"| {i} | {k.fs_gcs_enable} | {' → '.join(v.modes)} | "
+        logged = "restarted while" in k.record_last_event
+        lines.append(f"| {i} | {k.fs_gcs_enable} | {st.speed_at_kill_m_s:.2f} | "
+                     f"{st.stop_m:.2f} | {st.braking_m:.2f} | {st.flyback_m:.2f} | "
+                     f"{st.hold_m:.2f} | {st.cross_m:.2f} | {' → '.join(v.modes)} | "
                      f"{_f(v.time_to_failsafe_vehicle_s)} | "
                      f"{_f(v.max_drift_m)} | {_f(v.alt_loss_m)} | {v.disarmed_in_air} | "
-                     f"{k.gcs_state_while_dead} | {k.record_state} | {resumed} | {agree} |")
-        if v.failsafe_mode != "LOITER" or v.disarmed_in_air or resumed or not agree:
+                     f"{k.gcs_state_while_dead} | {k.record_state} | {resumed} | {logged} | "
+                     f"{agree} |")
+        if v.failsafe_mode != "LOITER" or v.disarmed_in_air or resumed or not agree \
+                or not logged:
             misses.append(f"companion kill {i}: failsafe {v.failsafe_mode}, resumed {resumed}, "
-                          f"row/audit agree {agree}")
+                          f"row/audit agree {agree}, restart in events {logged}")
+        if st.stop_m > st.braking_m + STOP_MARGIN_M or st.flyback_m > FLYBACK_GOAL_M \
+                or st.hold_m > HOLD_GOAL_M:
+            misses.append(f"companion kill {i}: stopped after {st.stop_m:.2f} m (braking "
+                          f"distance {st.braking_m:.2f} m), fly-back {st.flyback_m:.2f} m, "
+                          f"hold {st.hold_m:.2f} m")
         if (v.max_drift_m or 0) > DRIFT_GOAL_M or (v.alt_loss_m or 0) > ALT_LOSS_GOAL_M:
             misses.append(f"companion kill {i}: drift {_f(v.max_drift_m)} m (goal ≤ "
                           f"{DRIFT_GOAL_M}), altitude loss {_f(v.alt_loss_m)} m (goal ≤ "
@@ -522,6 +592,10 @@ def _section(comp: list[CompanionKill], gcs: list[GcsKill], writes: list[WriteKi
         figures["tlog_loss_at_kill_median_ms"] = round(statistics.median(gaps), 1)
     if fs:
         figures["companion_kill_to_loiter_median_vehicle_s"] = round(statistics.median(fs), 2)
+    if comp:
+        figures["companion_kill_max_flyback_m"] = round(max(k.stop.flyback_m for k in comp), 2)
+        figures["companion_kill_max_stop_over_braking_m"] = round(
+            max(k.stop.stop_m - k.stop.braking_m for k in comp), 2)
     return Section("Crash recovery", "\n".join(lines) + "\n", not misses, figures)
 
 

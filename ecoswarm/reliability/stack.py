@@ -18,6 +18,7 @@ subclass may override ``start``/``start_gcs`` and start its processes with ``_sp
 
 from __future__ import annotations
 
+import math
 import os
 import secrets
 import signal
@@ -244,19 +245,32 @@ class Sample:
     north_m: float  # LOCAL_POSITION_NED, from the vehicle's EKF origin
     east_m: float
     alt_m: float  # up, = -down
+    v_north_m_s: float = 0.0  # LOCAL_POSITION_NED velocity
+    v_east_m_s: float = 0.0
+
+    @property
+    def speed_m_s(self) -> float:
+        """Horizontal ground speed."""
+        return math.hypot(self.v_north_m_s, self.v_east_m_s)
 
 
 class Observer:
     """A passive MAVLink client on the SITL (no heartbeats: the vehicle never sees it as a GCS);
     keeps every LOCAL_POSITION_NED with the latest HEARTBEAT's mode and armed flag, and every
-    STATUSTEXT (failsafe notices)."""
+    STATUSTEXT (failsafe notices). ``position_hz`` asks for LOCAL_POSITION_NED at that rate
+    on the Observer's own link (SET_MESSAGE_INTERVAL: per link, nobody else's stream changes)."""
 
-    def __init__(self, url: str) -> None:
+    def __init__(self, url: str, position_hz: float | None = None) -> None:
         os.environ.setdefault("MAVLINK20", "1")
         from pymavlink import mavutil
 
         self._mavutil = mavutil
         self.conn = mavutil.mavlink_connection(url, source_system=251, source_component=191)
+        if position_hz is not None:
+            ml = mavutil.mavlink
+            self.conn.mav.command_long_send(1, 1, ml.MAV_CMD_SET_MESSAGE_INTERVAL, 0,
+                                            ml.MAVLINK_MSG_ID_LOCAL_POSITION_NED,
+                                            1e6 / position_hz, 0, 0, 0, 0, 0)
         self.samples: list[Sample] = []
         self.texts: list[tuple[float, str]] = []  # (t_boot_s of the last sample, STATUSTEXT)
         self.mode, self.armed = "UNKNOWN", False
@@ -285,7 +299,7 @@ class Observer:
                 self.armed = bool(m.base_mode & 128)
             else:
                 self.samples.append(Sample(time.monotonic(), m.time_boot_ms / 1000.0,
-                                           self.mode, self.armed, m.x, m.y, -m.z))
+                                           self.mode, self.armed, m.x, m.y, -m.z, m.vx, m.vy))
 
     def last(self) -> Sample | None:
         return self.samples[-1] if self.samples else None

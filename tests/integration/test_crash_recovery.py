@@ -2,9 +2,10 @@
 killed with SIGKILL (kill -9) mid-mission or under write load, then restarted on its state dir.
 
 The scenarios live in ecoswarm.reliability.crash (the bench section tabulates the same facts);
-here they are asserted. Order: companion kill (vehicle left in LOITER), GCS kill (from the air;
-the companion's RTL lands it), GCS kills under write load. Plus the .tlog reader on torn files
-and the start-up column migration, without processes.
+here they are asserted. Order: companion kill at 8 m/s (the vehicle brakes along its path,
+holds, LOITER), GCS kill (from the air; the companion's RTL lands it), GCS kills under write
+load. Plus the .tlog reader on torn files and the start-up column migration, without
+processes.
 """
 
 from __future__ import annotations
@@ -19,6 +20,9 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from ecoswarm.reliability.crash import (
     ALT_LOSS_GOAL_M,
     DRIFT_GOAL_M,
+    FLYBACK_GOAL_M,
+    HOLD_GOAL_M,
+    STOP_MARGIN_M,
     kill_companion,
     kill_gcs,
     kill_gcs_writing,
@@ -34,16 +38,23 @@ pytestmark = pytest.mark.integration
 @pytest.fixture(scope="module")
 def stack(tmp_path_factory: pytest.TempPathFactory) -> Iterator[tuple[Stack, Observer]]:
     with Stack(tmp_path_factory.mktemp("crash"), speedup=5.0) as s:
-        obs = Observer(s.sitl_url)
+        obs = Observer(s.sitl_url, position_hz=25.0)
         try:
             yield s, obs
         finally:
             obs.close()
 
 
-def test_companion_killed_mid_mission_vehicle_loiters_and_nothing_resumes(stack) -> None:
+def test_companion_killed_at_8_m_s_vehicle_brakes_holds_loiters_and_nothing_resumes(stack,
+                                                                                   ) -> None:
     s, obs = stack
-    k = kill_companion(s, obs)
+    k = kill_companion(s, obs, speed_m_s=8.0)
+    stop = k.stop
+    assert stop.speed_at_kill_m_s >= 8.0, stop
+    # braked to a stop along its path within its braking distance, no fly-back, then held
+    assert stop.braking_m - 3.0 < stop.stop_m <= stop.braking_m + STOP_MARGIN_M, stop
+    assert stop.flyback_m <= FLYBACK_GOAL_M and stop.hold_m <= HOLD_GOAL_M, stop
+    assert stop.cross_m < 1.0, stop
     v = k.vehicle
     assert v.failsafe_mode == "LOITER", v  # GUIDED stream stale -> LOITER, nothing else
     assert v.modes[:2] == ("GUIDED", "LOITER") and not v.disarmed_in_air
@@ -52,6 +63,7 @@ def test_companion_killed_mid_mission_vehicle_loiters_and_nothing_resumes(stack)
     assert v.alt_loss_m is not None and v.alt_loss_m < ALT_LOSS_GOAL_M
     assert k.gcs_state_while_dead == "lost" and "companion" in k.gcs_message_while_dead
     assert k.record_state == "failed" and "restarted while flying" in k.record_reason
+    assert k.record_last_event == f"failed: {k.record_reason}"  # the restart is an event
     assert k.restart_start_status == 409  # a failed record cannot be started again
     assert k.mode_before_restart == k.mode_after_restart == "LOITER"  # nothing taken over
     assert k.gcs_row_state == k.audit_last_state == "failed"
@@ -219,3 +231,7 @@ def test_mission_store_drops_a_cut_write_and_fails_what_was_flying(tmp_path: Pat
     assert {r.id: r.state for r in again.all()} == {flying.id: "failed", done.id: "done"}
     rec = json.loads((tmp_path / f"{flying.id}.json").read_text())  # persisted, not only held
     assert rec["state"] == "failed" and rec["previous_state"] == "flying"
+    assert rec["events"][-1] == f"failed: {rec['reason']}"  # the restart is one of its events
+    assert "companion restarted while flying (phase tracking)" in rec["events"][-1]
+    assert again.get(done.id).events == ()  # a finished mission is left as it was
+    assert MissionStore(tmp_path).get(flying.id).events == again.get(flying.id).events  # once
