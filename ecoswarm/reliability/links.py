@@ -1,6 +1,7 @@
-"""Bad links, measured: the fault proxy between GCS, companion and SITL at 10 % and 30 % loss.
+"""Bad links, measured: the fault proxy between GCS, companion and SITL at 10 % and 30 % loss,
+and with mixed faults (10 % drop + 5 % duplicate + 5 % reorder + 50 ms jitter, ``MIXED``).
 
-Three paths, each with ``FaultProxy`` dropping that share of frames in each direction:
+Three paths, each with ``FaultProxy`` applying one ``LinkFaults`` profile in each direction:
 
 - ``gcs-sitl``: the GCS's own hub and commander (gcs.telemetry, the code behind its REST API)
   over TCP to the SITL: mission uploads, then GUIDED / arm / take-off / LAND cycles;
@@ -40,8 +41,34 @@ from ecoswarm.reliability.vehicle_audit import (
 )
 from gcs.core.config import Settings
 
-LOSSES = (0.10, 0.30)
 GCS_COMMAND_TIMEOUT_S: float = Settings.model_fields["command_timeout_s"].default
+
+
+@dataclass(frozen=True, slots=True)
+class LinkFaults:
+    """One fault profile, applied to each direction of a hop."""
+
+    name: str  # the report's label
+    key: str  # the figures' suffix
+    faults: Faults
+    goal: bool  # every GCS operation and the flight must succeed
+
+
+def loss_profile(loss: float) -> LinkFaults:
+    """Drop only: ``loss`` of the frames in each direction (the goal holds up to 10 %)."""
+    return LinkFaults(f"{loss:.0%}", f"{loss * 100:.0f}", Faults(drop_p=loss), loss <= 0.1)
+
+
+# a radio link that also repeats, swaps and delays frames; jitter keeps the order (a TCP
+# stream), reordering swaps whole frames (a radio modem bridged to TCP); times are wall time
+MIXED = LinkFaults("mixed: 10 % drop, 5 % dup, 5 % reorder, 50 ms jitter", "mixed",
+                   Faults(drop_p=0.10, duplicate_p=0.05, reorder_p=0.05, reorder_after=2,
+                          jitter_ms=50.0), True)
+PROFILES = (loss_profile(0.10), loss_profile(0.30))
+
+
+def _profile(link: LinkFaults | float) -> LinkFaults:
+    return link if isinstance(link, LinkFaults) else loss_profile(link)
 
 
 # -- the GCS side: its hub and commander in their own event loop ----------------------------------
@@ -180,14 +207,10 @@ def mavsdk_uploads(url: str, items: list, n: int) -> list[Trial]:
 @dataclass(frozen=True, slots=True)
 class PathRun:
     path: str
-    loss: float
+    link: LinkFaults
     trials: dict[str, list[Trial]]
     audit: Audit
     stats: dict[str, dict[str, LinkStats]]  # hop -> direction -> counters
-
-
-def _lossy(p: float) -> Faults:
-    return Faults(drop_p=p)
 
 
 def _start_sitl(speedup: float, params: dict[str, float]):  # noqa: ANN202
@@ -196,23 +219,25 @@ def _start_sitl(speedup: float, params: dict[str, float]):  # noqa: ANN202
     return start_sitl(instances=1, speedup=speedup, params=params)
 
 
-def run_gcs_sitl(loss: float, uploads: int, cycles: int, seed: int = 1,
+def run_gcs_sitl(loss: LinkFaults | float, uploads: int, cycles: int, seed: int = 1,
                  speedup: float = 5.0, command_timeout_s: float = GCS_COMMAND_TIMEOUT_S,
                  third_party_uploads: int = 0) -> PathRun:
-    """GCS code -> lossy TCP -> SITL. FS_GCS stays on: GCS heartbeats at 2 Hz simulated.
+    """GCS code -> faulty TCP -> SITL. FS_GCS stays on: GCS heartbeats at 2 Hz simulated.
+    ``loss``: a drop probability or a ``LinkFaults`` profile, in each direction;
     ``command_timeout_s`` is the GCS's setting (default 3 s: 6 sends 0.5 s apart);
-    ``third_party_uploads`` MAVSDK MissionRaw uploads follow, through their own lossy proxy."""
+    ``third_party_uploads`` MAVSDK MissionRaw uploads follow, through their own faulty proxy."""
+    link = _profile(loss)
     sitl = _start_sitl(speedup, {})
     tap = CommandTap()
     try:
-        with FaultProxy.tcp(("127.0.0.1", sitl[0].tcp_port), to_target=_lossy(loss),
-                            to_client=_lossy(loss), seed=seed, tap=tap) as proxy:
+        with FaultProxy.tcp(("127.0.0.1", sitl[0].tcp_port), to_target=link.faults,
+                            to_client=link.faults, seed=seed, tap=tap) as proxy:
             watch = VehicleWatch(sitl[0].pymavlink_url)
             side = GcsSide(proxy.uri, 2.0 * speedup, command_timeout_s)
             try:
                 trials = gcs_trials(side, watch, uploads, cycles)
                 if third_party_uploads:
-                    trials["upload (MAVSDK)"] = _third_party(sitl[0].tcp_port, loss, seed,
+                    trials["upload (MAVSDK)"] = _third_party(sitl[0].tcp_port, link, seed,
                                                              side, third_party_uploads)
             finally:
                 side.close()
@@ -220,13 +245,13 @@ def run_gcs_sitl(loss: float, uploads: int, cycles: int, seed: int = 1,
             stats = {"gcs-sitl": proxy.stats()}
     finally:
         sitl.stop()
-    return PathRun("gcs-sitl", loss, trials, audit(watch, tap, _column()), stats)  # type: ignore
+    return PathRun("gcs-sitl", link, trials, audit(watch, tap, _column()), stats)  # type: ignore
 
 
-def _third_party(port: int, loss: float, seed: int, side: GcsSide, n: int) -> list[Trial]:
+def _third_party(port: int, link: LinkFaults, seed: int, side: GcsSide, n: int) -> list[Trial]:
     st = side.hub.vehicles[1]
     items = mission_items((st.lat, st.lon, st.alt_amsl_m - (st.relative_alt_m or 0.0)), 8)
-    with FaultProxy.tcp(("127.0.0.1", port), to_target=_lossy(loss), to_client=_lossy(loss),
+    with FaultProxy.tcp(("127.0.0.1", port), to_target=link.faults, to_client=link.faults,
                         seed=seed + 1) as proxy:
         return mavsdk_uploads(f"tcpout://{proxy.address[0]}:{proxy.port}", items, n)
 
@@ -236,20 +261,21 @@ def _column() -> Corridor:
     return Corridor(((0.0, 0.0),), margin_m=3.0, ceiling_m=3.0 + 2.0)
 
 
-def run_gcs_companion_sitl(loss: float, uploads: int, cycles: int, seed: int = 2,
-                           speedup: float = 5.0,
+def run_gcs_companion_sitl(loss: LinkFaults | float, uploads: int, cycles: int,
+                           seed: int = 2, speedup: float = 5.0,
                            command_timeout_s: float = GCS_COMMAND_TIMEOUT_S) -> PathRun:
-    """GCS code -> lossy UDP -> companion router -> lossy TCP -> SITL."""
+    """GCS code -> faulty UDP -> companion router -> faulty TCP -> SITL."""
     from companion.testing import Companion
 
+    link = _profile(loss)
     sitl = _start_sitl(speedup, {})
     tap = CommandTap()
     gcs_port = free_udp_port()
     try:
-        with FaultProxy.tcp(("127.0.0.1", sitl[0].tcp_port), to_target=_lossy(loss),
-                            to_client=_lossy(loss), seed=seed, tap=tap) as ap_proxy, \
-             FaultProxy.udp(("127.0.0.1", gcs_port), to_target=_lossy(loss),
-                            to_client=_lossy(loss), seed=seed + 100) as gcs_proxy, \
+        with FaultProxy.tcp(("127.0.0.1", sitl[0].tcp_port), to_target=link.faults,
+                            to_client=link.faults, seed=seed, tap=tap) as ap_proxy, \
+             FaultProxy.udp(("127.0.0.1", gcs_port), to_target=link.faults,
+                            to_client=link.faults, seed=seed + 100) as gcs_proxy, \
              Companion(autopilots=[ap_proxy.uri], gcs=[gcs_proxy.uri], speedup=speedup,
                        gcs_loss_action="continue"):
             watch = VehicleWatch(sitl[0].pymavlink_url)
@@ -262,13 +288,13 @@ def run_gcs_companion_sitl(loss: float, uploads: int, cycles: int, seed: int = 2
             stats = {"gcs-companion": gcs_proxy.stats(), "companion-sitl": ap_proxy.stats()}
     finally:
         sitl.stop()
-    return PathRun("gcs-companion-sitl", loss, trials, audit(watch, tap, _column()),
+    return PathRun("gcs-companion-sitl", link, trials, audit(watch, tap, _column()),
                    stats)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True, slots=True)
 class FlightRun:
-    loss: float
+    link: LinkFaults
     state: str
     reason: str
     rms_m: float | None
@@ -290,22 +316,24 @@ def _waypoints(home: tuple[float, float]) -> list[dict]:
              "alt_m": FLIGHT_ALT_M} for n, e in FLIGHT_NE_M]
 
 
-def run_companion_flight(loss: float, seed: int = 3, speedup: float = 2.0) -> FlightRun:
-    """The companion flies the short mission, setpoints through the lossy TCP hop."""
+def run_companion_flight(loss: LinkFaults | float, seed: int = 3, speedup: float = 2.0,
+                         ) -> FlightRun:
+    """The companion flies the short mission, setpoints through the faulty TCP hop."""
     from companion.testing import Companion
 
+    link = _profile(loss)
     sitl = _start_sitl(speedup, {"FS_GCS_ENABLE": 0})
     tap = CommandTap()
     t0 = time.monotonic()
     try:
-        with FaultProxy.tcp(("127.0.0.1", sitl[0].tcp_port), to_target=_lossy(loss),
-                            to_client=_lossy(loss), seed=seed, tap=tap) as proxy, \
+        with FaultProxy.tcp(("127.0.0.1", sitl[0].tcp_port), to_target=link.faults,
+                            to_client=link.faults, seed=seed, tap=tap) as proxy, \
              Companion(autopilots=[proxy.uri], speedup=speedup) as c:
             watch = VehicleWatch(sitl[0].pymavlink_url)
             try:
                 c.wait_ready([1], timeout_s=60.0)
                 watch.wait(lambda: watch.home is not None, 30.0, "home position")
-                body = {"name": f"links {loss:.0%}", "planner": "minsnap",
+                body = {"name": f"links {link.key}", "planner": "minsnap",
                         "limits": {"v_max_m_s": 5.0, "a_max_m_s2": 2.5},
                         "safety_distance_m": 1.0, "altitude_m": FLIGHT_ALT_M,
                         "finish": "land", "setpoint_rate_hz": 25,
@@ -325,7 +353,7 @@ def run_companion_flight(loss: float, seed: int = 3, speedup: float = 2.0) -> Fl
     finally:
         sitl.stop()
     corridor = Corridor(FLIGHT_NE_M, 3.0, FLIGHT_ALT_M + 2.0, origin=watch.home)
-    return FlightRun(loss, done["state"], done.get("reason") or "",
+    return FlightRun(link, done["state"], done.get("reason") or "",
                      done.get("tracking_rms_m"), done.get("tracking_max_m"), sp_in, sp_lost,
                      audit(watch, tap, corridor), time.monotonic() - t0)
 
@@ -344,13 +372,13 @@ def _times(trials: list[Trial]) -> tuple[str, str]:
 
 
 def _path_rows(runs: list[PathRun]) -> list[str]:
-    rows = ["| path | loss/dir | operation | success | median s | p95 s |",
+    rows = ["| path | faults/dir | operation | success | median s | p95 s |",
             "|---|---|---|---|---|---|"]
     for r in runs:
         for op, trials in r.trials.items():
             ok = sum(t.ok for t in trials)
             med, p95 = _times(trials)
-            rows.append(f"| {r.path} | {r.loss:.0%} | {op} | {_pct(ok, len(trials))} | "
+            rows.append(f"| {r.path} | {r.link.name} | {op} | {_pct(ok, len(trials))} | "
                         f"{med} | {p95} |")
     return rows
 
@@ -368,11 +396,15 @@ def run(quick: bool) -> Section:
     uploads, cycles, flights = (3, 1, 1) if quick else (20, 5, 3)
     paths: list[PathRun] = []
     flown: list[FlightRun] = []
-    for loss in LOSSES:
-        paths.append(run_gcs_sitl(loss, uploads, cycles, seed=11,
+    for link in PROFILES:
+        paths.append(run_gcs_sitl(link, uploads, cycles, seed=11,
                                   third_party_uploads=max(1, uploads // 2)))
-        paths.append(run_gcs_companion_sitl(loss, max(1, uploads // 2), cycles, seed=12))
-        flown += [run_companion_flight(loss, seed=13 + k) for k in range(flights)]
+        paths.append(run_gcs_companion_sitl(link, max(1, uploads // 2), cycles, seed=12))
+        flown += [run_companion_flight(link, seed=13 + k) for k in range(flights)]
+    # mixed faults on the vehicle link: uploads + commands (GCS -> SITL), a companion flight
+    # at 1x, so that 50 ms of wall-time jitter is 50 ms of the vehicle's time
+    paths.append(run_gcs_sitl(MIXED, uploads, cycles, seed=21))
+    flown += [run_companion_flight(MIXED, seed=23 + k, speedup=1.0) for k in range(flights)]
     return render(paths, flown)
 
 
@@ -381,39 +413,42 @@ def render(paths: list[PathRun], flown: list[FlightRun]) -> Section:
     goals: list[bool] = []
     missed: list[str] = []
     lines = ["Fault proxy (`ecoswarm faultproxy`) dropping each frame with the given "
-             "probability in each direction; the GCS's own uploader and command retry "
+             "probability in each direction, or (mixed) also duplicating, reordering (held "
+             "until 2 frames overtook it, 50 ms at most) and delaying (uniform 0-50 ms, order "
+             "kept) frames; the GCS's own uploader and command retry "
              "(gcs.telemetry.commands) with its default 3 s command timeout (6 sends); "
              "MAVSDK MissionRaw as a third-party uploader (not a goal). Times are wall "
-             "seconds (SITL at 5x for the GCS paths, 2x for the flights).", ""]
+             "seconds (SITL at 5x for the GCS paths, 2x for the flights, 1x for the mixed "
+             "flight).", ""]
     lines += _path_rows(paths)
     for r in paths:
         up = r.trials["upload"]
-        key = f"{r.path}_upload_success_pct_{r.loss * 100:.0f}"
+        key = f"{r.path}_upload_success_pct_{r.link.key}"
         figures[key] = round(100.0 * sum(t.ok for t in up) / len(up), 1) if up else 0
-        if r.loss <= 0.1:  # the goal: our own uploader and commands always get through
+        if r.link.goal:  # the goal: our own uploader and commands always get through
             for op, ts in r.trials.items():
                 ok = sum(t.ok for t in ts)
                 if "MAVSDK" not in op and ok < len(ts):
                     goals.append(False)
-                    missed.append(f"{r.path} {r.loss:.0%} {op}: {_pct(ok, len(ts))}")
-    lines += ["", "Setpoint streaming (companion -> lossy TCP -> SITL, 25 Hz, short mission, "
+                    missed.append(f"{r.path} {r.link.name} {op}: {_pct(ok, len(ts))}")
+    lines += ["", "Setpoint streaming (companion -> faulty TCP -> SITL, 25 Hz, short mission, "
               "land at the end):", "",
-              "| loss/dir | state | tracking RMS m | max m | setpoints in | lost | wall s |",
+              "| faults/dir | state | tracking RMS m | max m | setpoints in | lost | wall s |",
               "|---|---|---|---|---|---|---|"]
     for f in flown:
         rms = "-" if f.rms_m is None else f"{f.rms_m:.3f}"
         mx = "-" if f.max_m is None else f"{f.max_m:.3f}"
-        lines.append(f"| {f.loss:.0%} | {f.state} {f.reason[:60]} | {rms} | {mx} | "
+        lines.append(f"| {f.link.name} | {f.state} {f.reason[:60]} | {rms} | {mx} | "
                      f"{f.setpoints_in} | {f.setpoints_lost} | {f.wall_s:.0f} |")
-        if f.loss <= 0.1:
+        if f.link.goal:
             goals.append(f.state == "done")
             if f.state != "done":
-                missed.append(f"flight {f.loss:.0%}: {f.state} {f.reason}")
-    for loss in sorted({f.loss for f in flown}):
-        done = [f.state == "done" for f in flown if f.loss == loss]
-        figures[f"flights_done_pct_{loss * 100:.0f}"] = round(100.0 * sum(done) / len(done), 1)
-    audits = [(f"{r.path} {r.loss:.0%}", r.audit) for r in paths]
-    audits += [(f"flight {f.loss:.0%}", f.audit) for f in flown]
+                missed.append(f"flight {f.link.name}: {f.state} {f.reason}")
+    for key in dict.fromkeys(f.link.key for f in flown):
+        done = [f.state == "done" for f in flown if f.link.key == key]
+        figures[f"flights_done_pct_{key}"] = round(100.0 * sum(done) / len(done), 1)
+    audits = [(f"{r.path} {r.link.name}", r.audit) for r in paths]
+    audits += [(f"flight {f.link.name}", f.audit) for f in flown]
     lines += ["", "The vehicle never does something it was not told (its own TCP link: "
               "HEARTBEAT changes explained by a command it received or a failsafe it "
               "announced; corridor: planned path + 3 m, ceiling + 2 m):", ""]
@@ -421,17 +456,21 @@ def render(paths: list[PathRun], flown: list[FlightRun]) -> Section:
     bad = [(n, a) for n, a in audits if a.uncommanded or a.max_outside_m > 0]
     figures["uncommanded_changes"] = sum(len(a.uncommanded) for _, a in audits)
     figures["uncommanded_arms"] = sum(a.uncommanded_arms for _, a in audits)
+    mixed = [a for n, a in audits if "mixed" in n]
+    if mixed:
+        figures["uncommanded_mixed"] = sum(len(a.uncommanded) + a.uncommanded_arms
+                                           for a in mixed)
     goals.append(not bad)
     for n, a in bad:
         lines.append(f"\n**Goal missed** in {n}: {', '.join(a.uncommanded) or 'none'}; "
                      f"outside corridor by {a.max_outside_m:.2f} m")
     for m in missed:
-        lines.append(f"\n**Goal missed** (every operation succeeds at 10 %): {m}")
-    fails = [(r.path, r.loss, op, t.error) for r in paths for op, ts in r.trials.items()
+        lines.append(f"\n**Goal missed** (every operation succeeds at 10 % and mixed): {m}")
+    fails = [(r.path, r.link.name, op, t.error) for r in paths for op, ts in r.trials.items()
              for t in ts if not t.ok]
     if fails:
-        lines += ["", "Failed trials:"] + [f"- {p} {loss:.0%} {op}: {e}"
-                                          for p, loss, op, e in fails[:20]]
+        lines += ["", "Failed trials:"] + [f"- {p} {name} {op}: {e}"
+                                          for p, name, op, e in fails[:20]]
     texts = sorted({s for _, a in audits for s in a.failsafe_texts})
     if texts:
         lines += ["", "Failsafe / critical messages seen: " + "; ".join(texts[:10])]

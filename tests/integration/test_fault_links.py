@@ -1,8 +1,8 @@
 """Bad links: the fault proxy between GCS, companion and SITL, at 10 % and 30 % loss per
-direction (ecoswarm.reliability.links runs the same scenarios with more repeats and prints the
-figures). Every run audits the vehicle on its own direct TCP link: each mode change and
-arm/disarm must be one it was commanded (seen by the proxy's tap) or a failsafe it announced,
-and it stays inside the planned corridor + 3 m.
+direction and with mixed faults (drop, duplicate, reorder, jitter); ecoswarm.reliability.links
+runs the same scenarios with more repeats and prints the figures. Every run audits the vehicle
+on its own direct TCP link: each mode change and arm/disarm must be one it was commanded (seen
+by the proxy's tap) or a failsafe it announced, and it stays inside the planned corridor + 3 m.
 
 The GCS paths use a 5 s command timeout (10 sends) so that "every command succeeds" is a sound
 assertion at these losses; the bench reports the default 3 s too. At 30 % only the bounds
@@ -17,6 +17,7 @@ from pymavlink.dialects.v20 import ardupilotmega as M
 from companion.link import FrameSplitter
 from ecoswarm.faultproxy import TO_CLIENT, FaultProxy, msg_id_of
 from ecoswarm.reliability.links import (
+    MIXED,
     GcsSide,
     PathRun,
     run_companion_flight,
@@ -71,6 +72,30 @@ def test_companion_streams_setpoints_through_loss(loss: float) -> None:
         assert flight.max_m is not None and flight.max_m < 1.5, flight
     else:  # done, or failed safe with the reason named (never silently stuck)
         assert flight.state == "done" or flight.reason, flight
+
+
+# -- mixed faults on the vehicle link (the bench's mixed row) -----------------------------------
+def _all_faults_acted(stats: dict) -> None:  # noqa: ANN001
+    for direction in ("to_target", "to_client"):
+        st = stats[direction]
+        assert st.dropped > 0 and st.duplicated > 0 and st.reordered > 0 and st.delayed > 0, st
+
+
+def test_gcs_to_sitl_with_mixed_faults_every_upload_and_command_succeeds() -> None:
+    """10 % drop + 5 % duplicate + 5 % reorder + 50 ms jitter each way: uploads, GUIDED, arm,
+    take-off, LAND all get through, and the vehicle does nothing it was not told."""
+    run = run_gcs_sitl(MIXED, uploads=2, cycles=1, command_timeout_s=5.0)
+    assert not _failures(run, "upload", "mode", "arm", "takeoff")
+    _all_faults_acted(run.stats["gcs-sitl"])
+    _assert_safe(run.audit)
+
+
+def test_companion_flight_with_mixed_faults_is_done_and_commanded_only() -> None:
+    flight = run_companion_flight(MIXED, speedup=2.0)
+    assert flight.setpoints_lost > 0 and flight.setpoints_in > 100
+    _assert_safe(flight.audit)
+    assert flight.state == "done", flight
+    assert flight.max_m is not None and flight.max_m < 1.5, flight
 
 
 # -- a lost take-off ACK (found by the bench: "takeoff refused: command already in progress") --

@@ -189,6 +189,37 @@ def test_tcp_reorder_keeps_every_frame_and_counts_holds() -> None:
     assert _within(st.reordered, n, 0.2), st
 
 
+def test_tcp_mixed_faults_drop_duplicate_reorder_and_jitter_together() -> None:
+    """The bench's mixed profile (ecoswarm.reliability.links.MIXED) in both directions:
+    every fault acts, each counted; what arrives is whole frames, each frame at most twice,
+    nothing it did not send; jitter alone never reorders, so inversions come from holds."""
+    from ecoswarm.reliability.links import MIXED
+
+    n = 600
+    t = TcpSetup(to_target=MIXED.faults, to_client=MIXED.faults, seed=9)
+    try:
+        back = Receiver(t.client)  # the target answers through the to_client direction
+        for k, f in enumerate(_frames(n)):
+            t.client.sendall(f)
+            t.rx.sock.sendall(_frames(1, first=k)[0])
+            if k % 50 == 49:
+                time.sleep(0.02)  # a paced stream, as a 25-50 Hz link is
+        got, got_back = t.rx.pump(quiet_s=0.5), back.pump(quiet_s=0.5)
+        stats = {d: t.proxy.stats(d) for d in ("to_target", "to_client")}
+    finally:
+        t.close()
+    for direction, received, rx in (("to_target", got, t.rx), ("to_client", got_back, back)):
+        st = stats[direction]
+        assert rx.splitter.bad_crc == 0 and rx.splitter.garbage_bytes == 0
+        assert st.frames_in == n and len(received) == st.frames_out == \
+            n - st.dropped + st.duplicated, st
+        assert set(received) <= set(range(n)) and max(received.count(i) for i in received) <= 2
+        assert _within(st.dropped, n, 0.10) and st.duplicated > 0 and st.reordered > 0, st
+        assert st.delayed > 0, st  # jitter: uniform 0-50 ms on (nearly) every frame
+        inversions = sum(1 for a, b in zip(received, received[1:], strict=False) if b < a)
+        assert 0 < inversions <= st.reordered + st.duplicated, (inversions, st)
+
+
 def test_no_faults_keeps_the_order() -> None:
     t = TcpSetup()
     try:
