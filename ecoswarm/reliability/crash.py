@@ -111,6 +111,11 @@ def stop_outcome(samples: list[Sample], kill: Sample, sitl_params: dict[str, flo
     v = kill.speed_m_s
     un, ue = (kill.v_north_m_s / v, kill.v_east_m_s / v) if v > 0.1 else (1.0, 0.0)
     after = [s for s in samples if s.t_boot_s >= kill.t_boot_s]
+    # the stop and the hold: until a mode other than the GUIDED stop and its LOITER (with
+    # FS_GCS_ENABLE the GCS-loss RTL follows, which is not part of the stop)
+    end = next((k for k, s in enumerate(after) if s.mode not in (kill.mode, "LOITER")),
+               len(after))
+    after = after[:end]
     along = [(s.north_m - kill.north_m) * un + (s.east_m - kill.east_m) * ue for s in after]
     cross = [abs(-(s.north_m - kill.north_m) * ue + (s.east_m - kill.east_m) * un)
              for s in after]
