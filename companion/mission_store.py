@@ -1,4 +1,6 @@
-"""Missions and their state, persisted as one JSON file per mission (atomic rename).
+"""Missions and their state, persisted as one JSON file per mission, each state change written
+durably (``ecoswarm_common.durable``: temporary file, fsync, rename, fsync of the directory), so
+a kill or a power cut leaves the previous record or the new one.
 
 States: planned → flying ⇄ paused → done | aborted | failed (with its reason). A companion
 that starts and finds a mission it left ``flying`` or ``paused`` marks it ``failed`` with the
@@ -11,13 +13,13 @@ from __future__ import annotations
 
 import json
 import logging
-import os
-import tempfile
 import threading
 import time
 import uuid
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
+
+from ecoswarm_common.durable import remove_temporaries, write_durably
 
 log = logging.getLogger(__name__)
 
@@ -80,8 +82,7 @@ class MissionStore:
 
     def _load(self) -> None:
         assert self.directory is not None
-        for tmp in self.directory.glob("*.tmp"):  # a write cut short by a kill: never renamed
-            tmp.unlink(missing_ok=True)
+        remove_temporaries(self.directory)  # writes cut short: never renamed
         for path in sorted(self.directory.glob("*.json")):
             try:
                 rec = MissionRecord.from_json(json.loads(path.read_text()))
@@ -99,17 +100,10 @@ class MissionStore:
     def _write(self, rec: MissionRecord) -> None:
         if self.directory is None:
             return
-        # written whole to a temporary file, then renamed over the record: a kill at any point
-        # leaves the old record or the new one, never half of one (no fsync: an OS crash or
-        # power cut may lose the last writes, a process kill does not)
-        fd, tmp = tempfile.mkstemp(dir=self.directory, prefix=rec.id, suffix=".tmp")
-        try:
-            with os.fdopen(fd, "w") as f:
-                json.dump(rec.to_json(), f, indent=1)
-            os.replace(tmp, self.directory / f"{rec.id}.json")
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
+        # whole to a temporary file, fsynced, renamed over the record, directory fsynced:
+        # a kill or a power cut at any point leaves the old record or the new one
+        write_durably(self.directory / f"{rec.id}.json",
+                      json.dumps(rec.to_json(), indent=1).encode())
 
     def create(self, name: str, request: dict, vehicles: tuple[dict, ...]) -> MissionRecord:
         rec = MissionRecord(uuid.uuid4().hex[:12], name, request, vehicles=vehicles)

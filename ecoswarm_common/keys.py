@@ -14,13 +14,13 @@ by their fingerprint (first 8 hex of SHA-256 of the key); nothing here prints a 
 from __future__ import annotations
 
 import argparse
-import os
 import re
 import secrets
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
+from ecoswarm_common.durable import write_durably
 from ecoswarm_common.signing import SigningError, fingerprint, passphrase_key
 
 KEY_FILE = re.compile(r"^sysid(\d{1,3})\.key$")
@@ -106,22 +106,8 @@ class KeyStore:
         return self._write(sysid, passphrase_key(passphrase.strip()))
 
     def _write(self, sysid: int, key: bytes) -> str:
-        path = self.path(sysid)
         self.root.mkdir(parents=True, exist_ok=True, mode=0o700)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, KEY_MODE)
-        try:
-            os.fchmod(fd, KEY_MODE)
-            os.write(fd, (key.hex() + "\n").encode())
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-        os.replace(tmp, path)
-        dir_fd = os.open(self.root, os.O_RDONLY)
-        try:
-            os.fsync(dir_fd)
-        finally:
-            os.close(dir_fd)
+        write_durably(self.path(sysid), (key.hex() + "\n").encode(), KEY_MODE)
         return fingerprint(key)
 
 

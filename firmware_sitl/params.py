@@ -14,12 +14,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
+from ecoswarm_common.durable import write_durably
 from firmware_sitl.gains import GainSet, load_gains
 
 
@@ -195,13 +194,11 @@ class ParameterStore:
 
     # -- persistence ----
     def save(self, path: Path) -> None:
-        """Write the persisted values (not ``persist=False`` overrides), atomically."""
+        """Write the persisted values (not ``persist=False`` overrides), atomically and
+        durably (as EEPROM: a power cut leaves the old set or the new one)."""
         changed = {n: v for n, v in self._persisted.items() if v != self._specs[n].default}
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-        with os.fdopen(fd, "w") as f:
-            json.dump(changed, f, indent=1, sort_keys=True)
-        os.replace(tmp, path)
+        write_durably(path, json.dumps(changed, indent=1, sort_keys=True).encode())
 
     def _load(self, path: Path) -> None:
         try:
