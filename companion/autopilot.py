@@ -70,7 +70,10 @@ class Autopilot:
         self.last_rx_s: float | None = None  # any message from the autopilot (companion time)
         self.texts: deque[tuple[float, int, str]] = deque(maxlen=50)
         self._acks: dict[int, tuple[int, float]] = {}
+        # PARAM_VALUE answers to read_param calls in progress, by name; values of names no
+        # call is waiting for are not kept (a peer sending many names cannot grow this)
         self._params: dict[str, float] = {}
+        self._params_wanted: dict[str, int] = {}  # name -> read_param calls waiting for it
         self.position_listeners: list[Callable[[PositionSample], None]] = []
         self.energy_wh: float | None = None  # BATTERY_STATUS energy_consumed
         self.power_w: float | None = None
@@ -180,8 +183,9 @@ class Autopilot:
             self.texts.append((now, msg.severity, msg.text))
         elif kind == "PARAM_VALUE":
             with self._cond:
-                self._params[msg.param_id] = msg.param_value
-                self._cond.notify_all()
+                if msg.param_id in self._params_wanted:
+                    self._params[msg.param_id] = msg.param_value
+                    self._cond.notify_all()
         elif kind == "BATTERY_STATUS":
             self._on_battery(msg)
         elif kind == "GLOBAL_POSITION_INT":
@@ -321,21 +325,32 @@ class Autopilot:
         self.command(M.MAV_CMD_REQUEST_MESSAGE, msg_id)
 
     def read_param(self, name: str, timeout_s: float = 2.0) -> float | None:
+        """The autopilot's value of parameter ``name`` (PARAM_REQUEST_READ, three tries within
+        ``timeout_s``), or None when it does not answer."""
         sysid, _ = self._require()
         with self._cond:
             self._params.pop(name, None)
-        for _ in range(3):
-            self.send(M.MAVLink_param_request_read_message(sysid, 1, name.encode(), -1))
+            self._params_wanted[name] = self._params_wanted.get(name, 0) + 1
+        try:
+            for _ in range(3):
+                self.send(M.MAVLink_param_request_read_message(sysid, 1, name.encode(), -1))
+                with self._cond:
+                    deadline = self.clock.now_s() + timeout_s / 3
+                    while name not in self._params:
+                        left = deadline - self.clock.now_s()
+                        if left <= 0:
+                            break
+                        self._cond.wait(self.clock.wall_s(left))
+                    if name in self._params:
+                        return self._params[name]
+            return None
+        finally:
             with self._cond:
-                deadline = self.clock.now_s() + timeout_s / 3
-                while name not in self._params:
-                    left = deadline - self.clock.now_s()
-                    if left <= 0:
-                        break
-                    self._cond.wait(self.clock.wall_s(left))
-                if name in self._params:
-                    return self._params[name]
-        return None
+                left_waiting = self._params_wanted.pop(name) - 1
+                if left_waiting:
+                    self._params_wanted[name] = left_waiting
+                else:
+                    self._params.pop(name, None)
 
     def setpoint(self, time_boot_ms: int, p_ned: tuple[float, float, float],
                  v_ned: tuple[float, float, float], a_ned: tuple[float, float, float],
