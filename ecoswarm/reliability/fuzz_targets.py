@@ -289,9 +289,8 @@ async def _gcs_case(reads: list[bytes]) -> None:
             link.feed(data)
     finally:
         hub.release(waiter)
-    texts = []
-    while not sub.queue.empty():
-        texts.append(sub.queue.get_nowait())
+    waiting = len(sub)
+    texts = sub.drain()
     for text in texts:
         try:
             json.loads(text, parse_constant=lambda c: (_ for _ in ()).throw(ValueError(c)))
@@ -300,7 +299,7 @@ async def _gcs_case(reads: list[bytes]) -> None:
                               f"WebSocket message {exc}: {text:.300}") from None
     for state in hub.vehicles.values():
         strict_json(state.snapshot(), f"vehicle {state.sysid} snapshot")
-    if len(hub.vehicles) > 254 or sub.queue.qsize() > SUBSCRIBER_QUEUE:
+    if len(hub.vehicles) > 254 or waiting > SUBSCRIBER_QUEUE + len(hub.vehicles):
         raise FuzzFailure("hub tables grow", f"{len(hub.vehicles)} vehicles")
     hb = M.MAVLink_heartbeat_message(M.MAV_TYPE_QUADROTOR, M.MAV_AUTOPILOT_ARDUPILOTMEGA,
                                      M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 4,

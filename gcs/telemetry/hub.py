@@ -1,7 +1,8 @@
 """The telemetry hub: owns the links, the latest-state cache and the WebSocket subscribers.
 
-Fan-out: a vehicle's snapshot is serialised once and put on every subscriber's bounded queue
-(oldest dropped when a client is slow), on HEARTBEAT, GLOBAL_POSITION_INT and status changes.
+Fan-out: a vehicle's snapshot is serialised once and put in every subscriber's outbox (one
+slot per vehicle, the latest replacing one not yet sent, at most ``ws_rate_hz`` a second per
+vehicle: gcs.telemetry.subscriber), on HEARTBEAT, GLOBAL_POSITION_INT and status changes.
 Message waiters (``wait_for``) let the command layer await COMMAND_ACK and mission replies.
 Signing (``signing_keys``, one key per vehicle sysid): each link signs and verifies with them
 (gcs.telemetry.link, link id = the link's index); rejected frames are counted here per
@@ -11,8 +12,8 @@ vehicle and reason (``signing_view``) and never reach the state cache or the wai
 from __future__ import annotations
 
 import asyncio
-import contextlib
 import json
+import math
 import time
 from collections.abc import Callable
 from pathlib import Path
@@ -23,8 +24,10 @@ from ecoswarm_common.keys import KeyStore
 from ecoswarm_common.signing import REASONS, fingerprint
 from gcs.telemetry.link import MavLink
 from gcs.telemetry.state import VehicleState
+from gcs.telemetry.subscriber import SUBSCRIBER_QUEUE, Subscriber
 
-SUBSCRIBER_QUEUE = 64
+__all__ = ["SUBSCRIBER_QUEUE", "Subscriber", "TelemetryHub", "load_signing_keys"]
+
 STREAMS_HZ = {M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0, M.MAVLINK_MSG_ID_ATTITUDE: 1.0,
               M.MAVLINK_MSG_ID_VFR_HUD: 0.5, M.MAVLINK_MSG_ID_SYS_STATUS: 0.2,
               M.MAVLINK_MSG_ID_BATTERY_STATUS: 0.2, M.MAVLINK_MSG_ID_MISSION_CURRENT: 0.2}
@@ -33,19 +36,6 @@ STREAMS_HZ = {M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT: 1.0, M.MAVLINK_MSG_ID_ATTITU
 def load_signing_keys(directory: Path | None) -> dict[int, bytes]:
     """The key store's keys by sysid ({} when signing is off); KeyStoreError if unusable."""
     return KeyStore(directory).load_all() if directory is not None else {}
-
-
-class Subscriber:
-    def __init__(self) -> None:
-        self.queue: asyncio.Queue[str] = asyncio.Queue(SUBSCRIBER_QUEUE)
-        self.dropped = 0
-
-    def put(self, text: str) -> None:
-        if self.queue.full():
-            with contextlib.suppress(asyncio.QueueEmpty):
-                self.queue.get_nowait()
-                self.dropped += 1
-        self.queue.put_nowait(text)
 
 
 class Waiter:
@@ -71,6 +61,7 @@ class TelemetryHub:
         self.subscribers: set[Subscriber] = set()
         self.waiters: list[Waiter] = []
         self.frame_hooks: list[Callable[[int, bytes, bool], None]] = []
+        # (state, "armed" | "disarmed" on a change, else "heartbeat" on each HEARTBEAT)
         self.state_hooks: list[Callable[[VehicleState, str], None]] = []
 
     async def start(self) -> None:
@@ -123,9 +114,11 @@ class TelemetryHub:
         was_armed = state.armed
         if state.apply(msg, now):
             self.publish(state, now)
-        if state.armed != was_armed:
+        if state.armed != was_armed or kind == "HEARTBEAT":
+            event = "heartbeat" if state.armed == was_armed else \
+                "armed" if state.armed else "disarmed"
             for hook in self.state_hooks:
-                hook(state, "armed" if state.armed else "disarmed")
+                hook(state, event)
 
     def _request_streams(self, link: MavLink, sysid: int) -> None:
         if self.request_rate_hz <= 0:
@@ -144,20 +137,22 @@ class TelemetryHub:
         snap["server_time"] = time.time()
         text = json.dumps({"type": "vehicle", "vehicle": snap}, separators=(",", ":"))
         for sub in self.subscribers:
-            sub.put(text)
+            sub.put_vehicle(state.sysid, text)
 
     def broadcast(self, payload: dict) -> None:
         text = json.dumps(payload, separators=(",", ":"))
         for sub in self.subscribers:
             sub.put(text)
 
-    def subscribe(self) -> Subscriber:
-        sub = Subscriber()
+    def subscribe(self, rate_hz: float = math.inf) -> Subscriber:
+        """A new outbox (gcs.telemetry.subscriber), at most ``rate_hz`` snapshots a second of
+        each vehicle, holding the current snapshot of every vehicle known."""
+        sub = Subscriber(rate_hz)
         self.subscribers.add(sub)
         for state in self.vehicles.values():
             snap = state.snapshot()
             snap["server_time"] = time.time()
-            sub.put(json.dumps({"type": "vehicle", "vehicle": snap}))
+            sub.put_vehicle(state.sysid, json.dumps({"type": "vehicle", "vehicle": snap}))
         return sub
 
     def unsubscribe(self, sub: Subscriber) -> None:

@@ -45,20 +45,24 @@ def test_state_folds_messages() -> None:
     assert snap["connected"] and json.dumps(snap)
 
 
-def test_fan_out_to_every_subscriber_and_slow_ones_drop_oldest() -> None:
+def test_fan_out_to_every_subscriber_keeps_the_latest_snapshot_per_vehicle() -> None:
     async def run() -> None:
         hub = TelemetryHub([], request_rate_hz=0)
         link = MavLink("udpin:127.0.0.1:9", 255, 190, hub._on_message)
         subs = [hub.subscribe() for _ in range(3)]
-        for raw in vehicle_frames(SUBSCRIBER_QUEUE + 10):
+        frames = vehicle_frames(SUBSCRIBER_QUEUE + 10)
+        for raw in frames:
             link.feed(raw)
         assert 3 in hub.vehicles
-        for sub in subs:
-            assert sub.queue.qsize() == SUBSCRIBER_QUEUE and sub.dropped > 0
-            last = None
-            while not sub.queue.empty():
-                last = json.loads(sub.queue.get_nowait())
+        for sub in subs:  # one slot for the one vehicle: every older snapshot was replaced
+            assert len(sub) == 1 and sub.coalesced >= len(frames) - 2
+            (last,) = [json.loads(t) for t in sub.drain()]
             assert last["vehicle"]["sysid"] == 3 and last["vehicle"]["armed"]
+            n = SUBSCRIBER_QUEUE + 10  # the newest position
+            assert last["vehicle"]["lat"] == pytest.approx(44.4 + (n - 1) * 1e-5)
+        for k in range(SUBSCRIBER_QUEUE + 5):  # other messages: a bounded FIFO
+            subs[0].put(json.dumps({"type": "note", "k": k}))
+        assert len(subs[0]) == SUBSCRIBER_QUEUE and subs[0].dropped == 5
     asyncio.run(run())
 
 

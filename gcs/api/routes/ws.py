@@ -9,8 +9,10 @@ change the first-run password with 4403; the token is re-checked every ``ws_toke
 so log-out, a password change elsewhere or expiry closes an open socket with 4401.
 
 Each frame is one message ``{"type": "vehicle", "vehicle": {...}}``, or, when several are
-waiting for a slow client, ``{"type": "batch", "items": [message, ...]}`` in order: one frame
-instead of many keeps the per-frame cost off a busy server without delaying an idle one.
+due at once, ``{"type": "batch", "items": [message, ...]}`` in order: one frame instead of
+many keeps the per-frame cost off a busy server without delaying an idle one. A client gets
+at most ``ws_rate_hz`` snapshots a second of each vehicle, the latest one when several came
+meanwhile (gcs.telemetry.subscriber): a slow client or a fast vehicle grows no queue.
 """
 
 from __future__ import annotations
@@ -91,7 +93,7 @@ async def telemetry(ws: WebSocket) -> None:
         await ws.close(code=4403, reason="change the first-run password first")
         return
     hub = ws.app.state.hub
-    sub = hub.subscribe()
+    sub = hub.subscribe(settings.ws_rate_hz)
 
     async def drain() -> None:
         with contextlib.suppress(WebSocketDisconnect):
@@ -100,14 +102,11 @@ async def telemetry(ws: WebSocket) -> None:
 
     async def send() -> None:
         while True:
-            first = await sub.queue.get()
-            if sub.queue.empty():
-                await ws.send_text(first)
-                continue
-            items = [first]
-            while not sub.queue.empty() and len(items) < MAX_BATCH:
-                items.append(sub.queue.get_nowait())
-            await ws.send_text('{"type":"batch","items":[' + ",".join(items) + "]}")
+            items = await sub.next_batch()
+            for k in range(0, len(items), MAX_BATCH):
+                part = items[k:k + MAX_BATCH]
+                await ws.send_text(part[0] if len(part) == 1 else
+                                   '{"type":"batch","items":[' + ",".join(part) + "]}")
 
     async def watch() -> None:
         while True:
