@@ -22,9 +22,10 @@ from gcs.db.recovery import recover
 from gcs.db.session import init_db, make_engine
 from gcs.execution import Executor
 from gcs.login_limit import LimitConfig, LoginLimiter
+from gcs.recorder import FlightRecorder
 from gcs.telemetry.commands import Commander
 from gcs.telemetry.hub import TelemetryHub, load_signing_keys
-from gcs.tlog import FlightRecorder
+from gcs.tlog_retention import TlogLimits
 
 API = "/api/v1"
 
@@ -48,7 +49,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.commander = Commander(hub, settings.command_timeout_s)
         app.state.executor = Executor(hub, app.state.commander, settings.companion_url,
                                       companion_token=companion_token)
-        app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions)
+        app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions,
+                                            TlogLimits.from_settings(settings))
+        await app.state.recorder.start()
         await hub.start()
         try:
             yield

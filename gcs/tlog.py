@@ -1,8 +1,8 @@
 """Telemetry logs in the standard .tlog format: (8-byte big-endian µs UNIX time + raw MAVLink
 frame) repeated, as MAVProxy and QGroundControl write them.
 
-One log per flight and vehicle: it opens when the vehicle arms and closes when it disarms;
-frames in both directions are recorded. ``read_track`` turns a log into a replayable track.
+One log per flight and vehicle, frames in both directions (the recorder, with its rotation
+and retention, is gcs.recorder). ``read_track`` turns a log into a replayable track.
 
 Crash safety: the recorder flushes to the OS at least every FLUSH_PERIOD_S (0.1 s) of frames,
 so a killed GCS loses at most that much of the log; the last record may then be torn (cut
@@ -12,20 +12,14 @@ without decoding them (start-up recovery closes a flight left open from that).
 
 from __future__ import annotations
 
-import asyncio
 import struct
 import time
 from collections.abc import Iterator
 from dataclasses import dataclass
-from datetime import UTC, datetime
-from pathlib import Path
 from typing import BinaryIO
 
 from pymavlink.dialects.v20 import ardupilotmega as M
-from sqlalchemy.orm import Session, sessionmaker
 
-from gcs.db.models import Flight
-from gcs.telemetry.hub import TelemetryHub
 from gcs.telemetry.state import VehicleState
 
 STAMP = struct.Struct(">Q")
@@ -124,69 +118,3 @@ def read_track(data: bytes, sysid: int | None = None, max_points: int = 5000) ->
                         "speed_m_s": state.ground_speed_m_s, "mode": mode, "armed": armed})
     step = max(1, len(pts) // max_points)
     return pts[::step]
-
-
-class FlightRecorder:
-    """Hooks into the hub: opens a .tlog when a vehicle arms, closes it on disarm."""
-
-    def __init__(self, hub: TelemetryHub, directory: Path,
-                 sessions: sessionmaker[Session]) -> None:
-        self.dir = directory
-        self.sessions = sessions
-        self.open: dict[int, tuple[int | None, BinaryIO, list[int]]] = {}
-        self._flushed_s: dict[int, float] = {}  # time.monotonic() of each log's last flush
-        hub.frame_hooks.append(self.on_frame)
-        hub.state_hooks.append(self.on_state)
-
-    def on_frame(self, sysid: int, raw: bytes, incoming: bool) -> None:
-        entry = self.open.get(sysid)
-        if entry is not None:
-            write_frame(entry[1], raw)
-            entry[2][0] += 1
-            now = time.monotonic()
-            if now - self._flushed_s.get(sysid, 0.0) >= FLUSH_PERIOD_S:
-                entry[1].flush()  # into the OS page cache: survives a kill of this process
-                self._flushed_s[sysid] = now
-
-    def on_state(self, state: VehicleState, event: str) -> None:
-        if event == "armed" and state.sysid not in self.open:
-            self.dir.mkdir(parents=True, exist_ok=True)
-            stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S")
-            path = self.dir / f"{stamp}_sys{state.sysid}.tlog"
-            f = open(path, "ab", buffering=256 * 1024)  # noqa: SIM115 - closed on disarm
-            self.open[state.sysid] = (None, f, [0])
-            self._in_thread(self._create, state.sysid, path)
-        elif event == "disarmed" and state.sysid in self.open:
-            _, f, frames = self.open.pop(state.sysid)
-            self._in_thread(self._finish, state.sysid, f, frames[0], "disarmed")
-
-    def _in_thread(self, fn, *args) -> None:  # noqa: ANN001
-        try:
-            asyncio.get_running_loop().run_in_executor(None, fn, *args)
-        except RuntimeError:
-            fn(*args)
-
-    def _create(self, sysid: int, path: Path) -> None:
-        with self.sessions() as s:
-            row = Flight(sysid=sysid, path=str(path))
-            s.add(row)
-            s.commit()
-            entry = self.open.get(sysid)
-            if entry is not None:
-                self.open[sysid] = (row.id, entry[1], entry[2])
-
-    def _finish(self, sysid: int, f: BinaryIO, frames: int, reason: str) -> None:
-        path = f.name
-        f.close()
-        with self.sessions() as s:
-            row = s.query(Flight).filter(Flight.path == str(path)).one_or_none()
-            if row is not None:
-                row.ended_at = datetime.now(UTC)
-                row.frames = frames
-                row.end_reason = reason
-                s.commit()
-
-    def close_all(self) -> None:
-        for sysid in list(self.open):
-            _, f, frames = self.open.pop(sysid)
-            self._finish(sysid, f, frames[0], "gcs stopped")

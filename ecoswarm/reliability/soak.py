@@ -16,6 +16,9 @@ pack lasts the simulated hour (failsafes stay on).
 
 Every ``sample_period_s`` of wall time: RSS (VmRSS) and CPU time of each process, open file
 descriptors, the SQLite file, WAL and tlog sizes, and each vehicle's state via the REST API.
+The flight logs run under a budget (full: 20 MB in 1 MB files, quick: 2 MB in 0.1 MB files);
+at the end the SITL is killed with every vehicle flying and the GCS must close every flight on
+its silence timeout and hold no log open (``soak_storage``).
 """
 
 from __future__ import annotations
@@ -36,6 +39,7 @@ import httpx
 import pymap3d
 
 from ecoswarm.reliability import Section
+from ecoswarm.reliability.soak_storage import open_fds_into, vanish_check
 from ecoswarm.reliability.soak_types import ProcSample, Sample, SoakConfig, SoakResult, flying
 from ecoswarm.reliability.stack import REPO, Stack, StackError, wait_until
 from firmware_sitl.testing import start_sitl
@@ -89,7 +93,12 @@ class SoakStack(Stack):
         for inst in self.sitl.instances:
             cmd += ["--link", inst.pymavlink_url]
         env = {"ECOSWARM_GCS_HEARTBEAT_HZ": str(self.gcs_heartbeat_hz),
-               "ECOSWARM_GCS_REQUEST_RATE_HZ": str(self.cfg.ws_rate_hz_wall / self.speedup)}
+               "ECOSWARM_GCS_REQUEST_RATE_HZ": str(self.cfg.ws_rate_hz_wall / self.speedup),
+               "ECOSWARM_GCS_WS_RATE_HZ": str(self.cfg.ws_cap_hz_wall),
+               "ECOSWARM_GCS_TLOG_MAX_FILE_MB": str(self.cfg.tlog_max_file_mb),
+               "ECOSWARM_GCS_FLIGHT_SILENCE_TIMEOUT_S": str(self.cfg.silence_timeout_s)}
+        if self.cfg.tlog_max_total_mb is not None:
+            env["ECOSWARM_GCS_TLOG_MAX_TOTAL_MB"] = str(self.cfg.tlog_max_total_mb)
         return self._spawn("gcs", cmd, env, self.gcs_url)
 
 
@@ -151,9 +160,11 @@ def _sample(stack: SoakStack, api: httpx.Client, pids: dict[str, list[int]],
 
     vs = tuple(api.get("/vehicles").raise_for_status().json())
     sim_s = (min(v["time_boot_ms"] or 0 for v in vs) - t0_ms) / 1000.0
+    files = list(tlogs.glob("*.tlog")) if tlogs.is_dir() else []
+    storage = api.get("/flights/storage").raise_for_status().json()
     return Sample(time.monotonic(), sim_s, procs, size_mb(db), size_mb(wal),
-                  sum(size_mb(p) for p in tlogs.glob("*.tlog")) if tlogs.is_dir() else 0.0,
-                  vs)
+                  sum(size_mb(p) for p in files), vs, len(files),
+                  open_fds_into(stack.procs["gcs"].pid, tlogs), storage["peak_bytes"] / 1e6)
 
 
 def _start_clients(stack: SoakStack, api: httpx.Client, cfg: SoakConfig, t0_ms: int,
@@ -221,6 +232,12 @@ def soak(cfg: SoakConfig, state_dir: Path) -> SoakResult:
                 except subprocess.TimeoutExpired:
                     proc.kill()
                     problems.append("a client process did not stop on SIGTERM")
+        vanish = None
+        if not problems:
+            try:
+                vanish = vanish_check(stack, api, cfg.silence_timeout_s)
+            except (StackError, httpx.HTTPError) as exc:
+                problems.append(f"vanish check failed: {exc!r}")
     summaries: list[dict] = []
     for _, path in clients:
         if path.exists():
@@ -229,10 +246,11 @@ def soak(cfg: SoakConfig, state_dir: Path) -> SoakResult:
             problems.append(f"{path.name} missing (client process failed): "
                             + path.with_suffix(".log").read_text()[-1000:])
     return SoakResult(cfg, measured, speedup, tuple(samples), tuple(summaries), start_wall_s,
-                      tuple(problems))
+                      tuple(problems), vanish)
 
 
-QUICK = SoakConfig(sim_duration_s=300.0, window_s=60.0, sample_period_s=5.0)
+QUICK = SoakConfig(sim_duration_s=300.0, window_s=60.0, sample_period_s=5.0,
+                   tlog_max_total_mb=2.0, tlog_max_file_mb=0.1)
 FULL = SoakConfig()
 
 

@@ -13,6 +13,7 @@ from dataclasses import dataclass
 
 from ecoswarm.reliability import Section
 from ecoswarm.reliability.soak_clients import Histogram
+from ecoswarm.reliability.soak_storage import storage_figures, storage_goals, storage_lines
 from ecoswarm.reliability.soak_types import Sample, SoakResult, flying
 
 # -- figures -----------------------------------------------------------------------------------
@@ -149,7 +150,7 @@ def goals(r: SoakResult) -> list[tuple[str, bool, str]]:
     out.append((f"every vehicle moved (>= {MIN_MEAN_SPEED_M_S:g} m/s on average)",
                 len(dist) == cfg.vehicles and slowest / span_s >= MIN_MEAN_SPEED_M_S,
                 f"least distance {slowest:.0f} m in {span_s:.0f} s"))
-    return out
+    return out + storage_goals(r)
 
 
 def render(r: SoakResult) -> Section:
@@ -172,7 +173,8 @@ def render(r: SoakResult) -> Section:
         "the run. GCS heartbeats at 10 Hz wall; FS_GCS_ENABLE=1 with FS_GCS_TIMEOUT "
         f"{min(120.0, 5 * r.speedup_set):g} s simulated (= 5 s wall); telemetry asked at "
         f"{cfg.ws_rate_hz_wall / r.speedup_set:.3g} Hz simulated (= {cfg.ws_rate_hz_wall:g} Hz "
-        f"wall per vehicle); BATT_CAPACITY {cfg.battery_mah} mAh so one pack lasts the hour "
+        f"wall per vehicle), per-client WebSocket cap {cfg.ws_cap_hz_wall:g} Hz per vehicle; "
+        f"BATT_CAPACITY {cfg.battery_mah} mAh so one pack lasts the hour "
         "(battery failsafes on). No companion: on two shared cores the SITL, the GCS and the "
         "clients already fill the machine; the companion's links are measured by the links "
         "and crash sections.",
@@ -206,6 +208,7 @@ def render(r: SoakResult) -> Section:
                   f"{statistics.median(dist) if dist else 0:.0f} m, max "
                   f"{dist[-1] if dist else 0:.0f} m. Battery left at the end: min "
                   f"{min((v['battery_pct'] or 0.0) for v in s.vehicles):.0f} %."]
+    lines += storage_lines(r)
     checks = goals(r)
     lines += ["", "| goal | met | figure |", "|---|---|---|"]
     lines += [f"| {g} | {'yes' if ok else '**NO**'} | {fig} |" for g, ok, fig in checks]
@@ -225,6 +228,7 @@ def render(r: SoakResult) -> Section:
         figures["soak_latency_p95_ms_first"] = round(ws[0].latency_p95_ms, 1)
         figures["soak_latency_p95_ms_last"] = round(ws[-1].latency_p95_ms, 1)
         figures["soak_delivered_pct_min"] = round(min(w.delivered_pct for w in ws), 3)
+    figures |= storage_figures(r)
     return Section("Load and soak", "\n".join(lines) + "\n", all(ok for _, ok, _ in checks),
                    figures)
 

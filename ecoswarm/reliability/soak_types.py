@@ -21,6 +21,14 @@ class SoakConfig:
     leg_m: float = 60.0  # side of each vehicle's square circuit
     v_max_m_s: float = 5.0
     battery_mah: int = 60000
+    # the GCS's flight logs (gcs.recorder): budget for all of them (None: the GCS default),
+    # size at which a file is rotated, wall seconds of silence that close a flight
+    tlog_max_total_mb: float | None = 20.0
+    tlog_max_file_mb: float = 1.0
+    silence_timeout_s: float = 5.0
+    # the GCS's per-client cap (ws_rate_hz): above the position stream, so that the latency
+    # and delivery figures measure the fan-out, not the cap (tests/integration/test_gcs_ws_rate)
+    ws_cap_hz_wall: float = 20.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -41,6 +49,25 @@ class Sample:
     wal_mb: float  # its write-ahead log
     tlog_mb: float  # all flight logs
     vehicles: tuple[dict, ...]  # GET /vehicles
+    tlog_files: int = 0
+    tlog_open: int = 0  # the GCS's descriptors into the log directory
+    tlog_peak_mb: float = 0.0  # the recorder's largest total so far (GET /flights/storage)
+
+
+@dataclass(frozen=True, slots=True)
+class VanishCheck:
+    """After the SITL was killed with every vehicle armed (soak_storage.vanish_check)."""
+
+    open_before: int  # flights open when the vehicles vanished
+    wait_s: float  # wall seconds until the GCS had none open
+    open_fds_after: int  # its descriptors into the log directory then
+    open_flights_after: int  # rows with no end
+    silent_closed: int  # rows ended "vehicle silent …"
+    disk_mb_after: float
+    files_after: int
+    peak_mb: float  # the recorder's largest total over the whole run
+    deleted_files: int  # by retention over the whole run
+    budget_short: int
 
 
 @dataclass(frozen=True, slots=True)
@@ -52,6 +79,7 @@ class SoakResult:
     clients: tuple[dict, ...]  # soak_clients summaries
     start_wall_s: float  # wall seconds from launch until the flight window opened
     problems: tuple[str, ...]  # processes that died, client errors
+    vanish: VanishCheck | None = None  # None: the run stopped before it
 
 
 def flying(v: dict) -> bool:

@@ -51,7 +51,19 @@ class Settings(BaseSettings):
     companion_token: str = Field("", repr=False)
     companion_token_file: Path | None = None  # e.g. the companion's <state_dir>/api_token
     first_admin_password: str = Field("admin", repr=False)  # must be changed at first log-in
-    ws_rate_hz: float = Field(10.0, gt=0, le=50)  # max snapshot rate per vehicle per client
+    # each WebSocket client gets at most this many snapshots per second of each vehicle; a
+    # vehicle's newer snapshot replaces one still waiting (latest value, no queue growth)
+    ws_rate_hz: float = Field(10.0, gt=0, le=50)
+    # flight logs (gcs.recorder, gcs.tlog_retention): a flight's .tlog goes on in a new file
+    # past tlog_max_file_mb; closed logs are deleted, oldest first, past tlog_max_age_days
+    # and beyond tlog_max_total_mb for all logs (which must cover tlog_max_file_mb x the
+    # vehicles flying at once: that much is kept free for the open logs); 0 = no limit
+    tlog_max_file_mb: float = Field(16.0, gt=0)
+    tlog_max_total_mb: float = Field(2000.0, ge=0)
+    tlog_max_age_days: float = Field(30.0, ge=0)
+    # a flight whose vehicle has been silent this long is closed (it vanished while armed);
+    # heard again armed, it goes on in a new log
+    flight_silence_timeout_s: float = Field(60.0, gt=0)
     # GCS HEARTBEAT rate; raise it when vehicles/companion run faster than real time (their
     # 5 s GCS-loss timers run on simulated time)
     heartbeat_hz: float = Field(1.0, gt=0, le=50)

@@ -59,7 +59,7 @@ def close_open_flights(s: Session, tlog_dir: Path | None = None) -> list[int]:
     if tlog_dir is not None and tlog_dir.is_dir():
         known = {Path(p).resolve() for p in s.scalars(select(Flight.path))}
         for path in sorted(tlog_dir.glob("*_sys*.tlog")):
-            sysid = path.stem.rpartition("_sys")[2]
+            sysid = path.stem.rpartition("_sys")[2].partition("-")[0]  # <t>_sys<N>[-<k>]
             if path.resolve() in known or not sysid.isdigit():
                 continue
             row = Flight(sysid=int(sysid), path=str(path),

@@ -151,9 +151,10 @@ def test_recorder_flushes_so_a_kill_loses_at_most_the_flush_period(tmp_path: Pat
     recorder still holds it open: what a SIGKILL at that moment would leave."""
     import time
 
+    from gcs.recorder import FlightRecorder
     from gcs.telemetry.hub import TelemetryHub
     from gcs.telemetry.state import VehicleState
-    from gcs.tlog import FLUSH_PERIOD_S, FlightRecorder
+    from gcs.tlog import FLUSH_PERIOD_S
 
     engine = make_engine(f"sqlite:///{tmp_path / 'gcs.sqlite3'}")
     try:

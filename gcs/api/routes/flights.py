@@ -1,7 +1,8 @@
-"""Recorded flights: list, download the .tlog, replay track for the map."""
+"""Recorded flights: list, download the .tlog, replay track for the map, storage used."""
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path as FsPath
 from typing import Annotated
 
@@ -33,10 +34,20 @@ def _row(session, flight_id: int, request: Request) -> Flight:  # noqa: ANN001
     row = session.get(Flight, flight_id)
     if row is None or not FsPath(row.path).exists():
         raise NotFound(f"no flight {flight_id}", field="id")
-    rec = request.app.state.recorder.open.get(row.sysid)
-    if rec is not None and rec[1].name == row.path:
-        rec[1].flush()  # still recording: make what we have readable
+    request.app.state.recorder.flush(row.path)  # still recording: make what we have readable
     return row
+
+
+class StorageOut(BaseModel):
+    """The flight logs on disk (gcs.recorder.TlogUsage), bytes as written."""
+
+    bytes: int
+    peak_bytes: int  # the largest total since the GCS started
+    files: int
+    open_files: int
+    budget_bytes: int | None  # tlog_max_total_mb; None: no limit
+    deleted_files: int  # by retention since the GCS started
+    budget_short: int  # retention passes where the open logs alone could exceed the budget
 
 
 @router.get("", response_model=list[FlightOut])
@@ -49,6 +60,11 @@ def list_flights(_: ViewerUser, session: SessionDep) -> list[FlightOut]:
                              frames=f.frames, bytes=p.stat().st_size if p.exists() else 0,
                              end_reason=f.end_reason))
     return out
+
+
+@router.get("/storage", response_model=StorageOut)
+def storage(_: ViewerUser, request: Request) -> StorageOut:
+    return StorageOut(**dataclasses.asdict(request.app.state.recorder.usage()))
 
 
 @router.get("/{flight_id}/tlog", response_class=FileResponse,
