@@ -117,14 +117,18 @@ class FlightRecorder:
         while True:
             await asyncio.sleep(period_s)
             now = time.monotonic()
-            for sysid in list(self.open):
-                state = self.hub.vehicles.get(sysid)
-                silent_s = now - state.last_seen if state is not None else 0.0
-                if silent_s > self.limits.silence_timeout_s:
-                    self._close(sysid, f"vehicle silent for {silent_s:.1f} s while armed")
-            if now >= next_retention:
-                next_retention = now + RETENTION_PERIOD_S
-                self.enforce_retention()
+            try:
+                for sysid in list(self.open):
+                    state = self.hub.vehicles.get(sysid)
+                    silent_s = now - state.last_seen if state is not None else 0.0
+                    if silent_s > self.limits.silence_timeout_s:
+                        self._close(sysid, f"vehicle silent for {silent_s:.1f} s while armed")
+                if now >= next_retention:
+                    next_retention = now + RETENTION_PERIOD_S
+                    self.enforce_retention()
+            except OSError as exc:  # e.g. the directory unwritable: said, and tried again
+                self._last_error = f"watchdog: {exc}"
+                log.warning("flight recorder watchdog: %s", exc)
 
     # -- hub hooks (event loop) ----
     def on_frame(self, sysid: int, raw: bytes, incoming: bool) -> None:
@@ -133,7 +137,11 @@ class FlightRecorder:
             return
         n = STAMP.size + len(raw)
         if entry.size_bytes and entry.size_bytes + n > self.limits.max_file_bytes:
-            entry = self._rotate(entry)
+            try:
+                entry = self._rotate(entry)
+            except OSError as exc:
+                self._failed("rotate", exc)
+                return
         entry.file.write(STAMP.pack(int(time.time() * 1e6)) + raw)
         entry.frames += 1
         entry.size_bytes += n
@@ -148,7 +156,10 @@ class FlightRecorder:
         again after its flight was closed for silence opens a new one)."""
         if state.sysid not in self.open and (event == "armed"
                                              or (event == "heartbeat" and state.armed)):
-            self._open(state.sysid)
+            try:
+                self._open(state.sysid)
+            except OSError as exc:  # tried again at the vehicle's next HEARTBEAT
+                self._failed("open", exc)
         elif event == "disarmed" and state.sysid in self.open:
             self._close(state.sysid, "disarmed")
 
@@ -198,8 +209,18 @@ class FlightRecorder:
     def _rotate(self, entry: OpenLog) -> OpenLog:
         del self.open[entry.sysid]
         self._closed[entry.path] = LogFile(entry.path, entry.size_bytes, time.time())
-        new = self.open[entry.sysid] = self._new_file(entry.sysid, after=entry)
+        try:
+            new = self.open[entry.sysid] = self._new_file(entry.sysid, after=entry)
+        except OSError as exc:
+            self._in_thread(self._finish, entry, f"rotated, but the next file failed: {exc}")
+            raise
         return new
+
+    def _failed(self, what: str, exc: OSError) -> None:
+        """A log that cannot be created (disk full, directory gone): said, not raised into
+        the link that carried the frame; the vehicle's next HEARTBEAT tries again."""
+        self._last_error = f"{what}: {exc}"
+        log.warning("flight recorder: cannot %s a log: %s", what, exc)
 
     def _close(self, sysid: int, reason: str) -> None:
         entry = self.open.pop(sysid)

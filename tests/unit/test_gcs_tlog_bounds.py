@@ -207,3 +207,18 @@ def test_a_silent_vehicle_closes_its_flight_and_a_new_one_opens_when_it_returns(
         assert len(rows) == 2 and rows[1].end_reason == "gcs stopped"
 
     asyncio.run(run())
+
+
+def test_a_log_that_cannot_be_created_is_said_not_raised_and_tried_again(
+        tmp_path: Path) -> None:
+    b = Bench(tmp_path, NO_LIMIT)
+    try:
+        b.dir.write_text("a file where the log directory should be")
+        b.feed(6, lambda m: heartbeat(m, True))  # the link goes on: nothing raised into it
+        assert not b.rec.open and "open" in (b.rec.usage().last_error or "")
+        assert 6 in b.hub.vehicles and b.hub.vehicles[6].armed
+        b.dir.unlink()
+        b.feed(6, lambda m: heartbeat(m, True))  # the next HEARTBEAT, still armed
+        assert 6 in b.rec.open and b.rec.open[6].path.parent == b.dir
+    finally:
+        b.close()

@@ -48,6 +48,7 @@ class StorageOut(BaseModel):
     budget_bytes: int | None  # tlog_max_total_mb; None: no limit
     deleted_files: int  # by retention since the GCS started
     budget_short: int  # retention passes where the open logs alone could exceed the budget
+    last_error: str | None = None  # the recorder's last file or database error
 
 
 @router.get("", response_model=list[FlightOut])
