@@ -20,7 +20,7 @@ import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from ecoswarm_common.atomic_file import write_atomic
+from ecoswarm_common.durable import write_durably
 from ecoswarm_common.signing import SigningError, fingerprint, passphrase_key
 
 KEY_FILE = re.compile(r"^sysid(\d{1,3})\.key$")
@@ -107,7 +107,7 @@ class KeyStore:
 
     def _write(self, sysid: int, key: bytes) -> str:
         self.root.mkdir(parents=True, exist_ok=True, mode=0o700)
-        write_atomic(self.path(sysid), (key.hex() + "\n").encode(), KEY_MODE)
+        write_durably(self.path(sysid), (key.hex() + "\n").encode(), KEY_MODE)
         return fingerprint(key)
 
 

@@ -25,9 +25,10 @@ from gcs.db.recovery import recover
 from gcs.db.session import init_db, make_engine
 from gcs.execution import Executor
 from gcs.login_limit import LimitConfig, LoginLimiter
+from gcs.recorder import FlightRecorder
 from gcs.telemetry.commands import Commander
 from gcs.telemetry.hub import TelemetryHub, load_signing_keys
-from gcs.tlog import FlightRecorder
+from gcs.tlog_retention import TlogLimits
 from gcs.tls import resolve_tls
 
 API = "/api/v1"
@@ -58,7 +59,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.executor = Executor(hub, app.state.commander, settings.companion_url,
                                       companion_token=companion_token)
         app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions,
-                                            owner=owner)
+                                            TlogLimits.from_settings(settings), owner=owner)
+        await app.state.recorder.start()
         await hub.start()
         try:
             yield

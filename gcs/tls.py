@@ -30,7 +30,7 @@ from cryptography.hazmat.primitives.asymmetric import ec
 from cryptography.hazmat.primitives.asymmetric.types import PrivateKeyTypes
 from cryptography.x509.oid import ExtendedKeyUsageOID, NameOID
 
-from ecoswarm_common.atomic_file import write_atomic
+from ecoswarm_common.durable import write_durably
 from gcs.core.config import Settings
 
 CERT_NAME = "cert.pem"
@@ -161,10 +161,10 @@ def _make(cert_path: Path, key_path: Path, names: list[str], now: datetime, vali
             .add_extension(x509.SubjectKeyIdentifier.from_public_key(key.public_key()),
                            critical=False)
             .sign(key, hashes.SHA256()))
-    write_atomic(key_path, key.private_bytes(serialization.Encoding.PEM,
+    write_durably(key_path, key.private_bytes(serialization.Encoding.PEM,
                                              serialization.PrivateFormat.PKCS8,
                                              serialization.NoEncryption()), KEY_MODE)
-    write_atomic(cert_path, cert.public_bytes(serialization.Encoding.PEM), 0o644)
+    write_durably(cert_path, cert.public_bytes(serialization.Encoding.PEM), 0o644)
     return _files(cert, cert_path, key_path, self_signed=True, note=note)
 
 
