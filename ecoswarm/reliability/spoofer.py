@@ -6,7 +6,7 @@ Each round sends a HEARTBEAT (quadrotor, ArduPilot) and a GLOBAL_POSITION_INT tw
 and signed with a random key nobody holds; the rounds are ``1 / rate_hz`` apart. At the end it
 prints what it sent as JSON, ``{"unsigned": N, "unknown_key": N}`` (frames), for a test to
 compare with a receiver's counts. A GCS in keyed-only mode must drop all of them and never
-show the sysid as a vehicle (tests/integration/test_gcs_keyed_only.py).
+show the sysid as a vehicle (tests/integration/test_gcs_keyed_only_process.py).
 """
 
 from __future__ import annotations
