@@ -4,14 +4,6 @@
 # Usage: bash tools/setup_browser.sh
 set -euo pipefail
 cd "$(dirname "$0")/.."
-if ! command -v chromium >/dev/null 2>&1; then
-    if [ "$(id -u)" = 0 ]; then
-        apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq chromium >/dev/null
-    else
-        echo "setup_browser: chromium missing and not root: install it (apt-get install chromium)" >&2
-        exit 1
-    fi
-fi
+bash tools/need_package.sh chromium command -v chromium
 (cd web && npm ci --no-audit --no-fund --loglevel=error)
 echo "setup_browser: $(chromium --version 2>/dev/null | head -1), web/node_modules ready"

@@ -4,15 +4,7 @@
 # package's own cluster service is not needed and not started here.
 # Usage: bash tools/setup_postgres.sh
 set -euo pipefail
-if ! ls /usr/lib/postgresql/*/bin/pg_ctl >/dev/null 2>&1; then
-    if [ "$(id -u)" = 0 ]; then
-        apt-get update -qq
-        DEBIAN_FRONTEND=noninteractive apt-get install -y -qq postgresql >/dev/null
-    else
-        echo "setup_postgres: PostgreSQL missing and not root: install it (apt-get install postgresql)" >&2
-        exit 1
-    fi
-fi
+bash "$(dirname "$0")/need_package.sh" postgresql bash -c 'ls /usr/lib/postgresql/*/bin/pg_ctl'
 if [ "$(id -u)" = 0 ] && ! id postgres >/dev/null 2>&1; then
     echo "setup_postgres: no 'postgres' user to run the test server as (PostgreSQL refuses root)" >&2
     exit 1

@@ -8,7 +8,7 @@ python3 -m venv .venv
 .venv/bin/python -m pip install --quiet -e '.[test]'
 bash tools/setup_browser.sh   # Debian chromium for Playwright, npm packages of the page
 bash tools/setup_postgres.sh  # Debian's PostgreSQL: the database tests run on it and SQLite
-bash tools/setup_tools.sh     # Debian strace (tests/unit/test_companion_bounds.py)
+bash tools/need_package.sh strace command -v strace  # tests/unit/test_companion_bounds.py
 .venv/bin/ruff check .
 # Two workers (pytest-xdist): most flight tests wait on simulated time, not on CPU. The
 # wall-clock-sensitive files and the heavy multi-process ones run in one group, first, on one
