@@ -47,21 +47,20 @@ def _pct(x: np.ndarray) -> str:
 
 
 def bench_setpoints(rate_hz: float, seconds: float) -> dict:
-    from companion.autopilot import Autopilot
-    from companion.clock import Clock, Periodic, raise_thread_priority
-    from companion.link import Link, TcpClient
-    from companion.router import Router
+    from companion.clock import Clock
+    from companion.testing import autopilot_over_tcp
 
-    srv, port = _autopilot_server()
     clock = Clock(1.0)
-    aps: list[Autopilot] = []
-    router = Router(on_local=lambda link, f: f.msg is not None and aps[0].on_message(f.msg))
-    ap = Autopilot("bench", router, clock)
-    aps.append(ap)
-    link = Link("ap", "autopilot", TcpClient("127.0.0.1", port), router.handle)
-    router.add(link)
-    link.start()
-    peer, _ = srv.accept()
+    with autopilot_over_tcp("bench", clock) as (ap, peer):
+        return _stream(ap, peer, clock, rate_hz, seconds)
+
+
+def _stream(ap, peer: socket.socket, clock, rate_hz: float,  # noqa: ANN001
+            seconds: float) -> dict:
+    """Stream setpoints through ``ap`` at ``rate_hz`` for ``seconds``; arrival jitter at the
+    vehicle's end ``peer``."""
+    from companion.clock import Periodic, raise_thread_priority
+
     vehicle = M.MAVLink(None, srcSystem=1, srcComponent=1)
     peer.sendall(_heartbeat(vehicle))
     deadline = time.monotonic() + 5
@@ -98,9 +97,6 @@ def bench_setpoints(rate_hz: float, seconds: float) -> dict:
     time.sleep(0.2)
     stop.set()
     rx.join(1.0)
-    link.close()
-    peer.close()
-    srv.close()
     period = 1.0 / rate_hz
     e_tx = np.abs(np.diff(sent) - period) * 1e3
     e_rx = np.abs(np.diff(arrivals) - period) * 1e3

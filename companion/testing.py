@@ -292,6 +292,31 @@ class Gcs:
         self.conn.close()
 
 
+@contextlib.contextmanager
+def autopilot_over_tcp(name: str, clock: object) -> Iterator[tuple[object, socket.socket]]:
+    """(the companion's ``Autopilot``, the vehicle's end of its real TCP link): a router and
+    link as the service builds them, the far socket accepted and left to the caller to speak
+    MAVLink on; everything closed on exit."""
+    from companion.autopilot import Autopilot
+    from companion.link import Link, TcpClient
+    from companion.router import Router
+
+    srv = socket.create_server(("127.0.0.1", 0))
+    aps: list[Autopilot] = []
+    router = Router(on_local=lambda link, f: f.msg is not None and aps[0].on_message(f.msg))
+    aps.append(Autopilot(name, router, clock))
+    link = Link("ap", "autopilot", TcpClient("127.0.0.1", srv.getsockname()[1]), router.handle)
+    router.add(link)
+    link.start()
+    peer, _ = srv.accept()
+    try:
+        yield aps[0], peer
+    finally:
+        link.close()
+        peer.close()
+        srv.close()
+
+
 def wp4_waypoints(path: Path | None = None) -> list[dict]:
     """WP4 of examples/thesis_table6_1_missions.json as API waypoints."""
     import json

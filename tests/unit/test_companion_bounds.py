@@ -18,27 +18,20 @@ from pathlib import Path
 import pytest
 from pymavlink.dialects.v20 import ardupilotmega as M
 
-from companion.autopilot import Autopilot
 from companion.clock import Clock
-from companion.link import FrameSplitter, Link, TcpClient
-from companion.router import Router
-from companion.testing import wait_for
+from companion.link import FrameSplitter
+from companion.testing import autopilot_over_tcp, wait_for
 
 pytestmark = pytest.mark.unit
 REPO = Path(__file__).resolve().parents[2]
 
 
 def test_a_flood_of_param_values_grows_no_cache_and_a_read_still_gets_its_answer() -> None:
-    srv = socket.create_server(("127.0.0.1", 0))
-    port = srv.getsockname()[1]
-    aps: list[Autopilot] = []
-    router = Router(on_local=lambda link, f: f.msg is not None and aps[0].on_message(f.msg))
-    ap = Autopilot("flood", router, Clock(1.0))
-    aps.append(ap)
-    link = Link("ap", "autopilot", TcpClient("127.0.0.1", port), router.handle)
-    router.add(link)
-    link.start()
-    peer, _ = srv.accept()
+    with autopilot_over_tcp("flood", Clock(1.0)) as (ap, peer):
+        _flood(ap, peer)
+
+
+def _flood(ap, peer: socket.socket) -> None:  # noqa: ANN001 - companion.autopilot.Autopilot
     vehicle = M.MAVLink(None, srcSystem=7, srcComponent=1)
     stop = threading.Event()
     sent = [0]
@@ -80,9 +73,6 @@ def test_a_flood_of_param_values_grows_no_cache_and_a_read_still_gets_its_answer
     finally:
         stop.set()
         t.join(5)
-        link.close()
-        peer.close()
-        srv.close()
 
 
 STORE_SCRIPT = """
