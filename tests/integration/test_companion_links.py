@@ -91,8 +91,16 @@ def test_autopilot_link_lost_stream_stops_vehicle_loiters(sitl_factory) -> None:
 
             hb = wait_for(loiter, 15.0, "LOITER on the vehicle")
             assert hb.base_mode & 128  # still armed, flying, holding
-            said = [t for t in texts if "stale" in t]
-            assert said, texts
+
+            def stale_said() -> object:  # the text may follow the LOITER heartbeat
+                said = [t for t in texts if "stale" in t]
+                if not said:
+                    msg = watch.recv_match(type="STATUSTEXT", blocking=True, timeout=0.5)
+                    if msg is not None:
+                        texts.append(msg.text)
+                return said or None
+
+            said = wait_for(stale_said, 5.0, "a STATUSTEXT saying the GUIDED stream went stale")
             print("\nvehicle said:", said)
     finally:
         relay.close()
