@@ -2,19 +2,24 @@
 
 - limits: ‖v‖ ≤ v_max and ‖a‖ ≤ a_max on every sample (with held accelerations the velocity is
   linear between samples, so sample checks are exact for the discrete planners);
-- obstacles, continuously: every segment of the dense polyline is tested exactly against each
-  obstacle inflated by the safety distance minus ``chord_tol_m``, the largest distance between
-  the true piecewise-quadratic motion and its dense chords (a_max·h²/8, h the dense step);
+- obstacles, by the scenario's ``clearance`` semantics (docs/scenario-schema.md):
+  ``"continuous"``: the exact distance of every chord of the dense polyline (``SUBSTEPS`` ≥ 20
+  points per δt step) to each obstacle must be ≥ the safety distance minus ``chord_tol_m``, the
+  largest distance between the true motion and its dense chords (a_max·h²/8, h the dense step);
+  ``"samples"`` (thesis eq. 7.8): every δt sample lies outside the obstacle grown by the safety
+  distance (``geometry.grown_obstacle``: boxes face by face);
 - separation, continuously: the closest approach of every pair on each dense sub-interval,
   with both vehicles moving linearly on it, in closed form.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from companion.planning.errors import ConstraintViolation
-from companion.planning.geometry import Obstacle, segment_hits_inflated
+from companion.planning.geometry import Obstacle, face_clearance, polyline_min_distance
 from companion.planning.result import VehicleTrajectory
 
 REL_TOL = 1e-5  # solver feasibility tolerance, relative to the limit
@@ -49,20 +54,27 @@ def check_endpoints(tr: VehicleTrajectory, start: np.ndarray, goal: np.ndarray,
 
 
 def check_obstacles(tr: VehicleTrajectory, obstacles: tuple[Obstacle, ...], safety_m: float,
-                    a_max_m_s2: float) -> None:
-    """Every dense chord keeps ≥ safety − chord tolerance from every obstacle, exactly."""
-    d = max(0.0, safety_m - chord_tolerance_m(tr.dense_t_s, a_max_m_s2) - ABS_TOL_M)
-    p = tr.dense_position_m
+                    a_max_m_s2: float, clearance: str = "continuous") -> tuple[float, float]:
+    """Raise ``ConstraintViolation`` naming the obstacle unless ``tr`` keeps ``safety_m`` in
+    the ``clearance`` semantics; returns (smallest distance of the continuous path, m;
+    smallest ``face_clearance`` of the δt samples, m), inf without obstacles."""
+    tol = chord_tolerance_m(tr.dense_t_s, a_max_m_s2) + ABS_TOL_M
+    path_min = sample_min = np.inf
     for j, obs in enumerate(obstacles):
-        lo, hi = obs.bounds(d)
-        seg_lo = np.minimum(p[:-1], p[1:])
-        seg_hi = np.maximum(p[:-1], p[1:])
-        near = np.nonzero(np.all((seg_hi >= lo) & (seg_lo <= hi), axis=1))[0]
-        for k in near:
-            if segment_hits_inflated(obs, p[k], p[k + 1], d):
-                raise ConstraintViolation(
-                    f"vehicle {tr.id}: path enters obstacle {j} inflated by {d:.3f} m near "
-                    f"t={tr.dense_t_s[k]:.2f} s", field=f"obstacles[{j}]")
+        dist, k = polyline_min_distance(obs, tr.dense_position_m)
+        at_samples = face_clearance(obs, tr.position_m)
+        path_min, sample_min = min(path_min, dist), min(sample_min, float(np.min(at_samples)))
+        if clearance == "continuous" and dist < safety_m - tol:
+            raise ConstraintViolation(
+                f"vehicle {tr.id}: path comes within {dist:.4f} m of obstacle {j} (safety "
+                f"{safety_m} m, continuous) near t={tr.dense_t_s[k]:.2f} s",
+                field=f"obstacles[{j}]")
+        if clearance == "samples" and np.min(at_samples) < safety_m - ABS_TOL_M:
+            k = int(np.argmin(at_samples))
+            raise ConstraintViolation(
+                f"vehicle {tr.id}: sample at t={tr.t_s[k]:.2f} s lies inside obstacle {j} "
+                f"grown by {safety_m} m (clearance: samples, eq. 7.8)", field=f"obstacles[{j}]")
+    return float(path_min), float(sample_min)
 
 
 def min_pair_distance(a: VehicleTrajectory, b: VehicleTrajectory) -> float:
@@ -96,12 +108,45 @@ def check_separation(trs: tuple[VehicleTrajectory, ...], separation_m: float,
 
 
 def check_all(trs: tuple[VehicleTrajectory, ...], specs, limits, obstacles, safety_m: float,
-              separation_m: float | None) -> float | None:
+              separation_m: float | None, clearance: str = "continuous") -> float | None:
     """Run every check; returns the min separation (m) when there are several vehicles."""
+    return _check(trs, specs, limits, obstacles, safety_m, separation_m, clearance)[0]
+
+
+@dataclass(frozen=True)
+class Checked:
+    """What the final check measured (m; None where it does not apply)."""
+
+    min_separation_m: float | None  # closest approach of two vehicles (continuous)
+    min_clearance_m: float | None  # closest approach of a continuous path to an obstacle
+    min_sample_clearance_m: float | None  # smallest face_clearance of a δt sample
+    clearance: str = "continuous"  # the semantics checked
+
+    def result_fields(self) -> dict:
+        """The ``PlanResult`` keyword arguments these measurements fill."""
+        return {"min_separation_m": self.min_separation_m,
+                "min_clearance_m": self.min_clearance_m,
+                "min_sample_clearance_m": self.min_sample_clearance_m,
+                "clearance": self.clearance}
+
+
+def _check(trs, specs, limits, obstacles, safety_m, separation_m, clearance):
+    path_min = sample_min = np.inf
     for tr, spec in zip(trs, specs, strict=True):
         check_endpoints(tr, spec.start, spec.goal)
         check_limits(tr, limits.v_max_m_s, limits.a_max_m_s2)
-        check_obstacles(tr, obstacles, safety_m, limits.a_max_m_s2)
-    if len(trs) > 1:
-        return check_separation(trs, separation_m or 0.0, limits.a_max_m_s2)
-    return None
+        a, b = check_obstacles(tr, obstacles, safety_m, limits.a_max_m_s2, clearance)
+        path_min, sample_min = min(path_min, a), min(sample_min, b)
+    sep = check_separation(trs, separation_m or 0.0, limits.a_max_m_s2) if len(trs) > 1 \
+        else None
+    return sep, path_min, sample_min
+
+
+def check_scenario(trs: tuple[VehicleTrajectory, ...], sc) -> Checked:
+    """Every check of ``sc`` (a ``scenario.Scenario``) on ``trs``, its ``clearance`` semantics
+    included; raises ``ConstraintViolation`` or returns what was measured."""
+    sep, path_min, sample_min = _check(trs, sc.vehicles, sc.limits, sc.obstacles,
+                                       sc.safety_distance_m, sc.separation_m, sc.clearance)
+    if not sc.obstacles:
+        return Checked(sep, None, None, sc.clearance)
+    return Checked(sep, path_min, sample_min, sc.clearance)

@@ -25,19 +25,27 @@ from dataclasses import replace
 
 import numpy as np
 
-from companion.planning.checks import check_all
+from companion.planning.checks import check_scenario
 from companion.planning.corridor import pair_normals, solve_corridor
 from companion.planning.errors import Infeasible, Unreachable
 from companion.planning.geometry import (
     Box,
     Circle,
     Cylinder,
+    point_distances,
     point_inside_inflated,
-    polyline_clearance,
+    segment_distances,
 )
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
 from companion.planning.sampling import irrt_star_path, side_candidates, time_law
-from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec, rest_to_rest_reach_m
+from companion.planning.scenario import (
+    Limits,
+    Options,
+    Scenario,
+    VehicleSpec,
+    continuous_equivalent,
+    rest_to_rest_reach_m,
+)
 
 MIN_RADIUS_M = 0.02  # a step whose corridor would be narrower than this is refused
 SCP_ROUNDS = 3  # corridor solves at most, for formations (sequential convexification)
@@ -57,7 +65,8 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
     """IRRT* paths + time law per vehicle; returns references, obstacle radius caps per step
     (exact chord clearance − safety, m) and info. ``detours[i]`` are extra obstacles that only
     vehicle i's path avoids (conflict zones); vehicles without new detours keep ``previous``."""
-    clearance = sc.safety_distance_m + sc.options.irrt_margin_m
+    base, safety = continuous_equivalent(sc)
+    clearance = safety + sc.options.irrt_margin_m
     detours = detours or {}
     refs, caps, lengths = [], [], []
     for i, spec in enumerate(sc.vehicles):
@@ -65,11 +74,10 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
         if previous is not None and i not in detours:
             ref = previous[i]
             refs.append(ref)
-            caps.append(polyline_clearance(sc.obstacles, ref) - sc.safety_distance_m
-                        if sc.obstacles else np.full(len(ref) - 1, np.inf))
+            caps.append(obstacle_caps(sc, ref))
             lengths.append(float(np.sum(np.linalg.norm(np.diff(ref, axis=0), axis=1))))
             continue
-        obstacles = sc.obstacles + detours.get(i, ())
+        obstacles = base + detours.get(i, ())
         path = irrt_star_path(spec.start, spec.goal, obstacles, clearance, lo, hi,
                               sc.options.irrt_time_s, sc.options.seed,
                               min(sc.options.irrt_max_time_s, sc.options.time_limit_s))
@@ -107,9 +115,7 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
         try:
             ref, law = time_law(path, sc.horizon_s, sc.dt_s, sc.limits.v_max_m_s,
                                 sc.limits.a_max_m_s2, sc.options.time_limit_s)
-            cap = np.full(len(ref) - 1, np.inf)
-            if sc.obstacles:
-                cap = polyline_clearance(sc.obstacles, ref) - sc.safety_distance_m
+            cap = obstacle_caps(sc, ref)
             if np.min(cap) < MIN_RADIUS_M:
                 k = int(np.argmin(cap))
                 raise Infeasible(f"vehicle {spec.id}: reference chord at t={k * sc.dt_s:.2f} s"
@@ -117,7 +123,7 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
             if len(paths) == 1:
                 return ref, cap, law["path_length_m"]
             rad = np.minimum(sc.options.corridor_m, cap)
-            *_, obj = solve_corridor([ref], [_point_radii(rad)], [rad], sc.dt_s,
+            *_, obj = solve_corridor([ref], [_point_radii(rad)], [_mid_radii(sc, rad)], sc.dt_s,
                                      sc.limits.v_max_m_s, sc.limits.a_max_m_s2,
                                      sc.planner.removeprefix("irrt"),
                                      time_limit_s=sc.options.time_limit_s)
@@ -129,6 +135,28 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
     if best is None:
         raise first_error
     return best[1:]
+
+
+def obstacle_caps(sc: Scenario, ref: np.ndarray) -> np.ndarray:
+    """Largest corridor radius (m) per step of the reference ``ref`` (n+1, D) that keeps the
+    scenario's clearance semantics. ``continuous``: the exact distance of the chord
+    [ref_k, ref_k+1] to the obstacles minus the safety distance (the motion stays within the
+    radius of the chord, ``corridor``); ``samples``: the distance of its two end samples to
+    the obstacles grown as eq. 7.8 grows them (the thesis's eq. 7.9 bounds samples only)."""
+    obstacles, safety = continuous_equivalent(sc)
+    if not obstacles:
+        return np.full(len(ref) - 1, np.inf)
+    if sc.clearance == "samples":
+        at = np.min([point_distances(o, ref) for o in obstacles], axis=0)
+        return np.minimum(at[:-1], at[1:])
+    return np.min([segment_distances(o, ref[:-1], ref[1:], iterations=36)
+                   for o in obstacles], axis=0) - safety
+
+
+def _mid_radii(sc: Scenario, rad: np.ndarray) -> np.ndarray:
+    """Radius of the middle control point of each step: the step's radius when the whole
+    motion must keep the clearance, free (a loose 1 km) when only the samples must."""
+    return np.full_like(rad, 1e3) if sc.clearance == "samples" else rad
 
 
 def _point_radii(seg: np.ndarray) -> np.ndarray:
@@ -200,7 +228,7 @@ def _detour_options(sc: Scenario, refs: list[np.ndarray]) -> list[tuple[int, obj
     c = 0.5 * (refs[i][k] + refs[j][k])
     obs = Circle((float(c[0]), float(c[1])), sep) if sc.dim == 2 else \
         Cylinder((float(c[0]), float(c[1])), sep, float(c[2]) - 2 * sep, float(c[2]) + 2 * sep)
-    clearance = sc.safety_distance_m + sc.options.irrt_margin_m
+    clearance = continuous_equivalent(sc)[1] + sc.options.irrt_margin_m
     return [(v, obs) for v in (j, i)
             if not any(point_inside_inflated(obs, p, clearance)
                        for p in (sc.vehicles[v].start, sc.vehicles[v].goal))]
@@ -234,7 +262,8 @@ def _solve_formation(sc: Scenario, refs, caps, pairs, info: dict, t0: float) -> 
         rounds += 1
         try:
             r, v, u, status, obj = solve_corridor(
-                refs, [_point_radii(x) for x in rad], rad, sc.dt_s, sc.limits.v_max_m_s,
+                refs, [_point_radii(x) for x in rad], [_mid_radii(sc, x) for x in rad], sc.dt_s,
+                sc.limits.v_max_m_s,
                 sc.limits.a_max_m_s2, sc.planner.removeprefix("irrt"), pairs, normals,
                 float(sc.separation_m or 0.0), sc.options.time_limit_s)
         except Infeasible:
@@ -251,16 +280,13 @@ def _solve_formation(sc: Scenario, refs, caps, pairs, info: dict, t0: float) -> 
         normals = [pair_normals(r[i], r[j]) for i, j in pairs]
     trs, status, obj, u = best
     elapsed = time.perf_counter() - t0
-    min_sep = check_all(trs, sc.vehicles, sc.limits, sc.obstacles, sc.safety_distance_m,
-                        sc.separation_m)
-    clear = min((float(np.min(polyline_clearance(sc.obstacles, t.dense_position_m)))
-                 for t in trs), default=None) if sc.obstacles else None
+    checked = check_scenario(trs, sc)
     info.update({"reference_time_s": t1 - t0, "corridor_time_s": time.perf_counter() - t1,
                  "clarabel_status": status, "objective": obj, "scp_rounds": rounds,
                  "min_corridor_m": float(min(np.min(x) for x in rad))})
     return PlanResult("optimal" if status == "optimal" else "optimal_inaccurate", sc.planner,
-                      discrete_cost(u), elapsed, trs, gap=None, min_separation_m=min_sep,
-                      min_clearance_m=clear, info=info)
+                      discrete_cost(u), elapsed, trs, gap=None, info=info,
+                      **checked.result_fields())
 
 
 def formation_scenario(n: int, planner: str, *, obstacles: bool = True, dt_s: float = 0.5,

@@ -304,3 +304,96 @@ def halfspaces(obs: Obstacle, margin_m: float, n_sides: int = 8) -> list[tuple[n
         ez = np.array([0.0, 0.0, 1.0])
         out += [(-ez, -(obs.z_min_m - margin_m)), (ez, obs.z_max_m + margin_m)]
     return out
+
+
+def grown_obstacle(obs: Obstacle, margin_m: float) -> Obstacle:
+    """The obstacle grown by ``margin_m`` the way thesis eq. 7.8 grows a box: face by face
+    (square corners); circles and cylinders by radius (and caps). The forbidden set of a
+    sample under ``clearance: "samples"`` is the interior of this obstacle."""
+    if isinstance(obs, Box):
+        lo, hi = obs.bounds(margin_m)
+        return Box(tuple(lo.tolist()), tuple(hi.tolist()))
+    if isinstance(obs, Circle):
+        return Circle(obs.center_m, obs.radius_m + margin_m)
+    return Cylinder(obs.center_m, obs.radius_m + margin_m, obs.z_min_m - margin_m,
+                    obs.z_max_m + margin_m)
+
+
+def face_clearance(obs: Obstacle, pts: np.ndarray) -> np.ndarray:
+    """Largest margin (m) by which ``obs`` could be grown (``grown_obstacle``) with the points
+    (K, D) still outside: per face for boxes (the L∞ outside distance), radial for circles,
+    radial or cap for cylinders; negative inside. A sample keeps ``clearance: "samples"`` iff
+    this is ≥ the safety distance."""
+    p = np.atleast_2d(np.asarray(pts, dtype=float))
+    if isinstance(obs, Box):
+        lo, hi = obs.bounds()
+        return np.max(np.maximum(lo - p, p - hi), axis=1)
+    radial = np.linalg.norm(p[:, :2] - np.asarray(obs.center_m), axis=1) - obs.radius_m
+    if isinstance(obs, Circle):
+        return radial
+    return np.maximum(radial, np.maximum(obs.z_min_m - p[:, 2], p[:, 2] - obs.z_max_m))
+
+
+def point_distances(obs: Obstacle, pts: np.ndarray) -> np.ndarray:
+    """Euclidean distance (m) of each point (K, D) to the obstacle, 0 inside (vectorised)."""
+    p = np.atleast_2d(np.asarray(pts, dtype=float))
+    if isinstance(obs, Box):
+        lo, hi = obs.bounds()
+        return np.linalg.norm(np.maximum(0.0, np.maximum(lo - p, p - hi)), axis=1)
+    radial = np.maximum(0.0, np.linalg.norm(p[:, :2] - np.asarray(obs.center_m), axis=1)
+                        - obs.radius_m)
+    if isinstance(obs, Circle):
+        return radial
+    vertical = np.maximum(0.0, np.maximum(obs.z_min_m - p[:, 2], p[:, 2] - obs.z_max_m))
+    return np.hypot(radial, vertical)
+
+
+_GOLDEN = (math.sqrt(5.0) - 1.0) / 2.0
+
+
+def segment_distances(obs: Obstacle, p: np.ndarray, q: np.ndarray,
+                      iterations: int = 48) -> np.ndarray:
+    """Euclidean distance (m) of each segment [p_k, q_k] (rows of (K, D) arrays) to the
+    obstacle, vectorised. The distance to a convex set is convex along a segment, so a golden-
+    section search on the segment parameter finds its minimum; after 48 rounds the parameter
+    is known to 1e-10 of the segment, the distance to 1e-10 of its length (distance is
+    1-Lipschitz). Cylinders are exact here too (their true distance, rounded cap edges)."""
+    p, q = np.atleast_2d(np.asarray(p, float)), np.atleast_2d(np.asarray(q, float))
+    e = q - p
+    a, b = np.zeros(len(p)), np.ones(len(p))
+    c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
+    fc = point_distances(obs, p + c[:, None] * e)
+    fd = point_distances(obs, p + d[:, None] * e)
+    for _ in range(iterations):
+        left = fc <= fd  # the minimum lies in [a, d]: d <- c; else in [c, b]: c <- d
+        a, b = np.where(left, a, c), np.where(left, d, b)
+        c_new = np.where(left, b - _GOLDEN * (b - a), d)
+        d_new = np.where(left, c, a + _GOLDEN * (b - a))
+        f_new = point_distances(obs, p + np.where(left, c_new, d_new)[:, None] * e)
+        fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
+        c, d = c_new, d_new
+    ends = np.minimum(point_distances(obs, p), point_distances(obs, q))
+    return np.minimum(np.minimum(fc, fd), ends)
+
+
+def polyline_min_distance(obs: Obstacle, pts: np.ndarray) -> tuple[float, int]:
+    """Smallest Euclidean distance (m) of the polyline ``pts`` (K, D) to ``obs`` and the index
+    of the segment where it occurs, exactly (``segment_distances``) but only on the segments
+    whose bounding box comes closer to the obstacle's bounding box than the best vertex."""
+    pts = np.asarray(pts, dtype=float)
+    vert = point_distances(obs, pts)
+    if len(pts) < 2:
+        return float(vert[0]), 0
+    p, q = pts[:-1], pts[1:]
+    lo, hi = obs.bounds()
+    gap = np.maximum(0.0, np.maximum(lo - np.maximum(p, q), np.minimum(p, q) - hi))
+    lower = np.linalg.norm(gap, axis=1)
+    best_v = float(np.min(vert))
+    cand = np.nonzero(lower < best_v)[0]
+    k_best = int(min(np.argmin(vert), len(p) - 1))
+    if len(cand):
+        seg = segment_distances(obs, p[cand], q[cand], iterations=36)
+        j = int(np.argmin(seg))
+        if seg[j] < best_v:
+            return float(seg[j]), int(cand[j])
+    return best_v, k_best

@@ -32,10 +32,10 @@ from dataclasses import dataclass, replace
 import cvxpy as cp
 import numpy as np
 
-from companion.planning.checks import check_all
+from companion.planning.checks import check_scenario
 from companion.planning.errors import Infeasible, PlanningError, SolverFailure, SolverTimeout
 from companion.planning.formation import plan_irrtopt
-from companion.planning.geometry import halfspaces, polyline_clearance
+from companion.planning.geometry import halfspaces
 from companion.planning.objectives import epigraph_objective, objective_value
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
 from companion.planning.scenario import Scenario
@@ -354,14 +354,11 @@ def plan_optacc(sc: Scenario) -> PlanResult:
         raise SolverFailure(f"SCIP stopped with status {scip_status!r}", field="planner")
     trs = tuple(held_trajectory(spec.id, sc.dt_s, r.value, v.value, u.value)
                 for spec, r, v, u in zip(sc.vehicles, rs, vs, us, strict=True))
-    min_sep = check_all(trs, sc.vehicles, sc.limits, sc.obstacles, sc.safety_distance_m,
-                        sc.separation_m)
-    clear = min((float(np.min(polyline_clearance(sc.obstacles, t.dense_position_m)))
-                 for t in trs), default=None) if sc.obstacles else None
+    checked = check_scenario(trs, sc)
     info.update({"scip_status": scip_status,
                  "objective": float(sum(objective_value(u.value, sc.planner) for u in us)),
                  "scip_solve_time_s": float(model.getSolvingTime()),
                  "nodes": int(model.getNNodes())})
     return PlanResult(status, sc.planner, discrete_cost([u.value for u in us]), elapsed, trs,
-                      gap=gap, min_separation_m=min_sep, min_clearance_m=clear, info=info)
+                      gap=gap, info=info, **checked.result_fields())
 

@@ -13,9 +13,8 @@ import time
 
 import numpy as np
 
-from companion.planning.checks import check_all
+from companion.planning.checks import check_scenario
 from companion.planning.errors import Infeasible
-from companion.planning.geometry import polyline_clearance
 from companion.planning.planner_entry import PlannerEntry
 from companion.planning.polynomial import PLANNER_ORDERS
 from companion.planning.result import SUBSTEPS, PlanResult, VehicleTrajectory
@@ -51,13 +50,10 @@ def plan_polynomial(sc: Scenario) -> PlanResult:
                                      acc[:, :sc.dim] * moving, dense_t,
                                      p.sample(dc)[:, :sc.dim], held_acceleration=False))
     trs_t = tuple(trs)
-    min_sep = check_all(trs_t, sc.vehicles, sc.limits, sc.obstacles, sc.safety_distance_m,
-                        sc.separation_m)
-    clear = min((float(np.min(polyline_clearance(sc.obstacles, tr.dense_position_m)))
-                 for tr in trs_t), default=None) if sc.obstacles else None
+    checked = check_scenario(trs_t, sc)
     cost = float(sum(np.sum(tr.acceleration_m_s2 ** 2) for tr in trs_t))
     return PlanResult("optimal", sc.planner, cost, elapsed, trs_t, gap=0.0,
-                      min_separation_m=min_sep, min_clearance_m=clear,
+                      **checked.result_fields(),
                       info={"duration_s": duration, "order": order,
                             "cost_note": "sum of |a|^2 on the dt samples"})
 

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-SUBSTEPS = 8  # dense refinement per δt used by the continuous checks
+SUBSTEPS = 24  # dense points per δt step of the continuous checks (≥ 20, issue 12)
 
 
 @dataclass(frozen=True)
@@ -66,6 +66,9 @@ class PlanResult:
     min_separation_m: float | None = None
     min_clearance_m: float | None = None
     info: dict[str, Any] = field(default_factory=dict)
+    clearance: str = "continuous"  # the scenario's clearance semantics the checks applied
+    min_sample_clearance_m: float | None = None  # smallest face clearance of a δt sample
+    bound: float | None = None  # proven lower bound on the optimum for ``clearance`` (OPT*)
 
     def to_dict(self) -> dict[str, Any]:
         """JSON-ready dict following the result schema of docs/scenario-schema.md."""
@@ -78,6 +81,9 @@ class PlanResult:
             "solve_time_s": self.solve_time_s,
             "min_separation_m": self.min_separation_m,
             "min_clearance_m": self.min_clearance_m,
+            "clearance": self.clearance,
+            "min_sample_clearance_m": self.min_sample_clearance_m,
+            "bound": self.bound,
             "info": self.info,
             "vehicles": [
                 {

@@ -14,12 +14,21 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
 import numpy as np
 
 from companion.planning.errors import Infeasible, InsideObstacle, InvalidInput
-from companion.planning.geometry import Box, Circle, Cylinder, Obstacle, point_inside_inflated
+from companion.planning.geometry import (
+    Box,
+    Circle,
+    Cylinder,
+    Obstacle,
+    face_clearance,
+    grown_obstacle,
+    point_distance,
+    point_inside_inflated,
+)
 
 
 @dataclass(frozen=True)
@@ -82,9 +91,19 @@ class VehicleSpec:
         return self.waypoints[-1]
 
 
+Clearance = Literal["continuous", "samples"]
+CLEARANCES: tuple[str, ...] = ("continuous", "samples")
+
+
 @dataclass(frozen=True)
 class Scenario:
-    """A planning problem: planner, δt grid over ``horizon_s``, limits, obstacles, vehicles."""
+    """A planning problem: planner, δt grid over ``horizon_s``, limits, obstacles, vehicles.
+
+    ``clearance`` says what ``safety_distance_m`` means (docs/scenario-schema.md):
+    ``"continuous"`` — the whole trajectory, between samples included, keeps it from every
+    obstacle surface; ``"samples"`` — thesis eq. 7.8: the δt samples lie outside each obstacle
+    grown by it (boxes face by face, square corners; circles and cylinders by radius and caps).
+    """
 
     planner: str
     dt_s: float
@@ -97,6 +116,7 @@ class Scenario:
     options: Options = Options()
     name: str = ""
     energy: EnergyMission = EnergyMission()
+    clearance: Clearance = "continuous"
 
     @property
     def dim(self) -> int:
@@ -113,6 +133,26 @@ def _finite(x: float) -> bool:
         return math.isfinite(x)
     except OverflowError:
         return False
+
+
+TOP_LEVEL_KEYS = frozenset({
+    "schema", "name", "planner", "dt_s", "horizon_s", "limits", "safety_distance_m",
+    "clearance", "separation_m", "obstacles", "vehicles", "options",
+    "corridor_m", "waypoint_radius_m", "wind_m_s", "time_budget_s"})
+LIMIT_KEYS = frozenset({"v_max_m_s", "a_max_m_s2"})
+OBSTACLE_KEYS = {"box": frozenset({"kind", "min", "max"}),
+                 "circle": frozenset({"kind", "center", "radius_m"}),
+                 "cylinder": frozenset({"kind", "center", "radius_m", "z_min_m", "z_max_m"})}
+VEHICLE_KEYS = frozenset({"id", "start", "waypoints", "goal"})
+
+
+def _known_keys(d: dict, known: frozenset[str] | set[str], path: str) -> None:
+    """An unknown key is an error naming it: a typo (``clearence``) must not change nothing
+    silently."""
+    for key in d:
+        if key not in known:
+            raise InvalidInput(f"unknown field {key!r}; known: {sorted(known)}",
+                               field=f"{path}{key}")
 
 
 def _num(d: dict, key: str, path: str, *, positive: bool = True, allow_zero: bool = False) -> float:
@@ -138,6 +178,8 @@ def _obstacle(o: Any, path: str) -> Obstacle:
     if not isinstance(o, dict) or "kind" not in o:
         raise InvalidInput("obstacle must be an object with a 'kind'", field=path)
     kind = o["kind"]
+    if isinstance(kind, str) and kind in OBSTACLE_KEYS:
+        _known_keys(o, OBSTACLE_KEYS[kind], f"{path}.")
     if kind == "box":
         lo, hi = _vec(o.get("min"), f"{path}.min"), _vec(o.get("max"), f"{path}.max")
         if lo.shape != hi.shape or np.any(hi <= lo):
@@ -161,6 +203,7 @@ def _vehicle(v: Any, i: int) -> VehicleSpec:
     path = f"vehicles[{i}]"
     if not isinstance(v, dict) or not isinstance(v.get("id"), str | int):
         raise InvalidInput("vehicle must be an object with an 'id'", field=f"{path}.id")
+    _known_keys(v, VEHICLE_KEYS, f"{path}.")
     pts: list[np.ndarray] = []
     names: list[str] = []
     if "start" in v:
@@ -190,6 +233,7 @@ def scenario_from_dict(d: Any, planners: Mapping[str, Requirements]) -> Scenario
     planners and what each requires. Raises typed errors."""
     if not isinstance(d, dict):
         raise InvalidInput("scenario must be a JSON object", field="")
+    _known_keys(d, TOP_LEVEL_KEYS, "")
     planner = d.get("planner")
     if not isinstance(planner, str) or planner not in planners:
         raise InvalidInput(f"planner must be one of {tuple(planners)}, got {planner!r}",
@@ -198,8 +242,13 @@ def scenario_from_dict(d: Any, planners: Mapping[str, Requirements]) -> Scenario
     lim = d.get("limits")
     if not isinstance(lim, dict):
         raise InvalidInput("missing object 'limits'", field="limits")
+    _known_keys(lim, LIMIT_KEYS, "limits.")
     limits = Limits(_num(lim, "v_max_m_s", "limits."), _num(lim, "a_max_m_s2", "limits."))
     safety = _num(d, "safety_distance_m", "", allow_zero=True)
+    clearance = d.get("clearance", "continuous")
+    if not isinstance(clearance, str) or clearance not in CLEARANCES:
+        raise InvalidInput(f"clearance must be one of {CLEARANCES}, got {clearance!r}",
+                           field="clearance")
     obs = d.get("obstacles", [])
     if not isinstance(obs, list):
         raise InvalidInput("obstacles must be a list", field="obstacles")
@@ -215,14 +264,14 @@ def scenario_from_dict(d: Any, planners: Mapping[str, Requirements]) -> Scenario
         raise InvalidInput("separation_m is required with two or more vehicles",
                            field="separation_m")
     opts = d.get("options", {})
-    if not isinstance(opts, dict) or set(opts) - set(Options.__dataclass_fields__):
-        raise InvalidInput(f"options: known keys are {list(Options.__dataclass_fields__)}",
-                           field="options")
+    if not isinstance(opts, dict):
+        raise InvalidInput("options must be an object", field="options")
+    _known_keys(opts, set(Options.__dataclass_fields__), "options.")
     ints = ("seed", "polygon_sides", "optacc_substeps")
     options = Options(**{k: (int(_num(opts, k, "options.", allow_zero=True)) if k in ints
                              else _num(opts, k, "options.")) for k in opts})
     sc = Scenario(planner, dt, horizon, limits, safety, obstacles, vehicles, sep, options,
-                  str(d.get("name", "")), _energy_mission(d))
+                  str(d.get("name", "")), _energy_mission(d), clearance)
     validate(sc, planners[planner])
     return sc
 
@@ -270,6 +319,7 @@ def scenario_to_dict(sc: Scenario) -> dict[str, Any]:
         "dt_s": sc.dt_s, "horizon_s": sc.horizon_s,
         "limits": {"v_max_m_s": sc.limits.v_max_m_s, "a_max_m_s2": sc.limits.a_max_m_s2},
         "safety_distance_m": sc.safety_distance_m,
+        "clearance": sc.clearance,
         "obstacles": [_obstacle_to_dict(o) for o in sc.obstacles],
         "vehicles": [{"id": v.id, "start": v.start.tolist(),
                       "waypoints": [w.tolist() for w in v.waypoints[1:-1]],
@@ -297,9 +347,42 @@ def rest_to_rest_reach_m(t_s: float, v_max: float, a_max: float) -> float:
     return v_max * t_s - v_max * v_max / a_max
 
 
+def continuous_equivalent(sc: Scenario) -> tuple[tuple[Obstacle, ...], float]:
+    """(obstacles, safety distance m) for a planner that keeps a clearance along its whole
+    path to honour ``sc.clearance``: as given for ``continuous``; for ``samples`` the obstacles
+    grown as eq. 7.8 grows them (``geometry.grown_obstacle``) with no further margin, so every
+    point of the path, the samples a fortiori, lies outside them."""
+    if sc.clearance == "continuous":
+        return sc.obstacles, sc.safety_distance_m
+    return tuple(grown_obstacle(o, sc.safety_distance_m) for o in sc.obstacles), 0.0
+
+
+def _check_point_clear(sc: Scenario, o: Obstacle, j: int, p: np.ndarray, name: str) -> None:
+    """A start, goal or waypoint must keep the safety distance in the scenario's clearance
+    semantics. Inside the obstacle itself the point is at fault (its field is named); only
+    within the safety distance, it is the safety distance that blocks it (``safety_distance_m``
+    is named, the point in the message)."""
+    d = sc.safety_distance_m
+    blocked = face_clearance(o, p)[0] < d if sc.clearance == "samples" else \
+        point_inside_inflated(o, p, d)
+    if not blocked:
+        return
+    if point_inside_inflated(o, p, 0.0):
+        raise InsideObstacle(f"{name} lies inside obstacle {j}", field=name)
+    how = ("outside the obstacle grown face by face (clearance: samples)"
+           if sc.clearance == "samples" else "from the obstacle surface (clearance: continuous)")
+    raise InsideObstacle(f"safety_distance_m = {d} m blocks {name}: it is "
+                         f"{point_distance(o, p):.3f} m from obstacle {j} but needs {d} m "
+                         f"{how}; lower safety_distance_m or move the point",
+                         field="safety_distance_m")
+
+
 def validate(sc: Scenario, requires: Requirements) -> None:
     """Cross-field checks: dimensions, grid, obstacles vs points, and what the planner
     ``requires`` (start → goal only, a bounded grid, reachability within the horizon)."""
+    if sc.clearance not in CLEARANCES:
+        raise InvalidInput(f"clearance must be one of {CLEARANCES}, got {sc.clearance!r}",
+                           field="clearance")
     dim = sc.dim
     for i, v in enumerate(sc.vehicles):
         if v.waypoints.shape[1] != dim:
@@ -316,12 +399,9 @@ def validate(sc: Scenario, requires: Requirements) -> None:
                            field="dt_s")
     for i, v in enumerate(sc.vehicles):
         for k, p in enumerate(v.waypoints):
+            name = v.fields[k] if len(v.fields) == len(v.waypoints) else f"vehicles[{i}]"
             for j, o in enumerate(sc.obstacles):
-                if point_inside_inflated(o, p, sc.safety_distance_m):
-                    name = v.fields[k] if len(v.fields) == len(v.waypoints) else \
-                        f"vehicles[{i}]"
-                    raise InsideObstacle(f"point {k} of vehicle {v.id} lies within the safety "
-                                         f"distance of obstacle {j}", field=name)
+                _check_point_clear(sc, o, j, p, name)
         if requires.start_to_goal_only and len(v.waypoints) != 2:
             raise InvalidInput(f"{sc.planner} plans start to goal only: give start and goal",
                                field=f"vehicles[{i}].waypoints")

@@ -69,14 +69,43 @@ def test_malformed_fields_are_invalid_input_with_their_field(path, value, field)
 
 
 def test_start_inside_inflated_obstacle():
-    with pytest.raises(InsideObstacle) as exc:
-        scenario_from_dict(_with("vehicles.0.start", [1.9, 4.9]))  # 0.14 m from the box
+    with pytest.raises(InsideObstacle) as exc:  # 0.14 m from the box: the safety distance
+        scenario_from_dict(_with("vehicles.0.start", [1.9, 4.9]))  # blocks it
+    assert exc.value.field == "safety_distance_m"
+    assert "vehicles[0].start" in exc.value.message
+    with pytest.raises(InsideObstacle) as exc:  # inside the box itself: the point is wrong
+        scenario_from_dict(_with("vehicles.0.start", [2.5, 5.5]))
     assert exc.value.field == "vehicles[0].start"
     d = _with("vehicles.0", {"id": "a", "waypoints": [[0, 0], [2.5, 5.5], [5, 10]]})
     d["planner"] = "minsnap"
     with pytest.raises(InsideObstacle) as exc:
         scenario_from_dict(d)
     assert exc.value.field == "vehicles[0].waypoints[1]"
+
+
+@pytest.mark.parametrize("path, value, field", [
+    ("clearance", "sample", "clearance"),
+    ("clearance", 1, "clearance"),
+    ("clearence", "samples", "clearence"),  # a typo is not silently ignored any more
+    ("limits.v_max", 2.0, "limits.v_max"),
+    ("obstacles.0.radius_m", 1.0, "obstacles[0].radius_m"),
+    ("vehicles.0.waypoint", [[1, 1]], "vehicles[0].waypoint"),
+    ("options", {"time_limit": 3.0}, "options.time_limit"),
+])
+def test_bad_clearance_and_unknown_fields_name_the_field(path, value, field):
+    with pytest.raises(InvalidInput) as exc:
+        scenario_from_dict(_with(path, value))
+    assert exc.value.field == field
+
+
+def test_clearance_semantics_decide_what_blocks_a_start():
+    near_corner = _with("vehicles.0.start", [1.8, 4.8])  # 0.28 m diagonally from (2, 5)
+    assert scenario_from_dict(near_corner).clearance == "continuous"
+    near_corner["clearance"] = "samples"  # the box grown face by face covers (1.75, 4.75)+
+    with pytest.raises(InsideObstacle) as exc:
+        scenario_from_dict(near_corner)
+    assert exc.value.field == "safety_distance_m"
+    assert scenario_from_dict(_with("clearance", "samples")).clearance == "samples"
 
 
 def test_goal_beyond_reach_and_close_vehicles_are_infeasible():
@@ -129,5 +158,6 @@ def test_scenario_dump_round_trips(tmp_path):
         back = load_scenario(tmp_path / name)
         assert back.planner == sc.planner and back.obstacles == sc.obstacles
         assert back.options == sc.options and back.separation_m == sc.separation_m
+        assert back.clearance == sc.clearance
         for a, b in zip(back.vehicles, sc.vehicles, strict=True):
             assert a.id == b.id and np.array_equal(a.waypoints, b.waypoints)

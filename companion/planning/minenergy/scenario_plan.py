@@ -7,14 +7,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from companion.planning.checks import check_all
+from companion.planning.checks import check_scenario
 from companion.planning.errors import Infeasible
-from companion.planning.geometry import polyline_clearance
 from companion.planning.minenergy.plan import EnergyLimits, plan_min_energy
 from companion.planning.minenergy.trajectory import SampledTrajectory
 from companion.planning.planner_entry import PlannerEntry
 from companion.planning.result import SUBSTEPS, PlanResult, VehicleTrajectory
-from companion.planning.scenario import Requirements, Scenario
+from companion.planning.scenario import Requirements, Scenario, continuous_equivalent
 
 
 def _resample(tr: SampledTrajectory, t: np.ndarray, dim: int) -> list[np.ndarray]:
@@ -30,10 +29,11 @@ def _resample(tr: SampledTrajectory, t: np.ndarray, dim: int) -> list[np.ndarray
 def plan_minenergy(sc: Scenario) -> PlanResult:
     e = sc.energy
     lim = EnergyLimits(sc.limits.v_max_m_s, sc.limits.a_max_m_s2)
+    obstacles, safety_m = continuous_equivalent(sc)
     plans = [plan_min_energy(v.waypoints, lim, corridor_m=e.corridor_m,
                              waypoint_radius_m=e.waypoint_radius_m, wind_enu_m_s=e.wind_m_s,
-                             time_budget_s=e.time_budget_s, obstacles=sc.obstacles,
-                             safety_distance_m=sc.safety_distance_m,
+                             time_budget_s=e.time_budget_s, obstacles=obstacles,
+                             safety_distance_m=safety_m,
                              time_limit_s=sc.options.time_limit_s) for v in sc.vehicles]
     duration = max(p.duration_s for p in plans)
     if duration > sc.horizon_s + 1e-9:
@@ -48,10 +48,7 @@ def plan_minenergy(sc: Scenario) -> PlanResult:
         trs.append(VehicleTrajectory(spec.id, t, pos, vel, acc, dense_t, dense,
                                      held_acceleration=False))
     trs_t = tuple(trs)
-    min_sep = check_all(trs_t, sc.vehicles, sc.limits, sc.obstacles, sc.safety_distance_m,
-                        sc.separation_m)
-    clear = min((float(np.min(polyline_clearance(sc.obstacles, tr.dense_position_m)))
-                 for tr in trs_t), default=None) if sc.obstacles else None
+    checked = check_scenario(trs_t, sc)
     energy = float(sum(p.energy_wh for p in plans))
     info = {"duration_s": duration, "cost_note": "energy (Wh) of the planned flights",
             "vehicles": [{"energy_wh": p.energy_wh, "mean_power_w": p.mean_power_w,
@@ -63,7 +60,7 @@ def plan_minenergy(sc: Scenario) -> PlanResult:
                           "stations": p.stations} for p in plans]}
     return PlanResult("optimal" if all(p.solver_status == "Solve_Succeeded" for p in plans)
                       else "feasible", sc.planner, energy, sum(p.solve_time_s for p in plans),
-                      trs_t, gap=None, min_separation_m=min_sep, min_clearance_m=clear,
+                      trs_t, gap=None, **checked.result_fields(),
                       info=info)
 
 
