@@ -34,8 +34,8 @@ import numpy as np
 
 from companion.planning.checks import check_scenario
 from companion.planning.errors import Infeasible, PlanningError, SolverFailure, SolverTimeout
+from companion.planning.facets import inner_facets, outer_facets, sample_facets
 from companion.planning.formation import plan_irrtopt
-from companion.planning.geometry import halfspaces
 from companion.planning.objectives import epigraph_objective, objective_value
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
 from companion.planning.scenario import Scenario
@@ -221,18 +221,58 @@ def _candidates(region_max, region_min, faces):
     return cands
 
 
-def build_optacc(sc: Scenario) -> OptaccModel:
-    """Build the cvxpy problem of OPTACC / OPTDACC / OPTDDACC for every vehicle of ``sc``."""
+# Thesis scene, δt 0.5, continuous: pieces 0.5 s / 1 corner facet 11.112; 0.25 s / 1: 11.112;
+# 0.125 s / 1: 10.942; 0.25 s / 3: 10.932 (138 binaries); 0.125 s / 3: 10.929 (276 binaries);
+# lower bound with 8 checks per step: 10.879.
+CONTINUOUS_PIECE_S = 0.25  # continuous: longest piece whose 3 control points share a facet
+CORNER_FACETS = 3  # continuous: extra supporting facets per rounded box corner (22.5° apart)
+# Formations (binaries grow with vehicles × pieces × facets): half-step pieces, one 45° facet
+# per corner; their reported bound and gap say how far from the continuous optimum they are.
+FORMATION_PIECE_S, FORMATION_CORNER_FACETS = 0.5, 1
+BOUND_CHECK_S = 0.125  # lower-bound model: clearance checks at most this far apart (s) ...
+BOUND_CHECKS = 4  # ... and at least this many per step
+BOUND_CORNER_CHORDS = 2  # lower-bound model: chords per rounded box corner
+BOUND_SIDES = 16  # lower-bound model: sides of the polygon inscribed in a grown circle
+
+
+def sample_regions(sc: Scenario, start: np.ndarray, goal: np.ndarray) -> list[StepRegion]:
+    """Reachability region of sample k = 0..N (from the start in t_k, to the goal in T − t_k)."""
+    v, a, dt, n = sc.limits.v_max_m_s, sc.limits.a_max_m_s2, sc.dt_s, sc.n_steps
+    return [StepRegion(((start, reach_from_rest_m(k * dt, v, a)),
+                        (goal, reach_from_rest_m(sc.horizon_s - k * dt, v, a))))
+            for k in range(n + 1)]
+
+
+def _obstacle_plan(sc: Scenario, mode: str):
+    """(facets per obstacle, pieces of a step, whether the pieces are samples) of ``mode``:
+    ``samples`` (eq. 7.8 at r_k), ``continuous`` (Bézier pieces in supporting facets, an upper
+    bound), ``bound`` (BOUND_CHECKS points per step in inscribed facets, a relaxation)."""
+    d, sides, dt = sc.safety_distance_m, sc.options.polygon_sides, sc.dt_s
+    if mode == "samples":
+        return [sample_facets(o, d, sides) for o in sc.obstacles], [[(0.0, 0.0)]], True
+    if mode == "bound":
+        m = max(BOUND_CHECKS, int(np.ceil(dt / BOUND_CHECK_S - 1e-9)))
+        taus = [dt * j / m for j in range(m)]
+        return ([inner_facets(o, d, BOUND_SIDES, BOUND_CORNER_CHORDS) for o in sc.obstacles],
+                [[(t, t * t / 2)] for t in taus], False)
+    piece_s, corner = (CONTINUOUS_PIECE_S, CORNER_FACETS) if len(sc.vehicles) == 1 else \
+        (FORMATION_PIECE_S, FORMATION_CORNER_FACETS)
+    substeps = sc.options.optacc_substeps or max(1, int(np.ceil(dt / piece_s - 1e-9)))
+    return ([outer_facets(o, d, sides if len(sc.vehicles) > 1 else max(sides, 16), corner)
+             for o in sc.obstacles], _bezier_coefficients(dt, substeps), False)
+
+
+def build_optacc(sc: Scenario, mode: str | None = None) -> OptaccModel:
+    """Build the cvxpy problem of OPTACC / OPTDACC / OPTDDACC for every vehicle of ``sc``;
+    ``mode`` (default: ``sc.clearance``) as in ``_obstacle_plan``."""
+    mode = mode or sc.clearance
     dim, n, dt = sc.dim, sc.n_steps, sc.dt_s
     vmax, amax = sc.limits.v_max_m_s, sc.limits.a_max_m_s2
     rs, vs, us, cons, objective = [], [], [], [], 0
     regions = []
     n_bin = n_pruned = 0
-    substeps = sc.options.optacc_substeps or max(1, int(np.ceil(dt / 0.5 - 1e-9)))
-    pieces = _bezier_coefficients(dt, substeps)
+    obstacle_faces, pieces, at_samples = _obstacle_plan(sc, mode)
     rows = _Rows(n, dim)
-    obstacle_faces = [halfspaces(o, sc.safety_distance_m, sc.options.polygon_sides)
-                      for o in sc.obstacles]
     for i, spec in enumerate(sc.vehicles):
         r, v, u = cp.Variable((n + 1, dim)), cp.Variable((n + 1, dim)), cp.Variable((n, dim))
         rs.append(r)
@@ -247,9 +287,12 @@ def build_optacc(sc: Scenario) -> OptaccModel:
         lo = np.array([[max(c[d] - rad for c, rad in g.balls) for d in range(dim)] for g in reg])
         hi = np.array([[min(c[d] + rad for c, rad in g.balls) for d in range(dim)] for g in reg])
         cons += [r[1:] >= lo, r[1:] <= hi]  # implied by the limits; tightens the relaxation
-        for k in range(n):
+        where = sample_regions(sc, spec.start, spec.goal) if at_samples else reg
+        for k in range(1, n) if at_samples else range(n):
             for faces in obstacle_faces:
-                cands = _candidates(reg[k].max_dot, reg[k].min_dot, faces)
+                if faces is None:  # bound model, no inscribed polygon (3D): dropped, still a
+                    continue  # relaxation
+                cands = _candidates(where[k].max_dot, where[k].min_dot, faces)
                 if cands is None:
                     continue
                 if not cands:
@@ -257,7 +300,9 @@ def build_optacc(sc: Scenario) -> OptaccModel:
                                      f"t={k * dt:.2f} s", field="obstacles")
                 n_bin += rows.disjunction([(i, 1.0)], k, pieces, cands)
                 n_pruned += len(faces) - len(cands)
-    if len(sc.vehicles) > 1:
+    if len(sc.vehicles) > 1:  # axis half-spaces have no corners to round: half steps do
+        pair_pieces = _bezier_coefficients(dt, sc.options.optacc_substeps
+                                           or max(1, int(np.ceil(dt / 0.5 - 1e-9))))
         sep = float(sc.separation_m or 0.0)
         axes = [(np.eye(dim)[d] * s, sep) for d in range(dim) for s in (1.0, -1.0)]
         for i in range(len(sc.vehicles)):
@@ -272,10 +317,10 @@ def build_optacc(sc: Scenario) -> OptaccModel:
                     if not cands:
                         raise Infeasible(f"vehicles {sc.vehicles[i].id}, {sc.vehicles[j].id} "
                                          "cannot keep separation", field="separation_m")
-                    n_bin += rows.disjunction([(i, 1.0), (j, -1.0)], k, pieces, cands)
+                    n_bin += rows.disjunction([(i, 1.0), (j, -1.0)], k, pair_pieces, cands)
     prob = cp.Problem(cp.Minimize(objective), cons + rows.constraints(rs, vs, us))
-    return OptaccModel(prob, rs, vs, us, {"binaries": n_bin, "half_spaces_pruned": n_pruned},
-                       rows, cons, objective)
+    return OptaccModel(prob, rs, vs, us, {"binaries": n_bin, "half_spaces_pruned": n_pruned,
+                                          "model": mode}, rows, cons, objective)
 
 
 @dataclass
@@ -320,45 +365,81 @@ def warm_start(sc: Scenario, m: OptaccModel) -> dict | None:
     return warm
 
 
+def _dual_bound(model) -> float | None:
+    b = float(model.getDualbound())
+    return None if abs(b) >= 1e19 else b
+
+
+def continuous_bound(sc: Scenario, deadline: float) -> tuple[float | None, dict]:
+    """A proven lower bound on the continuous-clearance optimum: SCIP's dual bound of the
+    relaxation that only asks ``BOUND_CHECKS`` points per step to lie in facets of polygons
+    inscribed in each obstacle's d-neighbourhood (pairs dropped). None if SCIP found none."""
+    try:
+        m = build_optacc(replace(sc, separation_m=None) if len(sc.vehicles) > 1 else sc, "bound")
+    except Infeasible:
+        return None, {}
+    params = {"limits/gap": float(sc.options.mip_gap), **SCIP_TUNING}
+    with quiet_stderr():
+        model = solve_scip(m.problem, params, None, deadline=deadline)
+    return _dual_bound(model), {"bound_model_status": model.getStatus(),
+                                "bound_model_binaries": m.info["binaries"],
+                                "bound_model_time_s": float(model.getSolvingTime())}
+
+
 def plan_optacc(sc: Scenario) -> PlanResult:
-    """Solve OPTACC / OPTDACC / OPTDDACC for every vehicle jointly; checked ``PlanResult``."""
+    """Solve OPTACC / OPTDACC / OPTDDACC for every vehicle jointly; checked ``PlanResult``.
+
+    ``clearance: "samples"``: the model is eq. 7.8 itself, SCIP's proof is the proof.
+    ``"continuous"``: the Bézier-piece model is a restriction (its optimum is an upper bound);
+    a relaxation (``continuous_bound``) gets the last 40 % of ``time_limit_s`` (if at least a
+    quarter is left) and gives the reported ``bound``; ``optimal`` only when the two meet within
+    ``mip_gap``, which dense relaxations rarely allow: expect ``feasible`` with a gap ≈ 1 %.
+    """
     t0 = time.perf_counter()
+    limit = float(sc.options.time_limit_s)
+    relax = sc.clearance == "continuous" and bool(sc.obstacles)
     m = build_optacc(sc)
     prob, rs, vs, us, info = m.problem, m.r, m.v, m.u, m.info
     warm = warm_start(sc, m) if len(sc.vehicles) > 1 else None
     info["warm_start"] = warm is not None
     params = {"limits/gap": float(sc.options.mip_gap), **SCIP_TUNING}
     with quiet_stderr():  # SCIP gets what is left of time_limit_s after building and warm start
-        model = solve_scip(prob, params, warm, deadline=t0 + sc.options.time_limit_s)
-    elapsed = time.perf_counter() - t0
+        model = solve_scip(prob, params, warm, deadline=t0 + (0.6 if relax else 1.0) * limit)
     scip_status = model.getStatus()
     if scip_status == "infeasible":
         raise Infeasible("SCIP proved the OPTACC problem infeasible (horizon, limits, obstacles "
                          "or separation)", field="horizon_s")
+    bound = _dual_bound(model)
     if model.getNSols() > 0:
-        gap = float(model.getGap())
-        gap = None if gap >= 1e19 else gap  # SCIP's infinity: no dual bound yet
-        status = "optimal" if scip_status in ("optimal", "gaplimit") else "feasible"
+        solved = scip_status in ("optimal", "gaplimit")
     elif warm is not None and scip_status == "timelimit":
         for var, value in warm.items():  # the warm start is OPTACC-feasible: return it
             var.value = value
-        bound = float(model.getDualbound())
-        obj = float(sum(objective_value(u.value, sc.planner) for u in us))
-        gap = (obj - bound) / obj if abs(bound) < 1e19 and obj > 0 else None
-        status = "feasible"
+        solved = False
         info["from_warm_start"] = True
     elif scip_status == "timelimit":
-        raise SolverTimeout(f"SCIP found no solution within {sc.options.time_limit_s} s",
+        raise SolverTimeout(f"SCIP found no solution within {limit} s",
                             field="options.time_limit_s")
     else:
         raise SolverFailure(f"SCIP stopped with status {scip_status!r}", field="planner")
+    obj = float(sum(objective_value(u.value, sc.planner) for u in us))
+    info.update({"scip_status": scip_status, "objective": obj,
+                 "scip_solve_time_s": float(model.getSolvingTime()),
+                 "nodes": int(model.getNNodes())})
+    if relax:  # the model's own dual bound holds for the restriction only
+        info["restricted_model_bound"] = bound
+        bound = None
+        if t0 + limit - time.perf_counter() > 0.25 * limit:  # else no time left to prove one
+            bound, more = continuous_bound(sc, t0 + limit)
+            info.update(more)
+    gap = None if bound is None or obj <= 0 else max(0.0, (obj - bound) / obj)
+    if bound is None and obj <= 1e-12:
+        gap = 0.0
+    status = "optimal" if solved and gap is not None and gap <= sc.options.mip_gap + 1e-9 \
+        else "feasible"
     trs = tuple(held_trajectory(spec.id, sc.dt_s, r.value, v.value, u.value)
                 for spec, r, v, u in zip(sc.vehicles, rs, vs, us, strict=True))
     checked = check_scenario(trs, sc)
-    info.update({"scip_status": scip_status,
-                 "objective": float(sum(objective_value(u.value, sc.planner) for u in us)),
-                 "scip_solve_time_s": float(model.getSolvingTime()),
-                 "nodes": int(model.getNNodes())})
-    return PlanResult(status, sc.planner, discrete_cost([u.value for u in us]), elapsed, trs,
-                      gap=gap, info=info, **checked.result_fields())
-
+    return PlanResult(status, sc.planner, discrete_cost([u.value for u in us]),
+                      time.perf_counter() - t0, trs, gap=gap, info=info, bound=bound,
+                      **checked.result_fields())

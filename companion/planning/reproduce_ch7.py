@@ -13,6 +13,7 @@ fig. 7.5 (IRRTOPTTACC solved in ~0.84 s, one path 24.63 % longer than in fig. 7.
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, replace
@@ -113,6 +114,13 @@ class Ch7Row:
         }
 
 
+def thesis_eq_7_8(sc):
+    """``sc`` as the thesis states fig. 7.1's problem (eq. 7.8): ``clearance: "samples"`` with
+    the margin v_max·δt·sin(π/4)/2 (0.707, 0.354, 0.141 m at δt = 1, 0.5, 0.2 s)."""
+    margin = sc.limits.v_max_m_s * sc.dt_s * math.sin(math.pi / 4) / 2.0
+    return replace(sc, clearance="samples", safety_distance_m=margin)
+
+
 def run_case(case: Ch7Case, faithful: bool) -> Ch7Row:
     """Plan one case through the dispatcher and estimate each vehicle's energy."""
     thesis = THESIS_CH7.get((case.figure, case.planner), "")
@@ -122,6 +130,8 @@ def run_case(case: Ch7Case, faithful: bool) -> Ch7Row:
         sc = with_planner(load_scenario(EXAMPLES / case.scenario_file), case.planner)
         if sc.dt_s != case.dt_s:
             sc = replace(sc, dt_s=case.dt_s)
+        if case.figure == "7.1":  # the thesis's own problem: eq. 7.8 at the samples, margin
+            sc = thesis_eq_7_8(sc)  # v_max·δt·sin(π/4)/2
         t0 = time.perf_counter()
         result = plan_scenario(sc)
         wall = time.perf_counter() - t0

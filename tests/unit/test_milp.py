@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import cvxpy as cp
 import numpy as np
@@ -47,21 +48,21 @@ def test_obstacle_free_matches_closed_form():
 
 
 def _brute_force(sc):
-    """Enumerate one face of the inflated box per step for all steps (4^N convex problems)."""
+    """Enumerate one face of the box grown face by face per sample (4^(N-1) convex problems):
+    eq. 7.8, the ``samples`` clearance."""
     n, dt, dim = sc.n_steps, sc.dt_s, sc.dim
     faces = halfspaces(sc.obstacles[0], sc.safety_distance_m)
     r, v, u = cp.Variable((n + 1, dim)), cp.Variable((n + 1, dim)), cp.Variable((n, dim))
-    nrm, h = cp.Parameter((n, dim)), cp.Parameter(n)
+    nrm, h = cp.Parameter((n - 1, dim)), cp.Parameter(n - 1)
     spec = sc.vehicles[0]
     cons = [r[0] == spec.start, v[0] == 0, r[n] == spec.goal, v[n] == 0,
             r[1:] == r[:-1] + dt * v[:-1] + dt * dt / 2 * u, v[1:] == v[:-1] + dt * u,
             cp.norm(v, 2, axis=1) <= sc.limits.v_max_m_s,
             cp.norm(u, 2, axis=1) <= sc.limits.a_max_m_s2]
-    for q in (r[:-1], r[:-1] + dt / 2 * v[:-1], r[1:]):
-        cons.append(cp.sum(cp.multiply(nrm, q), axis=1) >= h)
+    cons.append(cp.sum(cp.multiply(nrm, r[1:-1]), axis=1) >= h)
     prob = cp.Problem(cp.Minimize(cp.sum_squares(u)), cons)
     best = np.inf
-    for combo in itertools.product(range(len(faces)), repeat=n):
+    for combo in itertools.product(range(len(faces)), repeat=n - 1):
         nrm.value = np.array([faces[f][0] for f in combo])
         h.value = np.array([faces[f][1] for f in combo])
         prob.solve(solver=cp.CLARABEL)
@@ -71,7 +72,7 @@ def _brute_force(sc):
 
 
 def test_optacc_is_the_global_optimum_of_the_enumeration():
-    sc = _scene()
+    sc = replace(_scene(), clearance="samples")
     res = plan_optacc(sc)
     assert res.status == "optimal" and res.gap <= 1e-4
     assert res.cost == pytest.approx(_brute_force(sc), rel=1e-3)
@@ -100,7 +101,8 @@ def test_difference_objectives_each_minimise_their_own_cost():
         w = np.diff(up, n=order, axis=0)
         return float(np.sum(w * w))
 
-    res = {p: plan_optacc(_scene(planner=p, dt_s=0.5, horizon_s=5.0, options={}))
+    res = {p: plan_optacc(_scene(planner=p, dt_s=0.5, horizon_s=5.0, options={},
+                                 clearance="samples"))
            for p in ("optacc", "optdacc", "optddacc")}
     u = {p: r.vehicles[0].acceleration_m_s2[:-1] for p, r in res.items()}
     assert res["optacc"].cost <= res["optdacc"].cost + 1e-6

@@ -122,10 +122,12 @@ def test_goal_beyond_reach_and_close_vehicles_are_infeasible():
 
 
 def test_discrete_result_schema_and_held_acceleration_grid():
-    sc = scenario_from_dict(BASE)
+    sc = scenario_from_dict(_with("clearance", "samples"))
     res = plan_scenario(sc)
     d = json.loads(json.dumps(res.to_dict()))
-    assert d["status"] == "optimal" and d["gap"] <= 1e-4
+    assert d["status"] == "optimal" and d["gap"] <= 1e-4 and d["clearance"] == "samples"
+    assert d["bound"] <= d["cost"] * (1 + 1e-9)
+    assert d["min_sample_clearance_m"] >= 0.25 - 1e-5
     samples = d["vehicles"][0]["samples"]
     assert [s["t_s"] for s in samples] == pytest.approx(list(np.arange(8.0)))
     u = np.array([s["acceleration"] for s in samples[:-1]])
