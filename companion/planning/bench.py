@@ -3,7 +3,10 @@
 Sections: OPTACC on the thesis scene at δt = 1, 0.5, 0.2 s (goal: proven optimal, ≤ 1 s at
 0.2 s); IRRTOPT* for one vehicle and for two with obstacles (goal ≤ 100 ms, cost within 10 % of
 the OPTACC optimum of the same scene); planning time against formation size N = 2, 4, 10; the
-minimum-snap benchmark of ``bench_polynomial`` (another module, skipped if missing).
+minimum-snap benchmark of ``bench_polynomial`` (another module, skipped if missing); issue 12
+(``bench_clearance``): eq. 7.8 (``clearance: "samples"``) against a plain big-M model at δt 0.2 s
+(goal ≤ 0.30×), and every planner's cost against OPTACC on seeded random scenes, both clearance
+semantics, each returned trajectory checked on a fine grid.
 Wall times include model building; IRRTOPT* times are medians of warm runs (the first, cold
 run also compiles the cvxpy problems once per process and is printed separately).
 """
@@ -67,9 +70,9 @@ def bench_optacc(runs: int) -> dict[float, float]:
               f"{max(times):>7.3f} {statistics.median(_CPU):>6.3f} {r.cost:>9.4f} "
               f"{r.info['binaries']:>8}  {goal}")
     print("thesis: prints no numeric cost or solve time for fig. 7.1 (only the trajectories), "
-          "so the cost column cannot be compared with a printed figure. Note: our obstacle "
-          "constraint keeps the continuous motion out of the safety zone (eq. 7.7 only the "
-          "samples), see companion/planning/milp.py.")
+          "so the cost column cannot be compared with a printed figure. These files use "
+          "clearance: continuous (the whole motion keeps 0.25 m; status 'feasible' with the "
+          "proven bound's gap unless proven); eq. 7.8 itself is the next section.")
     return costs
 
 
@@ -193,11 +196,22 @@ def main(argv: list[str] | None = None) -> int:
                    help="SCIP time limit of the OPTACC references of the IRRTOPT* cost ratios")
     p.add_argument("--sizes", type=int, nargs="+", default=[2, 4, 10])
     p.add_argument("--skip", nargs="*", default=[],
-                   choices=["optacc", "irrtopt", "formation", "minsnap", "minenergy"])
+                   choices=["optacc", "irrtopt", "formation", "minsnap", "minenergy", "eq78",
+                            "random"])
+    p.add_argument("--random-scenes", type=int, default=50, help="seeded random scenes (50)")
+    p.add_argument("--random-dt", type=float, default=1.0, help="δt of the random scenes, s")
+    p.add_argument("--random-limit", type=float, default=10.0,
+                   help="SCIP time limit per OPTACC solve on the random scenes, s (default 10)")
     args = p.parse_args(argv)
+    from companion.planning.bench_clearance import bench_eq_7_8, bench_random
+
     costs = bench_optacc(args.runs) if "optacc" not in args.skip else {}
+    if "eq78" not in args.skip:
+        bench_eq_7_8(args.runs)
     if "irrtopt" not in args.skip:
         bench_irrtopt(args.runs, costs, args.reference_limit)
+    if "random" not in args.skip:
+        bench_random(args.random_scenes, args.random_dt, args.random_limit)
     if "formation" not in args.skip:
         bench_formation(args.runs, args.optacc_limit, args.sizes)
     if "minenergy" not in args.skip:

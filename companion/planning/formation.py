@@ -50,6 +50,7 @@ from companion.planning.scenario import (
 MIN_RADIUS_M = 0.02  # a step whose corridor would be narrower than this is refused
 SCP_ROUNDS = 3  # corridor solves at most, for formations (sequential convexification)
 SCP_MIN_GAIN = 0.005  # stop re-linearising once a round improves the cost by less than this
+RECENTER_ROUNDS = 4  # corridor solves at most, one vehicle: each re-centred on the last
 DETOUR_ATTEMPTS = 3  # re-plans of a vehicle around a conflict zone when the corridor fails
 
 
@@ -258,7 +259,7 @@ def _solve_formation(sc: Scenario, refs, caps, pairs, info: dict, t0: float) -> 
     normals = [normals[p] for p in keep]
     info["pairs_constrained"] = len(pairs)
     best, rounds = None, 0
-    for _ in range(SCP_ROUNDS if pairs else 1):
+    for _ in range(SCP_ROUNDS if pairs else RECENTER_ROUNDS):
         rounds += 1
         try:
             r, v, u, status, obj = solve_corridor(
@@ -277,6 +278,12 @@ def _solve_formation(sc: Scenario, refs, caps, pairs, info: dict, t0: float) -> 
             best = (trs, status, obj, u)
         if gain < SCP_MIN_GAIN:
             break
+        if not pairs:  # slide the corridor: centre it on the solution (safe by construction)
+            new_caps = [obstacle_caps(sc, x) for x in r]
+            if min(float(np.min(c)) for c in new_caps) < MIN_RADIUS_M:
+                break
+            refs, rad = list(r), [np.minimum(sc.options.corridor_m, c) for c in new_caps]
+            continue
         normals = [pair_normals(r[i], r[j]) for i, j in pairs]
     trs, status, obj, u = best
     elapsed = time.perf_counter() - t0

@@ -337,7 +337,7 @@ class OptaccModel:
     objective: cp.Expression
 
 
-def warm_start(sc: Scenario, m: OptaccModel) -> dict | None:
+def warm_start(sc: Scenario, m: OptaccModel, deadline: float | None = None) -> dict | None:
     """A feasible OPTACC point for SCIP from IRRTOPTACC: its trajectories pick one face per
     disjunction, the convex problem with those faces fixed is solved by Clarabel. None when
     any step fails (it is only a hint). Used for formations, where SCIP's own heuristics find
@@ -351,11 +351,14 @@ def warm_start(sc: Scenario, m: OptaccModel) -> dict | None:
         guess.update({r: tr.position_m, v: tr.velocity_m_s, u: tr.acceleration_m_s2[:-1]})
     if not m.rows.n_z:
         return guess
+    left = float(sc.options.time_limit_s) if deadline is None else deadline - time.perf_counter()
+    if left < 0.1 * float(sc.options.time_limit_s):
+        return None  # no time for the fixed-face problem: SCIP gets what is left
     z0 = m.rows.choose(guess)
     fixed = cp.Problem(cp.Minimize(m.objective),
                        m.base_constraints + m.rows.constraints(m.r, m.v, m.u, z_fixed=z0))
     try:
-        fixed.solve(solver=cp.CLARABEL, time_limit=float(sc.options.time_limit_s))
+        fixed.solve(solver=cp.CLARABEL, time_limit=left)
     except cp.error.SolverError:
         return None
     if fixed.status != cp.OPTIMAL:
@@ -386,6 +389,43 @@ def continuous_bound(sc: Scenario, deadline: float) -> tuple[float | None, dict]
                                 "bound_model_time_s": float(model.getSolvingTime())}
 
 
+def _plan_samples_bnb(sc: Scenario, t0: float) -> PlanResult | None:
+    """One vehicle, ``clearance: "samples"``: eq. 7.8 by ``bnb.solve_samples_bnb``; None when it
+    found nothing in time (SCIP then gets the rest of the time limit)."""
+    from companion.planning.bnb import solve_samples_bnb
+
+    spec = sc.vehicles[0]
+    reg = step_regions(sc, spec.start, spec.goal)
+    lo = np.array([[max(c[d] - rad for c, rad in g.balls) for d in range(sc.dim)] for g in reg])
+    hi = np.array([[min(c[d] + rad for c, rad in g.balls) for d in range(sc.dim)] for g in reg])
+    where = sample_regions(sc, spec.start, spec.goal)
+    disj = {}
+    for j, o in enumerate(sc.obstacles):
+        faces = sample_facets(o, sc.safety_distance_m, sc.options.polygon_sides)
+        for k in range(1, sc.n_steps):
+            cands = _candidates(where[k].max_dot, where[k].min_dot, faces)
+            if cands is None:
+                continue
+            if not cands:
+                raise Infeasible(f"vehicle {spec.id}: obstacle blocks the reachable set at "
+                                 f"t={k * sc.dt_s:.2f} s", field="obstacles")
+            disj[(k, j)] = cands
+    lim = sc.limits
+    res = solve_samples_bnb(spec.start, spec.goal, sc.n_steps, sc.dt_s, lim.v_max_m_s,
+                            lim.a_max_m_s2, sc.planner, disj, lo, hi, float(sc.options.mip_gap),
+                            t0 + 0.5 * float(sc.options.time_limit_s))
+    if res is None or not res.proven:
+        return None
+    trs = (held_trajectory(spec.id, sc.dt_s, res.r, res.v, res.u),)
+    checked = check_scenario(trs, sc)
+    obj = objective_value(res.u, sc.planner)
+    info = {"model": "samples", "solver": "branch and bound (Clarabel nodes)",
+            "disjunctions": len(disj), "nodes": res.nodes, "objective": obj, "warm_start": False}
+    return PlanResult("optimal", sc.planner, discrete_cost([res.u]), time.perf_counter() - t0,
+                      trs, gap=max(0.0, (obj - res.bound) / obj) if obj > 0 else 0.0, info=info,
+                      bound=res.bound, **checked.result_fields())
+
+
 def plan_optacc(sc: Scenario) -> PlanResult:
     """Solve OPTACC / OPTDACC / OPTDDACC for every vehicle jointly; checked ``PlanResult``.
 
@@ -396,11 +436,18 @@ def plan_optacc(sc: Scenario) -> PlanResult:
     ``mip_gap``, which dense relaxations rarely allow: expect ``feasible`` with a gap ≈ 1 %.
     """
     t0 = time.perf_counter()
+    if sc.clearance == "samples" and len(sc.vehicles) == 1 and sc.obstacles:
+        done = _plan_samples_bnb(sc, t0)
+        if done is not None:
+            return done
     limit = float(sc.options.time_limit_s)
     relax = sc.clearance == "continuous" and bool(sc.obstacles)
     m = build_optacc(sc)
     prob, rs, vs, us, info = m.problem, m.r, m.v, m.u, m.info
-    warm = warm_start(sc, m) if len(sc.vehicles) > 1 else None
+    # IRRTOPT* warm start: formations, and continuous mode (SCIP alone often finds nothing in
+    # time); one vehicle in samples mode solves faster without it (thesis δt 0.2: 1.6 vs 3.7 s)
+    warm = warm_start(sc, m, t0 + limit) if len(sc.vehicles) > 1 or (
+        m.rows.n_z and sc.clearance == "continuous") else None
     info["warm_start"] = warm is not None
     params = {"limits/gap": float(sc.options.mip_gap), **SCIP_TUNING}
     with quiet_stderr():  # SCIP gets what is left of time_limit_s after building and warm start
