@@ -37,7 +37,7 @@ from companion.planning.geometry import (
     segment_distances,
 )
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
-from companion.planning.sampling import irrt_star_path, side_candidates, time_law
+from companion.planning.sampling import CHECK_STEP_M, irrt_star_path, side_candidates, time_law
 from companion.planning.scenario import (
     Limits,
     Options,
@@ -79,6 +79,7 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
             lengths.append(float(np.sum(np.linalg.norm(np.diff(ref, axis=0), axis=1))))
             continue
         obstacles = base + detours.get(i, ())
+        clearance = _irrt_clearance(base, safety, sc.options.irrt_margin_m, spec)
         path = irrt_star_path(spec.start, spec.goal, obstacles, clearance, lo, hi,
                               sc.options.irrt_time_s, sc.options.seed,
                               min(sc.options.irrt_max_time_s, sc.options.time_limit_s))
@@ -88,6 +89,16 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
         caps.append(cap)
         lengths.append(length)
     return refs, caps, {"reference_length_m": lengths}
+
+
+def _irrt_clearance(obstacles, safety_m: float, margin_m: float, spec: VehicleSpec) -> float:
+    """Clearance of the IRRT* path: safety + margin, the margin shrunk where the start or goal
+    lies closer than that to an obstacle (OMPL refuses an invalid start state)."""
+    if not obstacles:
+        return safety_m + margin_m
+    ends = np.vstack([spec.start, spec.goal])
+    room = min(float(np.min(point_distances(o, ends))) for o in obstacles)
+    return safety_m + max(0.0, min(margin_m, room - safety_m - CHECK_STEP_M / 2 - 1e-3))
 
 
 def _resample(path: np.ndarray, n: int = 24) -> np.ndarray:
