@@ -50,7 +50,7 @@ from companion.planning.scenario import (
 MIN_RADIUS_M = 0.02  # a step whose corridor would be narrower than this is refused
 SCP_ROUNDS = 3  # corridor solves at most, for formations (sequential convexification)
 SCP_MIN_GAIN = 0.005  # stop re-linearising once a round improves the cost by less than this
-RECENTER_ROUNDS = 4  # corridor solves at most, one vehicle: each re-centred on the last
+RECENTER_ROUNDS = 10  # corridor solves at most, one vehicle: each re-centred on the last
 DETOUR_ATTEMPTS = 3  # re-plans of a vehicle around a conflict zone when the corridor fails
 
 
