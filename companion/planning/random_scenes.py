@@ -8,13 +8,10 @@ them, so most of them matter. Points that the safety distance blocks are re-draw
 
 from __future__ import annotations
 
-from dataclasses import replace
-
 import numpy as np
 
-from companion.planning.errors import PlanningError
-from companion.planning.geometry import Box, Circle, Obstacle
-from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec, validate
+from companion.planning.geometry import Box, Circle, Obstacle, face_clearance
+from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec
 
 SAFETY_M = 0.35
 
@@ -42,27 +39,10 @@ def random_scene(seed: int, *, dt_s: float = 0.5, clearance: str = "continuous",
         if all(_clear(o, p, safety_m) for p in (np.zeros(2), goal)):
             obstacles.append(o)
     horizon = 9.0
-    sc = Scenario(planner, dt_s, horizon, Limits(2.0, 2.0), safety_m, tuple(obstacles),
+    return Scenario(planner, dt_s, horizon, Limits(2.0, 2.0), safety_m, tuple(obstacles),
                   (VehicleSpec("uav1", np.vstack([np.zeros(2), goal])),), None,
                   options or Options(), f"random scene {seed}", clearance=clearance)
-    return sc
 
 
 def _clear(o: Obstacle, p: np.ndarray, safety_m: float) -> bool:
-    from companion.planning.geometry import face_clearance
-
     return bool(face_clearance(o, p)[0] >= safety_m + 0.05)
-
-
-def usable(sc: Scenario, requires) -> bool:
-    """Whether ``sc`` passes validation for a planner's requirements (some seeds wall the goal
-    off for one semantics; the benchmark skips them rather than inventing a cost)."""
-    try:
-        validate(sc, requires)
-    except PlanningError:
-        return False
-    return True
-
-
-def with_clearance(sc: Scenario, clearance: str) -> Scenario:
-    return replace(sc, clearance=clearance)
