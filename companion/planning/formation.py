@@ -25,23 +25,32 @@ from dataclasses import replace
 
 import numpy as np
 
-from companion.planning.checks import check_all
+from companion.planning.checks import check_scenario
 from companion.planning.corridor import pair_normals, solve_corridor
 from companion.planning.errors import Infeasible, Unreachable
 from companion.planning.geometry import (
     Box,
     Circle,
     Cylinder,
+    point_distances,
     point_inside_inflated,
-    polyline_clearance,
+    segment_distances,
 )
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
-from companion.planning.sampling import irrt_star_path, side_candidates, time_law
-from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec, rest_to_rest_reach_m
+from companion.planning.sampling import CHECK_STEP_M, irrt_star_path, side_candidates, time_law
+from companion.planning.scenario import (
+    Limits,
+    Options,
+    Scenario,
+    VehicleSpec,
+    continuous_equivalent,
+    rest_to_rest_reach_m,
+)
 
 MIN_RADIUS_M = 0.02  # a step whose corridor would be narrower than this is refused
 SCP_ROUNDS = 3  # corridor solves at most, for formations (sequential convexification)
 SCP_MIN_GAIN = 0.005  # stop re-linearising once a round improves the cost by less than this
+RECENTER_ROUNDS = 10  # corridor solves at most, one vehicle: each re-centred on the last
 DETOUR_ATTEMPTS = 3  # re-plans of a vehicle around a conflict zone when the corridor fails
 
 
@@ -57,7 +66,8 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
     """IRRT* paths + time law per vehicle; returns references, obstacle radius caps per step
     (exact chord clearance − safety, m) and info. ``detours[i]`` are extra obstacles that only
     vehicle i's path avoids (conflict zones); vehicles without new detours keep ``previous``."""
-    clearance = sc.safety_distance_m + sc.options.irrt_margin_m
+    base, safety = continuous_equivalent(sc)
+    clearance = safety + sc.options.irrt_margin_m
     detours = detours or {}
     refs, caps, lengths = [], [], []
     for i, spec in enumerate(sc.vehicles):
@@ -65,11 +75,11 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
         if previous is not None and i not in detours:
             ref = previous[i]
             refs.append(ref)
-            caps.append(polyline_clearance(sc.obstacles, ref) - sc.safety_distance_m
-                        if sc.obstacles else np.full(len(ref) - 1, np.inf))
+            caps.append(obstacle_caps(sc, ref))
             lengths.append(float(np.sum(np.linalg.norm(np.diff(ref, axis=0), axis=1))))
             continue
-        obstacles = sc.obstacles + detours.get(i, ())
+        obstacles = base + detours.get(i, ())
+        clearance = _irrt_clearance(base, safety, sc.options.irrt_margin_m, spec)
         path = irrt_star_path(spec.start, spec.goal, obstacles, clearance, lo, hi,
                               sc.options.irrt_time_s, sc.options.seed,
                               min(sc.options.irrt_max_time_s, sc.options.time_limit_s))
@@ -79,6 +89,16 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
         caps.append(cap)
         lengths.append(length)
     return refs, caps, {"reference_length_m": lengths}
+
+
+def _irrt_clearance(obstacles, safety_m: float, margin_m: float, spec: VehicleSpec) -> float:
+    """Clearance of the IRRT* path: safety + margin, the margin shrunk where the start or goal
+    lies closer than that to an obstacle (OMPL refuses an invalid start state)."""
+    if not obstacles:
+        return safety_m + margin_m
+    ends = np.vstack([spec.start, spec.goal])
+    room = min(float(np.min(point_distances(o, ends))) for o in obstacles)
+    return safety_m + max(0.0, min(margin_m, room - safety_m - CHECK_STEP_M / 2 - 1e-3))
 
 
 def _resample(path: np.ndarray, n: int = 24) -> np.ndarray:
@@ -107,9 +127,7 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
         try:
             ref, law = time_law(path, sc.horizon_s, sc.dt_s, sc.limits.v_max_m_s,
                                 sc.limits.a_max_m_s2, sc.options.time_limit_s)
-            cap = np.full(len(ref) - 1, np.inf)
-            if sc.obstacles:
-                cap = polyline_clearance(sc.obstacles, ref) - sc.safety_distance_m
+            cap = obstacle_caps(sc, ref)
             if np.min(cap) < MIN_RADIUS_M:
                 k = int(np.argmin(cap))
                 raise Infeasible(f"vehicle {spec.id}: reference chord at t={k * sc.dt_s:.2f} s"
@@ -117,7 +135,7 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
             if len(paths) == 1:
                 return ref, cap, law["path_length_m"]
             rad = np.minimum(sc.options.corridor_m, cap)
-            *_, obj = solve_corridor([ref], [_point_radii(rad)], [rad], sc.dt_s,
+            *_, obj = solve_corridor([ref], [_point_radii(rad)], [_mid_radii(sc, rad)], sc.dt_s,
                                      sc.limits.v_max_m_s, sc.limits.a_max_m_s2,
                                      sc.planner.removeprefix("irrt"),
                                      time_limit_s=sc.options.time_limit_s)
@@ -129,6 +147,28 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
     if best is None:
         raise first_error
     return best[1:]
+
+
+def obstacle_caps(sc: Scenario, ref: np.ndarray) -> np.ndarray:
+    """Largest corridor radius (m) per step of the reference ``ref`` (n+1, D) that keeps the
+    scenario's clearance semantics. ``continuous``: the exact distance of the chord
+    [ref_k, ref_k+1] to the obstacles minus the safety distance (the motion stays within the
+    radius of the chord, ``corridor``); ``samples``: the distance of its two end samples to
+    the obstacles grown as eq. 7.8 grows them (the thesis's eq. 7.9 bounds samples only)."""
+    obstacles, safety = continuous_equivalent(sc)
+    if not obstacles:
+        return np.full(len(ref) - 1, np.inf)
+    if sc.clearance == "samples":
+        at = np.min([point_distances(o, ref) for o in obstacles], axis=0)
+        return np.minimum(at[:-1], at[1:])
+    return np.min([segment_distances(o, ref[:-1], ref[1:], iterations=36)
+                   for o in obstacles], axis=0) - safety
+
+
+def _mid_radii(sc: Scenario, rad: np.ndarray) -> np.ndarray:
+    """Radius of the middle control point of each step: the step's radius when the whole
+    motion must keep the clearance, free (a loose 1 km) when only the samples must."""
+    return np.full_like(rad, 1e3) if sc.clearance == "samples" else rad
 
 
 def _point_radii(seg: np.ndarray) -> np.ndarray:
@@ -200,7 +240,7 @@ def _detour_options(sc: Scenario, refs: list[np.ndarray]) -> list[tuple[int, obj
     c = 0.5 * (refs[i][k] + refs[j][k])
     obs = Circle((float(c[0]), float(c[1])), sep) if sc.dim == 2 else \
         Cylinder((float(c[0]), float(c[1])), sep, float(c[2]) - 2 * sep, float(c[2]) + 2 * sep)
-    clearance = sc.safety_distance_m + sc.options.irrt_margin_m
+    clearance = continuous_equivalent(sc)[1] + sc.options.irrt_margin_m
     return [(v, obs) for v in (j, i)
             if not any(point_inside_inflated(obs, p, clearance)
                        for p in (sc.vehicles[v].start, sc.vehicles[v].goal))]
@@ -230,11 +270,12 @@ def _solve_formation(sc: Scenario, refs, caps, pairs, info: dict, t0: float) -> 
     normals = [normals[p] for p in keep]
     info["pairs_constrained"] = len(pairs)
     best, rounds = None, 0
-    for _ in range(SCP_ROUNDS if pairs else 1):
+    for _ in range(SCP_ROUNDS if pairs else RECENTER_ROUNDS):
         rounds += 1
         try:
             r, v, u, status, obj = solve_corridor(
-                refs, [_point_radii(x) for x in rad], rad, sc.dt_s, sc.limits.v_max_m_s,
+                refs, [_point_radii(x) for x in rad], [_mid_radii(sc, x) for x in rad], sc.dt_s,
+                sc.limits.v_max_m_s,
                 sc.limits.a_max_m_s2, sc.planner.removeprefix("irrt"), pairs, normals,
                 float(sc.separation_m or 0.0), sc.options.time_limit_s)
         except Infeasible:
@@ -248,19 +289,22 @@ def _solve_formation(sc: Scenario, refs, caps, pairs, info: dict, t0: float) -> 
             best = (trs, status, obj, u)
         if gain < SCP_MIN_GAIN:
             break
+        if not pairs:  # slide the corridor: centre it on the solution (safe by construction)
+            new_caps = [obstacle_caps(sc, x) for x in r]
+            if min(float(np.min(c)) for c in new_caps) < MIN_RADIUS_M:
+                break
+            refs, rad = list(r), [np.minimum(sc.options.corridor_m, c) for c in new_caps]
+            continue
         normals = [pair_normals(r[i], r[j]) for i, j in pairs]
     trs, status, obj, u = best
     elapsed = time.perf_counter() - t0
-    min_sep = check_all(trs, sc.vehicles, sc.limits, sc.obstacles, sc.safety_distance_m,
-                        sc.separation_m)
-    clear = min((float(np.min(polyline_clearance(sc.obstacles, t.dense_position_m)))
-                 for t in trs), default=None) if sc.obstacles else None
+    checked = check_scenario(trs, sc)
     info.update({"reference_time_s": t1 - t0, "corridor_time_s": time.perf_counter() - t1,
                  "clarabel_status": status, "objective": obj, "scp_rounds": rounds,
                  "min_corridor_m": float(min(np.min(x) for x in rad))})
     return PlanResult("optimal" if status == "optimal" else "optimal_inaccurate", sc.planner,
-                      discrete_cost(u), elapsed, trs, gap=None, min_separation_m=min_sep,
-                      min_clearance_m=clear, info=info)
+                      discrete_cost(u), elapsed, trs, gap=None, info=info,
+                      **checked.result_fields())
 
 
 def formation_scenario(n: int, planner: str, *, obstacles: bool = True, dt_s: float = 0.5,
