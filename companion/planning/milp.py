@@ -212,6 +212,25 @@ class _Rows:
         return z0
 
 
+def _reach_box(regions, dim: int) -> tuple[np.ndarray, np.ndarray]:
+    """(lo, hi) per step (m): the axis-aligned box around each step's reachable set, the
+    tightest of its balls; implied by the limits, it tightens the relaxation."""
+    lo = np.array([[max(c[d] - rad for c, rad in g.balls) for d in range(dim)] for g in regions])
+    hi = np.array([[min(c[d] + rad for c, rad in g.balls) for d in range(dim)] for g in regions])
+    return lo, hi
+
+
+def _reachable_faces(region, faces, vehicle_id: object, t_s: float) -> list | None:
+    """The obstacle faces a step's reachable set can lie outside of, with their big-M (None:
+    the whole set is outside one of them, nothing to decide); Infeasible naming the time when
+    it can be outside of none."""
+    cands = _candidates(region.max_dot, region.min_dot, faces)
+    if cands is not None and not cands:
+        raise Infeasible(f"vehicle {vehicle_id}: obstacle blocks the reachable set at "
+                         f"t={t_s:.2f} s", field="obstacles")
+    return cands
+
+
 def _candidates(region_max, region_min, faces):
     """Half-spaces that can hold somewhere in the region, with their big-M; None if one holds
     everywhere (nothing to decide)."""
@@ -284,20 +303,16 @@ def build_optacc(sc: Scenario, mode: str | None = None) -> OptaccModel:
         objective = objective + epigraph_objective(u, sc.planner, cons)
         reg = step_regions(sc, spec.start, spec.goal)
         regions.append(reg)
-        lo = np.array([[max(c[d] - rad for c, rad in g.balls) for d in range(dim)] for g in reg])
-        hi = np.array([[min(c[d] + rad for c, rad in g.balls) for d in range(dim)] for g in reg])
+        lo, hi = _reach_box(reg, dim)
         cons += [r[1:] >= lo, r[1:] <= hi]  # implied by the limits; tightens the relaxation
         where = sample_regions(sc, spec.start, spec.goal) if at_samples else reg
         for k in range(1, n) if at_samples else range(n):
             for faces in obstacle_faces:
                 if faces is None:  # bound model, no inscribed polygon (3D): dropped, still a
                     continue  # relaxation
-                cands = _candidates(where[k].max_dot, where[k].min_dot, faces)
+                cands = _reachable_faces(where[k], faces, spec.id, k * dt)
                 if cands is None:
                     continue
-                if not cands:
-                    raise Infeasible(f"vehicle {spec.id}: obstacle blocks the reachable set at "
-                                     f"t={k * dt:.2f} s", field="obstacles")
                 n_bin += rows.disjunction([(i, 1.0)], k, pieces, cands)
                 n_pruned += len(faces) - len(cands)
     if len(sc.vehicles) > 1:  # axis half-spaces have no corners to round: half steps do
@@ -396,20 +411,15 @@ def _plan_samples_bnb(sc: Scenario, t0: float) -> PlanResult | None:
 
     spec = sc.vehicles[0]
     reg = step_regions(sc, spec.start, spec.goal)
-    lo = np.array([[max(c[d] - rad for c, rad in g.balls) for d in range(sc.dim)] for g in reg])
-    hi = np.array([[min(c[d] + rad for c, rad in g.balls) for d in range(sc.dim)] for g in reg])
+    lo, hi = _reach_box(reg, sc.dim)
     where = sample_regions(sc, spec.start, spec.goal)
     disj = {}
     for j, o in enumerate(sc.obstacles):
         faces = sample_facets(o, sc.safety_distance_m, sc.options.polygon_sides)
         for k in range(1, sc.n_steps):
-            cands = _candidates(where[k].max_dot, where[k].min_dot, faces)
-            if cands is None:
-                continue
-            if not cands:
-                raise Infeasible(f"vehicle {spec.id}: obstacle blocks the reachable set at "
-                                 f"t={k * sc.dt_s:.2f} s", field="obstacles")
-            disj[(k, j)] = cands
+            cands = _reachable_faces(where[k], faces, spec.id, k * sc.dt_s)
+            if cands is not None:
+                disj[(k, j)] = cands
     lim = sc.limits
     res = solve_samples_bnb(spec.start, spec.goal, sc.n_steps, sc.dt_s, lim.v_max_m_s,
                             lim.a_max_m_s2, sc.planner, disj, lo, hi, float(sc.options.mip_gap),
