@@ -249,34 +249,23 @@ def polyline_clearance(obstacles: tuple[Obstacle, ...], pts: np.ndarray) -> np.n
     value returned for them is the distance to the cylinder with rounded-off caps treated as flat.
     """
     out = np.full(len(pts) - 1, np.inf)
-    flat = np.asarray(pts, dtype=float).tolist()
-    for k in range(len(pts) - 1):
-        for obs in obstacles:
+    arr = np.asarray(pts, dtype=float)
+    flat = arr.tolist()
+    for obs in obstacles:
+        if isinstance(obs, Cylinder):  # segment_hits_inflated(d) iff max(radial, vertical) < d
+            # somewhere on the segment, both convex along it: one vectorised search
+            worst = _segment_minima(lambda x, o=obs: face_clearance(o, x), arr[:-1], arr[1:])
+            out = np.minimum(out, np.maximum(0.0, worst))
+            continue
+        for k in range(len(pts) - 1):
             if len(flat[k]) == 2 and isinstance(obs, Box):
                 out[k] = min(out[k], box2_distance(obs.min_m, obs.max_m, flat[k], flat[k + 1]))
             elif isinstance(obs, Circle):
                 out[k] = min(out[k], max(0.0, point_segment_distance2(
                     obs.center_m[0], obs.center_m[1], flat[k], flat[k + 1]) - obs.radius_m))
-            elif isinstance(obs, Cylinder):
-                out[k] = min(out[k], _cylinder_clearance(obs, pts[k], pts[k + 1]))
             else:
                 out[k] = min(out[k], segment_distance(obs, pts[k], pts[k + 1]))
     return out
-
-
-def _cylinder_clearance(obs: Cylinder, p: np.ndarray, q: np.ndarray) -> float:
-    """Largest d (to 1 mm) with ``segment_hits_inflated`` false: a conservative clearance."""
-    if _segment_hits_cylinder(obs, p, q, 0.0):
-        return 0.0
-    lo, hi = 0.0, 1.0
-    while not _segment_hits_cylinder(obs, p, q, hi):
-        lo, hi = hi, 2.0 * hi
-        if hi > 1e6:
-            return np.inf
-    while hi - lo > 1e-3:
-        mid = 0.5 * (lo + hi)
-        lo, hi = (mid, hi) if not _segment_hits_cylinder(obs, p, q, mid) else (lo, mid)
-    return lo
 
 
 def halfspaces(obs: Obstacle, margin_m: float, n_sides: int = 8) -> list[tuple[np.ndarray, float]]:
@@ -355,25 +344,30 @@ def segment_distances(obs: Obstacle, p: np.ndarray, q: np.ndarray,
                       iterations: int = 48) -> np.ndarray:
     """Euclidean distance (m) of each segment [p_k, q_k] (rows of (K, D) arrays) to the
     obstacle, vectorised. The distance to a convex set is convex along a segment, so a golden-
-    section search on the segment parameter finds its minimum; after 48 rounds the parameter
-    is known to 1e-10 of the segment, the distance to 1e-10 of its length (distance is
-    1-Lipschitz). Cylinders are exact here too (their true distance, rounded cap edges)."""
+    section search on the segment parameter finds its minimum (``_segment_minima``). Cylinders
+    are exact here too (their true distance, rounded cap edges)."""
+    return _segment_minima(lambda x: point_distances(obs, x), p, q, iterations)
+
+
+def _segment_minima(f, p: np.ndarray, q: np.ndarray, iterations: int = 48) -> np.ndarray:
+    """min over t in [0, 1] of ``f(p_k + t (q_k - p_k))`` for each row k, ``f`` convex along
+    segments and vectorised over (K, D) points: a golden-section search on t; after 48 rounds t
+    is known to 1e-10 of the segment, a 1-Lipschitz ``f`` to 1e-10 of its length."""
     p, q = np.atleast_2d(np.asarray(p, float)), np.atleast_2d(np.asarray(q, float))
     e = q - p
     a, b = np.zeros(len(p)), np.ones(len(p))
     c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
-    fc = point_distances(obs, p + c[:, None] * e)
-    fd = point_distances(obs, p + d[:, None] * e)
+    fc = f(p + c[:, None] * e)
+    fd = f(p + d[:, None] * e)
     for _ in range(iterations):
         left = fc <= fd  # the minimum lies in [a, d]: d <- c; else in [c, b]: c <- d
         a, b = np.where(left, a, c), np.where(left, d, b)
         c_new = np.where(left, b - _GOLDEN * (b - a), d)
         d_new = np.where(left, c, a + _GOLDEN * (b - a))
-        f_new = point_distances(obs, p + np.where(left, c_new, d_new)[:, None] * e)
+        f_new = f(p + np.where(left, c_new, d_new)[:, None] * e)
         fc, fd = np.where(left, f_new, fd), np.where(left, fc, f_new)
         c, d = c_new, d_new
-    ends = np.minimum(point_distances(obs, p), point_distances(obs, q))
-    return np.minimum(np.minimum(fc, fd), ends)
+    return np.minimum(np.minimum(fc, fd), np.minimum(f(p), f(q)))
 
 
 def polyline_min_distance(obs: Obstacle, pts: np.ndarray) -> tuple[float, int]:

@@ -113,9 +113,11 @@ def test_samples_mode_is_the_optimum_of_eq_7_8(dt):
 
 
 def test_continuous_mode_is_within_one_percent_of_a_dense_check_bound():
-    sc = with_options(load_scenario(EXAMPLES / FILES[0.5]), time_limit_s=120.0)
+    """At δt 1 (the bound's MIQP at δt 0.5 takes SCIP minutes; measured there: 10.93 against
+    10.8785, 0.5 %); at δt 1: 5.8127 against 5.7855, 0.47 %."""
+    sc = with_options(load_scenario(EXAMPLES / FILES[1.0]), time_limit_s=120.0)
     res = plan_scenario(sc)
-    bound = dense_check_bound(0.5, sc.safety_distance_m)
+    bound = dense_check_bound(1.0, sc.safety_distance_m)
     assert bound <= res.cost
     assert res.cost <= 1.01 * bound
     assert res.status in ("optimal", "feasible")

@@ -104,3 +104,19 @@ def test_float_fast_paths_agree_with_the_numpy_versions():
             pytest.approx(segment_distance(box, p, q), abs=1e-12)
         d = max(0.0, point_segment_distance2(0.5, 0.5, list(p), list(q)) - 0.4)
         assert d == pytest.approx(segment_distance(circle, p, q), abs=1e-12)
+
+
+def test_polyline_clearance_of_cylinders_is_where_the_inflated_cylinder_starts_to_hit():
+    """The conservative (flat-capped) cylinder clearance: inflated by a millimetre less, the
+    segment is clear of it; by a millimetre more, it hits (``segment_hits_inflated``)."""
+    rng = np.random.default_rng(5)
+    cyl = Cylinder((1.0, -2.0), 1.5, 0.0, 6.0)
+    pts = rng.uniform((-8.0, -10.0, -4.0), (10.0, 6.0, 12.0), size=(300, 3))
+    clear = polyline_clearance((cyl,), pts)
+    for k, c in enumerate(clear):
+        p, q = pts[k], pts[k + 1]
+        if c == 0.0:
+            assert segment_hits_inflated(cyl, p, q, 1e-6)
+            continue
+        assert not segment_hits_inflated(cyl, p, q, c - 1e-3), (k, c)
+        assert segment_hits_inflated(cyl, p, q, c + 1e-3), (k, c)
