@@ -13,12 +13,12 @@ variant (Σ‖u‖², or its first or second difference, u = 0 outside the horiz
   normal n_k taken from the references, n_k·(Δr) ≥ separation for the three relative control
   points.
 
-The single-vehicle problem is built once per shape (steps, dimension, δt, objective) with cvxpy
-Parameters for everything scenario-specific; a solve refills the parameters once per vehicle,
-takes cvxpy's Clarabel data for each, stacks them block-diagonally and appends the pair
-half-planes as plain rows, then calls Clarabel directly (same cones, with a time limit).
-Half-planes as DPP parameters multiplying variables compiled far too slowly (7.8 s cold for 10
-vehicles, 45 pairs); this way a formation costs one single-vehicle compilation per process.
+The single-vehicle conic data (Clarabel's A x + s = b, s in zero and second-order cones, and
+the objective's P) is assembled once per shape (steps, dimension, δt, objective) directly with
+scipy.sparse: A and P do not depend on the scenario, only b does (references, radii, limits), so
+a solve only fills b, stacks the vehicles block-diagonally, appends the pair half-planes as plain
+rows and calls Clarabel (with a time limit). Going through cvxpy's parametrised problem instead
+cost ~8 ms per vehicle per solve in ``get_problem_data`` alone.
 """
 
 from __future__ import annotations
@@ -26,66 +26,144 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import clarabel
-import cvxpy as cp
 import numpy as np
-from cvxpy.reductions.solvers.conic_solvers.clarabel_conif import dims_to_solver_cones
 from scipy import sparse
 
 from companion.planning.errors import Infeasible, SolverFailure, SolverTimeout
-from companion.planning.objectives import objective_expression, objective_value
+from companion.planning.objectives import objective_value
 
 
-@dataclass
-class CorridorProblem:
-    """A compiled corridor problem and its parameters (one shape)."""
+@dataclass(frozen=True)
+class CorridorShape:
+    """Constant conic data of the single-vehicle corridor problem of one shape.
 
-    problem: cp.Problem
-    r: list[cp.Variable]
-    v: list[cp.Variable]
-    u: list[cp.Variable]
-    ref: list[cp.Parameter]
-    ref_mid: list[cp.Parameter]
-    rad: list[cp.Parameter]
-    rad_mid: list[cp.Parameter]
-    v_max: cp.Parameter
-    a_max: cp.Parameter
+    Variables x = [r (n+1, D), v (n+1, D), u (n, D)], each row-major (index k·D + d); rows: the
+    ``n_eq`` equalities (ends, dynamics), then the SOC blocks of size D + 1 in this order:
+    ‖v_k‖ ≤ v_max (n+1), ‖u_k‖ ≤ a_max (n), ‖r_k − ref_k‖ ≤ ρ_k (k = 1..n−1), and
+    ‖r_k + v_k δt/2 − mid_k‖ ≤ ρ_mid,k (n)."""
+
+    n: int
+    dim: int
+    a_mat: sparse.csc_matrix
+    p_mat: sparse.csc_matrix  # upper triangle of P (½ xᵀPx is the objective)
+    n_eq: int
+
+    @property
+    def n_cols(self) -> int:
+        return (3 * self.n + 2) * self.dim
+
+    def col_r(self, k: int, d: int) -> int:
+        return k * self.dim + d
+
+    def col_v(self, k: int, d: int) -> int:
+        return (self.n + 1 + k) * self.dim + d
+
+    def cones(self) -> list:
+        n_soc = (self.n + 1) + self.n + (self.n - 1) + self.n
+        return [clarabel.ZeroConeT(self.n_eq)] + \
+            [clarabel.SecondOrderConeT(self.dim + 1)] * n_soc
+
+    def rhs(self, ref: np.ndarray, rad_pts: np.ndarray, rad_mid: np.ndarray,
+            v_max: float, a_max: float) -> np.ndarray:
+        """b of one vehicle: references (n+1, D), radii (n+1,) and (n,), limits."""
+        n, dim = self.n, self.dim
+        zd = np.zeros(dim)
+        eq = np.concatenate([ref[0], zd, ref[n], zd, np.zeros(2 * n * dim)])
+
+        def soc(t: np.ndarray, z: np.ndarray) -> np.ndarray:
+            return np.column_stack([t, z]).ravel()
+
+        mid = 0.5 * (ref[:-1] + ref[1:])
+        return np.concatenate([
+            eq, soc(np.full(n + 1, v_max), np.zeros((n + 1, dim))),
+            soc(np.full(n, a_max), np.zeros((n, dim))),
+            soc(np.maximum(rad_pts[1:-1], 0.0), -ref[1:-1]),
+            soc(np.maximum(rad_mid, 0.0), -mid)])
 
 
-_CACHE: dict[tuple, CorridorProblem] = {}
+_CACHE: dict[tuple, CorridorShape] = {}
 
 
-def _build(n_veh: int, n: int, dim: int, dt: float, planner: str) -> CorridorProblem:
-    v_max, a_max = cp.Parameter(nonneg=True), cp.Parameter(nonneg=True)
-    rs, vs, us, refs, mids, rads, rmids, cons = [], [], [], [], [], [], [], []
-    obj = 0
-    for _ in range(n_veh):
-        r, v, u = cp.Variable((n + 1, dim)), cp.Variable((n + 1, dim)), cp.Variable((n, dim))
-        ref, mid = cp.Parameter((n + 1, dim)), cp.Parameter((n, dim))
-        rad, rmid = cp.Parameter(n + 1, nonneg=True), cp.Parameter(n, nonneg=True)
-        cons += [r[0] == ref[0], v[0] == 0, r[n] == ref[n], v[n] == 0,
-                 r[1:] == r[:-1] + dt * v[:-1] + (dt * dt / 2) * u, v[1:] == v[:-1] + dt * u,
-                 cp.norm(v, 2, axis=1) <= v_max, cp.norm(u, 2, axis=1) <= a_max,
-                 cp.norm(r[1:-1] - ref[1:-1], 2, axis=1) <= rad[1:-1],
-                 cp.norm(r[:-1] + (dt / 2) * v[:-1] - mid, 2, axis=1) <= rmid]
-        obj = obj + objective_expression(u, planner)
-        rs.append(r)
-        vs.append(v)
-        us.append(u)
-        refs.append(ref)
-        mids.append(mid)
-        rads.append(rad)
-        rmids.append(rmid)
-    prob = cp.Problem(cp.Minimize(obj), cons)
-    return CorridorProblem(prob, rs, vs, us, refs, mids, rads, rmids, v_max, a_max)
+def _difference_operator(n: int, planner: str) -> np.ndarray:
+    """W with the objective = Σ‖(W u)_j‖², u padded with zeros (``objectives``)."""
+    order = 2 if planner.endswith("ddacc") else 1 if planner.endswith("dacc") else 0
+    return np.diff(np.eye(n + 2), n=order, axis=0)[:, 1:-1] if order else np.eye(n)
 
 
-def get_problem(n_veh: int, n: int, dim: int, dt: float, planner: str) -> CorridorProblem:
-    """The compiled problem of one shape, built on first use (cvxpy DPP: later calls only
-    refill parameter values)."""
-    key = (n_veh, n, dim, round(dt, 12), planner)
+def _build(n: int, dim: int, dt: float, planner: str) -> CorridorShape:
+    nr = (n + 1) * dim
+    cr = lambda k, d: k * dim + d  # noqa: E731
+    cv = lambda k, d: nr + k * dim + d  # noqa: E731
+    cu = lambda k, d: 2 * nr + k * dim + d  # noqa: E731
+    rows, cols, vals = [], [], []
+    row = 0
+
+    def put(entries) -> None:
+        nonlocal row
+        for c, v in entries:
+            rows.append(row)
+            cols.append(c)
+            vals.append(v)
+        row += 1
+
+    for col in (cr, cv):  # r_0 = ref_0, v_0 = 0
+        for d in range(dim):
+            put([(col(0, d), 1.0)])
+    for col in (cr, cv):  # r_n = ref_n, v_n = 0
+        for d in range(dim):
+            put([(col(n, d), 1.0)])
+    for k in range(n):  # r_k+1 − r_k − δt v_k − δt²/2 u_k = 0, v_k+1 − v_k − δt u_k = 0
+        for d in range(dim):
+            put([(cr(k + 1, d), 1.0), (cr(k, d), -1.0), (cv(k, d), -dt),
+                 (cu(k, d), -dt * dt / 2)])
+        for d in range(dim):
+            put([(cv(k + 1, d), 1.0), (cv(k, d), -1.0), (cu(k, d), -dt)])
+    n_eq = row
+    for col, ks in ((cv, range(n + 1)), (cu, range(n)), (cr, range(1, n))):
+        for k in ks:  # (t, z) with s = b − A x: t row empty, z rows −1 on the variable
+            row += 1
+            for d in range(dim):
+                put([(col(k, d), -1.0)])
+    for k in range(n):
+        row += 1
+        for d in range(dim):
+            put([(cr(k, d), -1.0), (cv(k, d), -dt / 2)])
+    a_mat = sparse.csc_matrix((vals, (rows, cols)), shape=(row, (3 * n + 2) * dim))
+    w = _difference_operator(n, planner)
+    pu = sparse.kron(sparse.csc_matrix(2.0 * w.T @ w), sparse.identity(dim))
+    p_mat = sparse.block_diag([sparse.csc_matrix((2 * nr, 2 * nr)), pu])
+    return CorridorShape(n, dim, a_mat, sparse.triu(p_mat).tocsc(), n_eq)
+
+
+def get_problem(n: int, dim: int, dt: float, planner: str) -> CorridorShape:
+    """The conic data of one shape, assembled on first use."""
+    key = (n, dim, round(dt, 12), planner)
     if key not in _CACHE:
-        _CACHE[key] = _build(n_veh, n, dim, dt, planner)
+        _CACHE[key] = _build(n, dim, dt, planner)
     return _CACHE[key]
+
+
+_STACKED: dict[tuple[int, int], tuple] = {}
+
+
+def _stacked(shape: CorridorShape, nv: int) -> tuple:
+    """A and P of ``nv`` vehicles of one shape, block-diagonal (cached)."""
+    key = (id(shape), nv)
+    if key not in _STACKED:
+        _STACKED[key] = (shape.a_mat, shape.p_mat) if nv == 1 else (
+            sparse.block_diag([shape.a_mat] * nv, format="csc"),
+            sparse.block_diag([shape.p_mat] * nv, format="csc"))
+    return _STACKED[key]
+
+
+def clarabel_solve(p_mat, q_vec, a_mat, b_vec, cones, time_limit_s: float):
+    """Clarabel on min ½xᵀPx + qᵀx, A x + s = b, s ∈ cones, with a wall time limit; returns
+    (solution, status string)."""
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    settings.time_limit = float(time_limit_s)
+    sol = clarabel.DefaultSolver(p_mat, q_vec, a_mat, b_vec, cones, settings).solve()
+    return sol, str(sol.status)
 
 
 def pair_normals(pos_i: np.ndarray, pos_j: np.ndarray, separation_m: float = 0.0) -> np.ndarray:
@@ -120,35 +198,20 @@ def solve_corridor(refs: list[np.ndarray], rad_pts: list[np.ndarray], rad_mid: l
     proves the problem infeasible.
     """
     n, dim = refs[0].shape[0] - 1, refs[0].shape[1]
-    cp_ = get_problem(1, n, dim, dt_s, planner)
-    blocks, offsets, off = [], [], 0
-    for i, ref in enumerate(refs):  # one vehicle's data per parameter refill, block-stacked
-        cp_.ref[0].value = ref
-        cp_.ref_mid[0].value = 0.5 * (ref[:-1] + ref[1:])
-        cp_.rad[0].value = np.maximum(rad_pts[i], 0.0)
-        cp_.rad_mid[0].value = np.maximum(rad_mid[i], 0.0)
-        cp_.v_max.value, cp_.a_max.value = v_max_m_s, a_max_m_s2
-        data, _, _ = cp_.problem.get_problem_data(cp.CLARABEL)
-        blocks.append((data["A"].copy(), np.array(data["b"]), np.array(data["c"]),
-                       data["P"].copy(), dims_to_solver_cones(data["dims"])))
-        offsets.append(off)
-        off += data["A"].shape[1]
-    cols = data["param_prob"].var_id_to_col  # the same columns for every vehicle's block
-    a_mat = sparse.block_diag([b[0] for b in blocks], format="csc")
-    p_mat = sparse.triu(sparse.block_diag([b[3] for b in blocks])).tocsc()
-    b_vec = np.concatenate([b[1] for b in blocks])
-    q_vec = np.concatenate([b[2] for b in blocks])
-    cones = [c for b in blocks for c in b[4]]
+    shape = get_problem(n, dim, dt_s, planner)
+    nv, nc = len(refs), shape.n_cols
+    offsets = [i * nc for i in range(nv)]
+    a_mat, p_mat = _stacked(shape, nv)
+    b_vec = np.concatenate([shape.rhs(ref, rad_pts[i], rad_mid[i], v_max_m_s, a_max_m_s2)
+                            for i, ref in enumerate(refs)])
+    q_vec = np.zeros(nv * nc)
+    cones = shape.cones() * nv
     if pairs:  # n·(Δ at the three control points) ≥ sep as  −n·Δ + s = −sep, s ≥ 0
-        rows = _pair_rows(cp_, cols, offsets, pairs, normals, n, dim, dt_s, off)
+        rows = _pair_rows(shape, offsets, pairs, normals, dt_s, nv * nc)
         a_mat = sparse.vstack([a_mat, rows]).tocsc()
         b_vec = np.concatenate([b_vec, np.full(rows.shape[0], -separation_m)])
         cones = cones + [clarabel.NonnegativeConeT(rows.shape[0])]
-    settings = clarabel.DefaultSettings()
-    settings.verbose = False
-    settings.time_limit = float(time_limit_s)
-    sol = clarabel.DefaultSolver(p_mat, q_vec, a_mat, b_vec, cones, settings).solve()
-    status = str(sol.status)
+    sol, status = clarabel_solve(p_mat, q_vec, a_mat, b_vec, cones, time_limit_s)
     if status in ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible"):
         raise Infeasible("corridor problem infeasible: the reference leaves too little room "
                          "(raise options.corridor_m, horizon_s or dt resolution)",
@@ -158,21 +221,22 @@ def solve_corridor(refs: list[np.ndarray], rad_pts: list[np.ndarray], rad_mid: l
     if status not in ("Solved", "AlmostSolved"):
         raise SolverFailure(f"Clarabel stopped with status {status!r}", field="planner")
     x = np.asarray(sol.x)
+    nr = (n + 1) * dim
 
-    def val(var: cp.Variable, veh: int) -> np.ndarray:
-        c = offsets[veh] + cols[var.id]
-        return x[c:c + var.size].reshape(var.shape, order="F").copy()
+    def val(veh: int, start: int, rows: int) -> np.ndarray:
+        c = offsets[veh] + start
+        return x[c:c + rows * dim].reshape(rows, dim).copy()
 
-    rng = range(len(refs))
-    us = [val(cp_.u[0], i) for i in rng]
+    rng = range(nv)
+    us = [val(i, 2 * nr, n) for i in rng]
     obj = float(sum(objective_value(u, planner) for u in us))
-    return ([val(cp_.r[0], i) for i in rng], [val(cp_.v[0], i) for i in rng], us,
+    return ([val(i, 0, n + 1) for i in rng], [val(i, nr, n + 1) for i in rng], us,
             "optimal" if status == "Solved" else "optimal_inaccurate", obj)
 
 
-def _pair_rows(cp_: CorridorProblem, cols, offsets, pairs, normals, n: int, dim: int,
-               dt: float, n_cols: int):
+def _pair_rows(shape: CorridorShape, offsets, pairs, normals, dt: float, n_cols: int):
     """Rows of −n_k·(r_i − r_j) at the step start, middle control point and end, per pair."""
+    n, dim = shape.n, shape.dim
     data, ri, ci = [], [], []
     row = 0
     for (i, j), nrm in zip(pairs, normals, strict=True):
@@ -181,13 +245,12 @@ def _pair_rows(cp_: CorridorProblem, cols, offsets, pairs, normals, n: int, dim:
                 for d in range(dim):
                     for veh, sign in ((i, -1.0), (j, 1.0)):
                         kk = k + 1 if which == "end" else k
-                        base_r = offsets[veh] + cols[cp_.r[0].id] + d * (n + 1) + kk
                         data.append(sign * nrm[k, d])
                         ri.append(row + k)
-                        ci.append(base_r)
+                        ci.append(offsets[veh] + shape.col_r(kk, d))
                         if which == "mid":
                             data.append(sign * nrm[k, d] * dt / 2)
                             ri.append(row + k)
-                            ci.append(offsets[veh] + cols[cp_.v[0].id] + d * (n + 1) + k)
+                            ci.append(offsets[veh] + shape.col_v(k, d))
             row += n
     return sparse.csc_matrix((data, (ri, ci)), shape=(row, n_cols))

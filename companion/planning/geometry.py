@@ -357,8 +357,11 @@ def segment_distances(obs: Obstacle, p: np.ndarray, q: np.ndarray,
     obstacle, vectorised. The distance to a convex set is convex along a segment, so a golden-
     section search on the segment parameter finds its minimum; after 48 rounds the parameter
     is known to 1e-10 of the segment, the distance to 1e-10 of its length (distance is
-    1-Lipschitz). Cylinders are exact here too (their true distance, rounded cap edges)."""
+    1-Lipschitz). Cylinders are exact here too (their true distance, rounded cap edges).
+    Circles and 2D boxes take the closed forms instead (``_segment_distances_closed``)."""
     p, q = np.atleast_2d(np.asarray(p, float)), np.atleast_2d(np.asarray(q, float))
+    if isinstance(obs, Circle) or (isinstance(obs, Box) and p.shape[1] == 2):
+        return _segment_distances_closed(obs, p, q)
     e = q - p
     a, b = np.zeros(len(p)), np.ones(len(p))
     c, d = b - _GOLDEN * (b - a), a + _GOLDEN * (b - a)
@@ -374,6 +377,37 @@ def segment_distances(obs: Obstacle, p: np.ndarray, q: np.ndarray,
         c, d = c_new, d_new
     ends = np.minimum(point_distances(obs, p), point_distances(obs, q))
     return np.minimum(np.minimum(fc, fd), ends)
+
+
+def _points_to_segments(c: np.ndarray, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Distance of point(s) c (2,) or (K, 2) to the 2D segments [p_k, q_k], vectorised."""
+    e = q - p
+    ee = np.sum(e * e, axis=1)
+    t = np.clip(np.sum((c - p) * e, axis=1) / np.where(ee < 1e-24, 1.0, ee), 0.0, 1.0)
+    return np.linalg.norm(p + t[:, None] * e - c, axis=1)
+
+
+def _segment_distances_closed(obs: Obstacle, p: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """Exact distances of segments to a circle (horizontal, as ``point_distances``) or a 2D box:
+    zero where the segment meets the box (slab clipping), else the least of its end points'
+    distances and the box corners' distances to it (two disjoint convex polygons are closest
+    at a vertex of one of them)."""
+    if isinstance(obs, Circle):
+        c = np.asarray(obs.center_m, float)
+        return np.maximum(0.0, _points_to_segments(c, p[:, :2], q[:, :2]) - obs.radius_m)
+    lo, hi = np.asarray(obs.min_m, float), np.asarray(obs.max_m, float)
+    e = q - p
+    flat = np.abs(e) < 1e-12
+    with np.errstate(divide="ignore", invalid="ignore"):
+        u, w = (lo - p) / e, (hi - p) / e
+    u, w = np.where(flat, -np.inf, np.minimum(u, w)), np.where(flat, np.inf, np.maximum(u, w))
+    outside_flat = np.any(flat & ((p < lo) | (p > hi)), axis=1)
+    hit = ~outside_flat & (np.maximum(0.0, np.max(u, axis=1)) <= np.minimum(1.0, np.min(w, axis=1)))
+    best = np.minimum(point_distances(obs, p), point_distances(obs, q))
+    for cx in (lo[0], hi[0]):
+        for cy in (lo[1], hi[1]):
+            best = np.minimum(best, _points_to_segments(np.array([cx, cy]), p, q))
+    return np.where(hit, 0.0, best)
 
 
 def polyline_min_distance(obs: Obstacle, pts: np.ndarray) -> tuple[float, int]:

@@ -19,7 +19,7 @@ import time
 
 import numpy as np
 
-from companion.planning.errors import Infeasible, InvalidInput, Unreachable
+from companion.planning.errors import Infeasible, InvalidInput, SolverTimeout, Unreachable
 from companion.planning.geometry import (
     Box,
     Circle,
@@ -252,14 +252,16 @@ def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: floa
     """Pull the path taut in its homotopy class (elastic band with exact segment checks).
 
     Each interior vertex moves toward its neighbours' midpoint as far as its two segments stay
-    free (bisection); the result is shortcut again. Stops after ``budget_s`` seconds. Only
-    ever shortens the path.
+    free (bisection); the result is shortcut again. Stops after ``budget_s`` seconds (checked
+    per vertex). Only ever shortens the path.
     """
     p = subdivide(path, max_seg_m)
     deadline = time.perf_counter() + budget_s
     for _ in range(rounds):
         moved = 0.0
         for i in range(1, len(p) - 1):
+            if time.perf_counter() > deadline:
+                break
             target = 0.5 * (p[i - 1] + p[i + 1])
             lo_t, hi_t = 0.0, 1.0
             for _ in range(5):  # bisection on the largest free fraction of the move
@@ -284,19 +286,41 @@ _LAW_CACHE: dict[tuple[int, float], tuple] = {}
 
 
 def _law_problem(n: int, dt: float):
-    """1-D min-energy rest-to-rest problem along the arc on the δt grid (Parameters: L, limits)."""
-    import cvxpy as cp
+    """Constant Clarabel data (P, A, cones) of the 1-D min-energy rest-to-rest problem along the
+    arc on the δt grid: x = [s (n+1), v (n+1), a (n)], min Σ a², then s_0 = v_0 = v_n = 0,
+    s_n = L and the dynamics (zero cone), then v ≥ 0, v ≤ v_max, a ≤ a_max, −a ≤ a_max
+    (nonnegative cone); only b depends on L and the limits (``_law_rhs``)."""
+    import clarabel
+    from scipy import sparse
 
     key = (n, round(dt, 12))
     if key not in _LAW_CACHE:
-        length, v_max, a_max = (cp.Parameter(nonneg=True) for _ in range(3))
-        s, v, a = cp.Variable(n + 1), cp.Variable(n + 1), cp.Variable(n)
-        cons = [s[0] == 0, v[0] == 0, s[n] == length, v[n] == 0,
-                s[1:] == s[:-1] + dt * v[:-1] + (dt * dt / 2) * a, v[1:] == v[:-1] + dt * a,
-                v >= 0, v <= v_max, cp.abs(a) <= a_max]
-        prob = cp.Problem(cp.Minimize(cp.sum_squares(a)), cons)
-        _LAW_CACHE[key] = (prob, s, length, v_max, a_max)
+        m = n + 1
+        eye_m, eye_n = sparse.identity(m, format="csr"), sparse.identity(n, format="csr")
+        sel = lambda k, size: sparse.csr_matrix(([1.0], ([0], [k])), shape=(1, size))  # noqa: E731
+        zero_m, zero_n = sparse.csr_matrix((1, m)), sparse.csr_matrix((1, n))
+        shift = sparse.eye(n, m, k=1) - sparse.eye(n, m)  # x_k+1 − x_k
+        first = sparse.eye(n, m)
+        a_mat = sparse.vstack([
+            sparse.hstack([sel(0, m), zero_m, zero_n]), sparse.hstack([zero_m, sel(0, m), zero_n]),
+            sparse.hstack([zero_m, sel(n, m), zero_n]), sparse.hstack([sel(n, m), zero_m, zero_n]),
+            sparse.hstack([shift, -dt * first, -(dt * dt / 2) * eye_n]),
+            sparse.hstack([sparse.csr_matrix((n, m)), shift, -dt * eye_n]),
+            sparse.hstack([sparse.csr_matrix((m, m)), -eye_m, sparse.csr_matrix((m, n))]),
+            sparse.hstack([sparse.csr_matrix((m, m)), eye_m, sparse.csr_matrix((m, n))]),
+            sparse.hstack([sparse.csr_matrix((n, 2 * m)), eye_n]),
+            sparse.hstack([sparse.csr_matrix((n, 2 * m)), -eye_n])]).tocsc()
+        p_mat = sparse.block_diag([sparse.csc_matrix((2 * m, 2 * m)), 2.0 * eye_n],
+                                  format="csc")
+        cones = [clarabel.ZeroConeT(4 + 2 * n), clarabel.NonnegativeConeT(2 * m + 2 * n)]
+        _LAW_CACHE[key] = (p_mat, a_mat, cones)
     return _LAW_CACHE[key]
+
+
+def _law_rhs(n: int, length: float, v_max: float, a_max: float) -> np.ndarray:
+    m = n + 1
+    return np.concatenate([[0.0, 0.0, 0.0, length], np.zeros(2 * n), np.zeros(m),
+                           np.full(m, v_max), np.full(2 * n, a_max)])
 
 
 def time_law(path: np.ndarray, horizon_s: float, dt_s: float, v_max_m_s: float,
@@ -308,7 +332,7 @@ def time_law(path: np.ndarray, horizon_s: float, dt_s: float, v_max_m_s: float,
     Clarabel problem built once per grid. Curvature is ignored here; the corridor problem
     absorbs it. Raises ``Infeasible`` when the path is too long for the horizon and limits.
     """
-    import cvxpy as cp
+    from companion.planning.corridor import clarabel_solve
 
     seg = np.linalg.norm(np.diff(path, axis=0), axis=1)
     if np.any(seg <= 0):
@@ -316,13 +340,17 @@ def time_law(path: np.ndarray, horizon_s: float, dt_s: float, v_max_m_s: float,
     arc = np.concatenate([[0.0], np.cumsum(seg)])
     length = float(arc[-1])
     n = int(round(horizon_s / dt_s))
-    prob, s_var, p_len, p_v, p_a = _law_problem(n, dt_s)
-    p_len.value, p_v.value, p_a.value = length, v_max_m_s, a_max_m_s2
-    prob.solve(solver=cp.CLARABEL, time_limit=float(time_limit_s))
-    if prob.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE) or s_var.value is None:
+    p_mat, a_mat, cones = _law_problem(n, dt_s)
+    sol, status = clarabel_solve(p_mat, np.zeros(p_mat.shape[0]), a_mat,
+                                 _law_rhs(n, length, v_max_m_s, a_max_m_s2), cones,
+                                 time_limit_s)
+    if status == "MaxTime":
+        raise SolverTimeout("Clarabel hit its time limit on the time law",
+                            field="options.time_limit_s")
+    if status not in ("Solved", "AlmostSolved"):
         raise Infeasible(f"path of {length:.2f} m cannot be flown rest-to-rest in {horizon_s} s "
                          "within v_max and a_max", field="horizon_s")
-    s = np.clip(np.maximum.accumulate(s_var.value), 0.0, length)
+    s = np.clip(np.maximum.accumulate(np.asarray(sol.x)[:n + 1]), 0.0, length)
     ref = np.column_stack([np.interp(s, arc, path[:, i]) for i in range(path.shape[1])])
     ref[0], ref[-1] = path[0], path[-1]
     return ref, {"path_length_m": length}

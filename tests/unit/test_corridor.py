@@ -57,12 +57,12 @@ def test_corridor_bounds_hold_and_parameters_are_reused():
     assert np.all(np.linalg.norm(r[0] - ref, axis=1) <= 0.3 + 1e-6)
     mid = 0.5 * (ref[:-1] + ref[1:])
     assert np.all(np.linalg.norm(r[0][:-1] + dt / 2 * v[0][:-1] - mid, axis=1) <= 0.3 + 1e-6)
-    prob = get_problem(1, n, 2, dt, "optacc")
+    prob = get_problem(n, 2, dt, "optacc")
     assert len(corridor._CACHE) <= len(before) + 1
     t0 = time.perf_counter()
     ref2 = line - bump
     r2, *_ = solve_corridor([ref2], [pts], [rad], dt, 2.0, 2.0, "optacc")
-    assert get_problem(1, n, 2, dt, "optacc") is prob  # same compiled problem
+    assert get_problem(n, 2, dt, "optacc") is prob  # same assembled conic data
     assert time.perf_counter() - t0 < 0.5
     assert r2[0][n // 2, 1] < line[n // 2, 1] < r[0][n // 2, 1]
 
