@@ -52,6 +52,7 @@ SCP_ROUNDS = 3  # corridor solves at most, for formations (sequential convexific
 SCP_MIN_GAIN = 0.005  # stop re-linearising once a round improves the cost by less than this
 RECENTER_ROUNDS = 10  # corridor solves at most, one vehicle: each re-centred on the last
 DETOUR_ATTEMPTS = 3  # re-plans of a vehicle around a conflict zone when the corridor fails
+ALTERNATIVE_SWAPS = 2  # before re-planning: other candidates of the conflicting pair tried
 
 
 def _sampling_box(sc: Scenario, spec: VehicleSpec) -> tuple[np.ndarray, np.ndarray]:
@@ -64,12 +65,14 @@ def _sampling_box(sc: Scenario, spec: VehicleSpec) -> tuple[np.ndarray, np.ndarr
 def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
                     previous: list[np.ndarray] | None = None):
     """IRRT* paths + time law per vehicle; returns references, obstacle radius caps per step
-    (exact chord clearance − safety, m) and info. ``detours[i]`` are extra obstacles that only
-    vehicle i's path avoids (conflict zones); vehicles without new detours keep ``previous``."""
+    (exact chord clearance − safety, m), info, and per vehicle the other usable candidates
+    (reference, caps, length), cheapest first (empty for reused vehicles). ``detours[i]`` are
+    extra obstacles that only vehicle i's path avoids (conflict zones); vehicles without new
+    detours keep ``previous``."""
     base, safety = continuous_equivalent(sc)
     clearance = safety + sc.options.irrt_margin_m
     detours = detours or {}
-    refs, caps, lengths = [], [], []
+    refs, caps, lengths, alts = [], [], [], []
     for i, spec in enumerate(sc.vehicles):
         lo, hi = _sampling_box(sc, spec)
         if previous is not None and i not in detours:
@@ -77,6 +80,7 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
             refs.append(ref)
             caps.append(obstacle_caps(sc, ref))
             lengths.append(float(np.sum(np.linalg.norm(np.diff(ref, axis=0), axis=1))))
+            alts.append([])
             continue
         obstacles = base + detours.get(i, ())
         clearance = _irrt_clearance(base, safety, sc.options.irrt_margin_m, spec)
@@ -84,11 +88,12 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
                               sc.options.irrt_time_s, sc.options.seed,
                               min(sc.options.irrt_max_time_s, sc.options.time_limit_s))
         paths = _distinct([path] + side_candidates(spec.start, spec.goal, obstacles, clearance))
-        ref, cap, length = _cheapest_reference(sc, spec, paths)
+        (ref, cap, length), *rest = _ranked_references(sc, spec, paths)
         refs.append(ref)
         caps.append(cap)
         lengths.append(length)
-    return refs, caps, {"reference_length_m": lengths}
+        alts.append(rest)
+    return refs, caps, {"reference_length_m": lengths}, alts
 
 
 def _irrt_clearance(obstacles, safety_m: float, margin_m: float, spec: VehicleSpec) -> float:
@@ -119,10 +124,11 @@ def _distinct(paths: list[np.ndarray], tol_m: float = 0.25) -> list[np.ndarray]:
     return kept
 
 
-def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]):
-    """Time-law references of candidate paths; the one whose single-vehicle corridor problem is
-    cheapest (a few ms each) wins. Raises the first candidate's error if none is usable."""
-    best, first_error = None, None
+def _ranked_references(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]):
+    """Time-law references (reference, caps, length) of the usable candidate paths, cheapest
+    single-vehicle corridor problem (a few ms each) first. Raises the first candidate's error
+    if none is usable."""
+    ranked, first_error = [], None
     for path in paths:
         try:
             ref, law = time_law(path, sc.horizon_s, sc.dt_s, sc.limits.v_max_m_s,
@@ -133,7 +139,7 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
                 raise Infeasible(f"vehicle {spec.id}: reference chord at t={k * sc.dt_s:.2f} s"
                                  " leaves no corridor (use a smaller dt_s)", field="dt_s")
             if len(paths) == 1:
-                return ref, cap, law["path_length_m"]
+                return [(ref, cap, law["path_length_m"])]
             rad = np.minimum(sc.options.corridor_m, cap)
             *_, obj = solve_corridor([ref], [_point_radii(rad)], [_mid_radii(sc, rad)], sc.dt_s,
                                      sc.limits.v_max_m_s, sc.limits.a_max_m_s2,
@@ -142,11 +148,10 @@ def _cheapest_reference(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray]
         except (Infeasible, Unreachable) as exc:
             first_error = first_error or exc
             continue
-        if best is None or obj < best[0]:
-            best = (obj, ref, cap, law["path_length_m"])
-    if best is None:
+        ranked.append((obj, len(ranked), (ref, cap, law["path_length_m"])))
+    if not ranked:
         raise first_error
-    return best[1:]
+    return [x[2] for x in sorted(ranked)]
 
 
 def obstacle_caps(sc: Scenario, ref: np.ndarray) -> np.ndarray:
@@ -199,19 +204,27 @@ def plan_irrtopt(sc: Scenario) -> PlanResult:
     n = len(sc.vehicles)
     pairs = tuple((i, j) for i in range(n) for j in range(i + 1, n))
     detours: dict[int, tuple] = {}
-    refs, caps, info = plan_references(sc)
-    first_error = None
+    refs, caps, info, alts = plan_references(sc)
+    first_error, swaps = None, 0
     for attempt in range(DETOUR_ATTEMPTS + 1):
-        try:
-            result = _solve_formation(sc, refs, caps, pairs, info, t0)
-        except Infeasible as exc:
-            first_error = first_error or exc
+        while True:  # the other candidates of the conflicting pair first: no re-planning
+            try:
+                result = _solve_formation(sc, refs, caps, pairs, info, t0)
+                break
+            except Infeasible as exc:
+                first_error = first_error or exc
+                if not pairs or swaps == ALTERNATIVE_SWAPS or \
+                        not _swap_alternative(sc, refs, caps, info, alts):
+                    result = None
+                    break
+                swaps += 1
+        if result is None:
             if not pairs or attempt == DETOUR_ATTEMPTS:
                 raise first_error from None
             for veh, obs in _detour_options(sc, refs):  # try the later vehicle, then the other
                 trial = {**detours, veh: detours.get(veh, ()) + (obs,)}
                 try:
-                    refs, caps, info = plan_references(sc, {veh: trial[veh]}, refs)
+                    refs, caps, info, alts = plan_references(sc, {veh: trial[veh]}, refs)
                 except (Infeasible, Unreachable):
                     continue
                 detours = trial
@@ -220,8 +233,32 @@ def plan_irrtopt(sc: Scenario) -> PlanResult:
                 raise first_error from None  # no usable detour: report the conflict
             continue
         result.info["detours"] = sum(len(x) for x in detours.values())
+        result.info["candidate_swaps"] = swaps
         return result
     raise AssertionError("unreachable")
+
+
+def _closest_pair(refs: list[np.ndarray]) -> tuple[float, int, int, int]:
+    """(distance m, i, j, step) of the closest approach of two references, i < j."""
+    best = None
+    for i in range(len(refs)):
+        for j in range(i + 1, len(refs)):
+            d = np.linalg.norm(refs[i] - refs[j], axis=1)
+            k = int(np.argmin(d))
+            if best is None or d[k] < best[0]:
+                best = (float(d[k]), i, j, k)
+    return best
+
+
+def _swap_alternative(sc: Scenario, refs, caps, info, alts) -> bool:
+    """Replace, in place, the reference of one vehicle of the closest pair (the later index
+    first) by its next cheapest candidate (another homotopy class); False if neither has one."""
+    _, i, j, _ = _closest_pair(refs)
+    for v in (j, i):
+        if alts[v]:
+            refs[v], caps[v], info["reference_length_m"][v] = alts[v].pop(0)
+            return True
+    return False
 
 
 def _detour_options(sc: Scenario, refs: list[np.ndarray]) -> list[tuple[int, object]]:
@@ -229,14 +266,7 @@ def _detour_options(sc: Scenario, refs: list[np.ndarray]) -> list[tuple[int, obj
     to be avoided by one vehicle of that pair (the later index first). A disc in 2D, a vertical
     cylinder of ± 2 separations in 3D; options whose start or goal lies inside are dropped."""
     sep = float(sc.separation_m or 0.0)
-    best = None
-    for i in range(len(refs)):
-        for j in range(i + 1, len(refs)):
-            d = np.linalg.norm(refs[i] - refs[j], axis=1)
-            k = int(np.argmin(d))
-            if best is None or d[k] < best[0]:
-                best = (d[k], i, j, k)
-    _, i, j, k = best
+    _, i, j, k = _closest_pair(refs)
     c = 0.5 * (refs[i][k] + refs[j][k])
     obs = Circle((float(c[0]), float(c[1])), sep) if sc.dim == 2 else \
         Cylinder((float(c[0]), float(c[1])), sep, float(c[2]) - 2 * sep, float(c[2]) + 2 * sep)
