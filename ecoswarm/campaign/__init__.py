@@ -1,0 +1,1 @@
+"""Campaigns: many planned and flown missions as one study, on Dask (issue 14)."""
