@@ -49,7 +49,7 @@ class FarmError(ValueError):
         where = " ".join(p for p in (f"sensor {sensor!r}" if sensor else "",
                                      f"field {field!r}" if field else "") if p)
         super().__init__(f"{where}: {message}" if where else message)
-        self.sensor, self.field = sensor, field
+        self.sensor, self.field, self.reason = sensor, field, message
 
 
 @dataclass(frozen=True, slots=True)
@@ -181,7 +181,7 @@ def load_farm(path: str | Path) -> Farm:
     try:
         return farm_from_mapping(raw)
     except FarmError as exc:
-        raise FarmError(f"{p}: {exc}", exc.sensor, exc.field) from exc
+        raise FarmError(f"{exc.reason} (in {p})", exc.sensor, exc.field) from exc
 
 
 def farm_to_mapping(farm: Farm) -> dict[str, Any]:
