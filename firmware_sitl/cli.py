@@ -19,6 +19,7 @@ from pathlib import Path
 
 import pymap3d
 
+from ecoswarm_common.farm import FarmError, load_farm
 from ecoswarm_common.keys import KeyStore
 from ecoswarm_common.link_uri import LinkError
 from firmware_sitl.mavlink.endpoint import VehicleEndpoint
@@ -106,6 +107,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--no-noise", action="store_true", help="ideal sensors")
     p.add_argument("--gps", default=None, metavar="RECEIVER",
                    help="GPS receiver from the airframe file: neo_m8 (fitted) or zed_f9p_rtk")
+    p.add_argument("--farm", type=Path, default=None, metavar="FILE",
+                   help="ground sensors (TOML or JSON, ecoswarm_common.farm) the vehicles "
+                        "collect from; all instances share one progress per sensor")
     p.add_argument("--duration", type=float, default=None, help="stop after this sim time (s)")
     p.add_argument("--ready-file", type=Path, default=None, help="write the ports here (JSON)")
     p.add_argument("--log-level", default="WARNING", help="Python logging level (WARNING)")
@@ -148,9 +152,15 @@ def _stored_key(store: KeyStore, sysid: int) -> bytes:
 
 def _build(args: argparse.Namespace) -> list[VehicleEndpoint]:
     from firmware_sitl.airframe import AirframeError
+    from firmware_sitl.farm_world import FarmWorld
     from firmware_sitl.vehicle import Vehicle, VehicleConfig
 
     home = _home(args.home)
+    try:
+        farm = load_farm(args.farm) if args.farm is not None else None
+    except FarmError as exc:
+        raise CliError(f"--farm {exc}") from None
+    world = FarmWorld(farm, home.altitude_amsl_m) if farm is not None else None
     overrides = [_param(t) for t in args.param]
     shared_key = parse_key(args.signing_key) if args.signing_key else None
     store = _key_store(args)
@@ -166,7 +176,8 @@ def _build(args: argparse.Namespace) -> list[VehicleEndpoint]:
             vehicle = Vehicle(VehicleConfig(sysid=sysid, home=_east_of(home, i * args.spacing),
                                             seed=args.seed + i,
                                             noise=not args.no_noise, params_path=params_path,
-                                            gps_receiver=args.gps))
+                                            gps_receiver=args.gps, farm=farm),
+                              farm_world=world)
         except AirframeError as exc:
             raise CliError(f"--gps: {exc}") from None
         for name, value in overrides:

@@ -22,6 +22,7 @@ from pathlib import Path
 
 import pymap3d
 
+from ecoswarm_common.farm import Farm
 from firmware_sitl import kernels, motors, rigid_body, step_kernels
 from firmware_sitl.airframe import load_airframe
 from firmware_sitl.commands import VehicleCommands
@@ -35,6 +36,7 @@ from firmware_sitl.control import (
 )
 from firmware_sitl.estimator import Estimator, NavEstimate, nav_estimate
 from firmware_sitl.failsafe import FailsafeInputs, FailsafeLatch, check, horizontal_distance_m
+from firmware_sitl.farm_world import FarmCollector, FarmWorld
 from firmware_sitl.fence import FenceGeometry
 from firmware_sitl.gains import GainSet, load_gains
 from firmware_sitl.geodesy import NedToGeodetic
@@ -61,6 +63,7 @@ from firmware_sitl.wind import Wind, WindSettings
 
 DEFAULT_HOME = GeoPoint(44.418163, 26.086555, 80.0)  # thesis table 5.1 GPS-hold point
 SLOW_CHECKS_EVERY = 25  # failsafes, fence, land detector run at 10 Hz
+FARM_EVERY = SLOW_CHECKS_EVERY  # sensors upload over 0.1 s steps at the true position
 BATTERY_EVERY = step_kernels.BATTERY_EVERY  # the battery integrates the power at the mean
 # rotor thrusts every 20 ms
 _sense, _truth, _act = step_kernels.sense_in, step_kernels.truth_in, step_kernels.act_in
@@ -80,6 +83,8 @@ class VehicleConfig:
     gps_receiver: str | None = None  # one of the airframe's [gps.NAME]; None: the fitted one
     gains: str = "spirala"  # the flight set; "linie" is the thesis line set (yaw zeta 0.025)
     initial_yaw_rad: float = 0.0
+    farm: Farm | None = None  # ground sensors to collect from (farm_world.py); None: none
+
 
 
 class _Constant:
@@ -102,7 +107,11 @@ class Vehicle:
     STEP_S = 0.004
     gains, limits, rotors, body, power_model, _lag = (_Constant() for _ in range(6))
 
-    def __init__(self, cfg: VehicleConfig = VehicleConfig()) -> None:
+    def __init__(self, cfg: VehicleConfig = VehicleConfig(),
+                 farm_world: FarmWorld | None = None) -> None:
+        """``farm_world``: the sensors' progress shared with the other vehicles of the process
+        (it must hold ``cfg.farm`` if both are given); None with ``cfg.farm``: a world of this
+        vehicle's own, on the ground at its home altitude."""
         self.cfg = cfg
         self._consts = None  # (control array, body array): _constants
         # true state, rotors, wind, contact: step_kernels' array (the properties below read
@@ -151,6 +160,19 @@ class Vehicle:
         self._events: list[VehicleEvent] = []
         self.est: NavEstimate = self.estimator.estimate()
         self.commands = VehicleCommands(self)
+        self.farm_world, self.farm = self._farm_collector(cfg, farm_world)
+
+    @staticmethod
+    def _farm_collector(cfg: VehicleConfig, world: FarmWorld | None
+                        ) -> tuple[FarmWorld | None, FarmCollector | None]:
+        if world is None:
+            if cfg.farm is None:
+                return None, None
+            world = FarmWorld(cfg.farm, cfg.home.altitude_amsl_m)
+        elif cfg.farm is not None and cfg.farm != world.farm:
+            raise ValueError(f"sysid {cfg.sysid}: VehicleConfig.farm {cfg.farm.name!r} is not "
+                             f"the shared world's farm {world.farm.name!r}")
+        return world, world.collector(cfg.home, cfg.sysid)
 
     # -- the state in step_kernels' array, as tuples of floats ----
     @property
@@ -273,6 +295,18 @@ class Vehicle:
             self.battery.integrate(v.item(_V_POWER), BATTERY_EVERY * dt)
         if self.steps % SLOW_CHECKS_EVERY == 0:
             self._slow_checks(est)
+        if self.farm is not None and self.steps % FARM_EVERY == 0:
+            self._collect(FARM_EVERY * dt)
+
+    def _collect(self, dt_s: float) -> None:
+        """Upload ``dt_s`` seconds from the sensors in range of the true position; a sensor
+        this vehicle completes is announced (INFO)."""
+        farm = self.farm
+        x = self._v[:3].tolist()
+        farm.step((x[0], x[1], x[2]), dt_s)
+        for i in farm.drain_completed():
+            s = farm.world.progress[i].sensor
+            self.emit(Severity.INFO, f"Sensor {s.name} collected: {s.data_kb:g} kB")
 
     def _hand_fix(self, fix: GpsFix) -> None:
         """The fix's numbers into the state array, for step_kernels.sense's GPS correction."""

@@ -19,6 +19,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 from firmware_sitl.mavlink import setpoints as sp
 from firmware_sitl.mavlink.channel import Channel
 from firmware_sitl.mavlink.commands import CommandService
+from firmware_sitl.mavlink.farm_report import FarmReporter
 from firmware_sitl.mavlink.framing import Packed
 from firmware_sitl.mavlink.missions import MissionService, MissionStore, fence_store
 from firmware_sitl.mavlink.param_service import ParamService, ftp_nak
@@ -77,6 +78,8 @@ class VehicleEndpoint:
         self._rally: tuple[MissionItem, ...] = ()
         self.errors = 0
         v = vehicle
+        farm = getattr(v, "farm", None)  # the vehicle's FarmCollector, if it flies a farm
+        self.farm_reporter = FarmReporter(farm) if farm is not None else None
         self.params = ParamService(v.params, self._say)
         self.commands = CommandService(self)
         self.missions = MissionService(
@@ -208,6 +211,9 @@ class VehicleEndpoint:
                 msg = self._encode(ENCODERS[msg_id], tel, facts)  # type: ignore[arg-type]
                 if msg is not None:
                     ch.send(msg)
+        if self.farm_reporter is not None and self._channels:
+            for packed in self.farm_reporter.due(now):
+                self.broadcast(packed)
         for event in self.vehicle.drain_events():
             if isinstance(event, StatusText):
                 self.broadcast_text(event.text, int(event.severity))
