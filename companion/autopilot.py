@@ -20,6 +20,7 @@ from pymavlink.dialects.v20 import ardupilotmega as mavlink2
 
 from companion.clock import Clock
 from companion.router import COMPANION_COMPID, Router
+from ecoswarm_common.sensor_report import SensorReports
 from ecoswarm_common.signing import configure_outgoing, refresh_timestamp
 
 M = mavlink2
@@ -84,6 +85,7 @@ class Autopilot:
         self._boot_s: float | None = None  # newest time_boot_ms seen (vehicle time, s)
         self._boot_recv_s = 0.0  # companion time it arrived
         self._vt_last = -math.inf
+        self.sensors = SensorReports()  # farm sensors' collected volume (NAMED_VALUE_FLOAT)
 
     # -- identity and state -----------------------------------------------------------------
     @property
@@ -131,6 +133,7 @@ class Autopilot:
             "energy_wh": self.energy_wh,
             "gps_fix": gps.fix_type if gps else None,
             "last_text": self.texts[-1][2] if self.texts else None,
+            "sensors": self.sensors.rows(),
         }
 
     # -- receive (reader thread) -------------------------------------------------------------
@@ -188,6 +191,9 @@ class Autopilot:
                     self._cond.notify_all()
         elif kind == "BATTERY_STATUS":
             self._on_battery(msg)
+        elif kind == "NAMED_VALUE_FLOAT":
+            if msg.get_srcComponent() == 1 and msg.get_srcSystem() == self.sysid:
+                self.sensors.fold(msg.name, float(msg.value))
         elif kind == "GLOBAL_POSITION_INT":
             self._gpi_by_ms = {msg.time_boot_ms: msg}
         elif kind == "LOCAL_POSITION_NED":

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import re
+from collections.abc import Mapping
 from dataclasses import dataclass
 
 KINDS = {"D": "data_kb", "C": "collected_kb", "V": "by_vehicle_kb"}
@@ -76,6 +77,41 @@ class SensorReports:
         self.by_index[index] = SensorReport(index, **fields)
         return True
 
+    def reports(self) -> list[SensorReport]:
+        """Every reported sensor, by index (a copy: safe while another thread folds)."""
+        snapshot = dict(self.by_index)  # one C-level copy under the GIL
+        return [snapshot[i] for i in sorted(snapshot)]
+
     def rows(self) -> list[dict]:
         """Every reported sensor as a dict, by index."""
-        return [self.by_index[i].as_dict() for i in sorted(self.by_index)]
+        return [r.as_dict() for r in self.reports()]
+
+
+def farm_progress(by_sysid: Mapping[int, SensorReports]) -> dict:
+    """Every vehicle's reports as one view: per sensor the largest total any vehicle reported
+    (vehicles of one SITL process report the same shared total; the largest is the newest),
+    what each vehicle says it collected, and the sums over the sensors whose data are known."""
+    merged: dict[int, dict] = {}
+    for sysid in sorted(by_sysid):
+        for r in by_sysid[sysid].reports():
+            i = r.index
+            row = merged.setdefault(i, {"index": i, "data_kb": None, "collected_kb": None,
+                                        "remaining_kb": None, "by_sysid_kb": {}})
+            if r.data_kb is not None:
+                row["data_kb"] = r.data_kb
+            if r.collected_kb is not None:
+                row["collected_kb"] = max(row["collected_kb"] or 0.0, r.collected_kb)
+            if r.by_vehicle_kb is not None:
+                row["by_sysid_kb"][str(sysid)] = r.by_vehicle_kb
+    sensors = [merged[i] for i in sorted(merged)]
+    data = collected = 0.0
+    complete = 0
+    for row in sensors:
+        if row["data_kb"] is None:
+            continue
+        got = min(row["collected_kb"] or 0.0, row["data_kb"])
+        row["remaining_kb"] = row["data_kb"] - got
+        data, collected = data + row["data_kb"], collected + got
+        complete += row["remaining_kb"] <= 1e-9 * row["data_kb"]
+    return {"sensors": sensors, "data_kb": data, "collected_kb": collected,
+            "complete": complete, "fraction": collected / data if data > 0 else None}

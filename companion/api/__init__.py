@@ -11,6 +11,7 @@ from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 
 from companion.api.auth import TokenRequired, resolve_api_token
+from companion.api.farm import router as farm_router
 from companion.api.health import router as health_router
 from companion.api.missions import missions, plans
 from companion.geo import GeoError
@@ -45,6 +46,7 @@ def create_app(service: CompanionService, api_token: str | None = None) -> FastA
     app.include_router(health_router)  # /health public, /vehicles need the token
     app.include_router(plans, dependencies=[TokenRequired])
     app.include_router(missions, dependencies=[TokenRequired])
+    app.include_router(farm_router)
 
     @app.exception_handler(RequestValidationError)
     async def validation_error(request: Request, exc: RequestValidationError) -> JSONResponse:

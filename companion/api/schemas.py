@@ -11,6 +11,7 @@ from typing import Literal
 
 from pydantic import BaseModel, Field
 
+from companion.farm_schema import SensorOut
 from companion.mission.schema import (
     BoxObstacle,
     CircleObstacle,
@@ -94,3 +95,4 @@ class VehicleOut(BaseModel):
     energy_wh: float | None
     gps_fix: int | None
     last_text: str | None
+    sensors: list[SensorOut] = []  # farm collection reports (docs/sitl.md "Farm")

@@ -5,6 +5,7 @@ from fastapi import APIRouter
 from gcs.api.routes import (
     auth,
     execution,
+    farm,
     files,
     flights,
     health,
@@ -18,5 +19,5 @@ from gcs.api.routes import signing as signing_routes
 
 api_router = APIRouter()
 for r in (health, auth, users, vehicles, files, missions, execution, plans, flights, ws,
-          signing_routes):
+          signing_routes, farm):
     api_router.include_router(r.router)

@@ -6,6 +6,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field
 
+from companion.farm_schema import SensorOut
 from gcs.schemas.mission import Lat, Lon
 
 FLIGHT_MODES = ("STABILIZE", "ALT_HOLD", "LOITER", "POSHOLD", "GUIDED", "AUTO", "RTL", "LAND",
@@ -45,6 +46,7 @@ class VehicleOut(BaseModel):
     # MAVLink signing: {"enabled": bool, "fingerprint": "1a2b3c4d" | None,
     #                   "rejected": {"unsigned": n, "bad_signature": n, "replay": n}}
     signing: dict | None = None
+    sensors: list[SensorOut] = []  # farm collection reports (NAMED_VALUE_FLOAT SD_/SC_/SV_i)
 
 
 class _Cmd(BaseModel):

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import ardupilotmega as M
 
+from ecoswarm_common.sensor_report import SensorReports
+
 ACM_MODES: dict[int, str] = dict(mavutil.mode_mapping_acm)  # number -> name
 SYSTEM_STATUS = {M.MAV_STATE_UNINIT: "UNINIT", M.MAV_STATE_BOOT: "BOOT",
                  M.MAV_STATE_CALIBRATING: "CALIBRATING", M.MAV_STATE_STANDBY: "STANDBY",
@@ -54,6 +56,8 @@ class VehicleState:
     alert_id: int = 0  # increments on each STATUSTEXT of severity WARNING or worse
     alert: str | None = None
     _last_power_t: float | None = None
+    # farm sensors' collected volume, as the vehicle reports it (ecoswarm_common.sensor_report)
+    sensors: SensorReports = field(default_factory=SensorReports)
     # sysid -> {"enabled", "fingerprint", "rejected": {reason: count}} (the hub's signing view)
     signing_view: Callable[[int], dict] | None = field(default=None, repr=False)
 
@@ -91,6 +95,7 @@ class VehicleState:
             "mission_count": self.mission_count, "landed_state": self.landed_state,
             "time_boot_ms": self.time_boot_ms, "home": self.home,
             "messages": list(self.messages), "alert_id": self.alert_id, "alert": self.alert,
+            "sensors": self.sensors.rows(),
             "signing": self.signing_view(self.sysid) if self.signing_view else
             {"enabled": False, "fingerprint": None, "rejected": {}},
         }
@@ -191,10 +196,15 @@ def _statustext(s: VehicleState, m, now: float) -> bool:
     return True
 
 
+def _named_value_float(s: VehicleState, m, now: float) -> bool:
+    s.sensors.fold(m.name, float(m.value))
+    return False  # the next snapshot carries it (reports come at 1-2 Hz)
+
+
 _HANDLERS = {
     "HEARTBEAT": _heartbeat, "GLOBAL_POSITION_INT": _global_position, "VFR_HUD": _vfr_hud,
     "ATTITUDE": _attitude, "SYS_STATUS": _sys_status, "BATTERY_STATUS": _battery_status,
     "GPS_RAW_INT": _gps_raw, "MISSION_CURRENT": _mission_current,
     "MISSION_ITEM_REACHED": _item_reached, "EXTENDED_SYS_STATE": _ext_state,
-    "HOME_POSITION": _home, "STATUSTEXT": _statustext,
+    "HOME_POSITION": _home, "STATUSTEXT": _statustext, "NAMED_VALUE_FLOAT": _named_value_float,
 }
