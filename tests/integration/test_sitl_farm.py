@@ -188,3 +188,58 @@ def test_two_instances_share_a_sensor_through_the_companion(sitl_factory, tmp_pa
                        for v in vs)
     finally:
         gcs.close()
+
+
+def test_mavproxy_shows_the_reports(sitl_factory, tmp_path: Path) -> None:
+    """MAVProxy (PyPI) prints NAMED_VALUE_FLOAT out of the box (`watch`): a vehicle on the
+    ground 10 m from a sensor collects its 300 kB, and MAVProxy shows the total."""
+    from firmware_sitl.testing import MavProxy
+
+    farm = farm_file(tmp_path, [("S1", 0.0, 10.0, 300.0, 30.0)])
+    sitl = sitl_factory(instances=1, speedup=SPEEDUP, params={"FS_GCS_ENABLE": 0},
+                        extra_args=["--farm", str(farm)])
+    mp = MavProxy(sitl[0].mavproxy_master, tmp_path)
+    try:
+        mp.expect(r"Received (\d+) parameters", 30.0)
+        mp.send("watch NAMED_VALUE_FLOAT")
+        mp.expect(r"name : SD_0, value : 300\.0", 30.0)
+        mp.expect(r"name : SC_0, value : 300\.0", 60.0)
+    finally:
+        mp.close()
+
+
+def test_mavsdk_sees_the_reports(sitl_factory, tmp_path: Path) -> None:
+    """MAVSDK (PyPI, C++ core) has no named-value plugin, but its MavlinkDirect plugin
+    subscribes to NAMED_VALUE_FLOAT by name and hands over the fields as JSON."""
+    mavsdk = pytest.importorskip("mavsdk")
+    from mavsdk.plugins.mavlink_direct import MavlinkDirect
+
+    farm = farm_file(tmp_path, [("S1", 0.0, 10.0, 300.0, 30.0)])
+    sitl = sitl_factory(instances=1, speedup=SPEEDUP, params={"FS_GCS_ENABLE": 0},
+                        extra_args=["--farm", str(farm)])
+    sdk = mavsdk.Mavsdk(mavsdk.Configuration.create_with_component_type(
+        mavsdk.ComponentType.GROUND_STATION))
+    got: dict[str, float] = {}
+    lock = threading.Lock()
+
+    def on_message(msg, _user) -> None:  # MAVSDK's thread
+        fields = json.loads(msg.fields_json)
+        with lock:
+            got[fields["name"]] = float(fields["value"])
+
+    try:
+        sdk.add_any_connection(sitl[0].mavsdk_url)
+        system = sdk.first_autopilot(10.0)
+        assert system is not None, "MAVSDK did not discover the autopilot"
+        direct = MavlinkDirect(system)
+        handle = direct.subscribe_message("NAMED_VALUE_FLOAT", on_message)
+
+        def total() -> bool:
+            with lock:
+                return got.get("SD_0") == 300.0 and got.get("SC_0", 0.0) >= 300.0 - 1e-3
+
+        wait_for(total, 60.0, "MAVSDK sees SC_0 reach 300 kB")
+        direct.unsubscribe_message(handle)
+        direct.destroy()
+    finally:
+        sdk.destroy()
