@@ -1,6 +1,7 @@
 // Wiring: configuration, map, editor, plots, log-in, then telemetry and the mission actions.
 import { api, download } from './api.js';
 import { initAuth } from './auth.js';
+import { initFarm } from './farm.js';
 import { clearErrors, showError, showInfo } from './errors.js';
 import { initMap, showPath, replayTrack, vehicleColour } from './map.js';
 import { editor, initEditor, missionBody, loadMission, mergeParsed, clearMission } from './mission.js';
@@ -21,6 +22,7 @@ async function boot() {
   initMap(config);
   initSelection(); // the remembered vehicle before the editor draws its route
   initEditor();
+  initFarm();
   initPlots();
   startPlotLoop(plotVehicle);
   telemetry.onVehicle(addSample);

@@ -18,6 +18,7 @@ export const editor = {
   get missionId() { return state.id; },
   set missionId(v) { state.id = v; },
   get waypoints() { return state.waypoints; },
+  get sensors() { return state.sensors; },
   onChange(fn) { changeHandlers.push(fn); },
 };
 
