@@ -10,9 +10,10 @@ Each vehicle gets a ``FarmCollector`` (``world.collector(origin, sysid)``): the 
 positions in that vehicle's local NED frame (pymap3d, the SITL's geodesy, once), on the ground
 at the world's ground altitude (the vehicles' home altitude). Its ``step`` takes the vehicle's
 true position and a time step and calls ``ecoswarm_common.farm.collect`` with the true slant
-distances of the sensors in range. It is cheap: the candidates (sensors whose disk could be
-within ``REACH_MARGIN_M`` of the vehicle) are chosen with one numpy pass and kept until the
-vehicle has moved ``REACH_MARGIN_M`` horizontally; only those are measured each step.
+distances of the sensors in range. It is cheap: the candidates (sensors not yet complete whose
+disk could be within ``REACH_MARGIN_M`` of the vehicle) are chosen with one numpy pass over
+every sensor and kept until the vehicle has moved ``REACH_MARGIN_M`` horizontally; only those
+few are measured each step, in plain Python (cheaper than numpy calls for a handful).
 """
 
 from __future__ import annotations
@@ -66,13 +67,21 @@ class FarmCollector:
         self.sensors_ned_m = sensors_ned_m  # (n, 3), down positive, ground at home altitude
         self.sysid = sysid
         self._near_at: tuple[float, float] | None = None
-        self._near = np.empty(0, dtype=np.intp)
+        # the candidates as plain tuples (index, north, east, down, range², progress): a few
+        # sensors, for which Python arithmetic is cheaper than numpy calls
+        self._near: list[tuple[int, float, float, float, float, SensorProgress]] = []
         self.completed: list[int] = []  # sensor indices this vehicle finished (drained)
 
     def _choose_near(self, north_m: float, east_m: float) -> None:
+        """The sensors not yet complete whose disk may come within REACH_MARGIN_M (numpy, over
+        every sensor)."""
         d = self.sensors_ned_m[:, :2] - (north_m, east_m)
         horizontal = np.hypot(d[:, 0], d[:, 1])
-        self._near = np.flatnonzero(horizontal < self.world.range_m + REACH_MARGIN_M)
+        progress = self.world.progress
+        self._near = [(i, *self.sensors_ned_m[i].tolist(), progress[i].sensor.range_m ** 2,
+                       progress[i]) for i in np.flatnonzero(
+                           horizontal < self.world.range_m + REACH_MARGIN_M).tolist()
+                      if not progress[i].complete]
         self._near_at = (north_m, east_m)
 
     def slant_m(self, position_ned_m: tuple[float, float, float]) -> np.ndarray:
@@ -81,24 +90,21 @@ class FarmCollector:
 
     def step(self, position_ned_m: tuple[float, float, float], dt_s: float) -> float:
         """Upload ``dt_s`` seconds at the vehicle's true position; the kB collected."""
-        n, e, _ = position_ned_m
+        n, e, d = position_ned_m
         at = self._near_at
-        if at is None or math.hypot(n - at[0], e - at[1]) > REACH_MARGIN_M:
+        if at is None or (n - at[0]) ** 2 + (e - at[1]) ** 2 > REACH_MARGIN_M ** 2:
             self._choose_near(n, e)
-        near = self._near
-        if near.size == 0:
-            return 0.0
-        slant = np.sqrt(((self.sensors_ned_m[near] - position_ned_m) ** 2).sum(axis=1))
-        inside = slant <= self.world.range_m[near]
-        if not inside.any():
-            return 0.0
-        progress = self.world.progress
-        todo = [(i, d) for i, d in zip(near[inside].tolist(), slant[inside].tolist(),
-                                       strict=True) if not progress[i].complete]
+        todo: list[tuple[int, SensorProgress]] = []
+        slants: list[float] = []
+        for i, sn, se, sd, r2, prog in self._near:
+            s2 = (n - sn) ** 2 + (e - se) ** 2 + (d - sd) ** 2
+            if s2 <= r2 and prog.collected_kb < prog.sensor.data_kb:  # collect() checks the rest
+                todo.append((i, prog))
+                slants.append(math.sqrt(s2))
         if not todo:
             return 0.0
-        got = collect([progress[i] for i, _ in todo], [d for _, d in todo], dt_s, self.sysid)
-        self.completed.extend(i for i, _ in todo if progress[i].complete)
+        got = collect([p for _, p in todo], slants, dt_s, self.sysid)
+        self.completed.extend(i for i, p in todo if p.complete)
         return got
 
     def drain_completed(self) -> list[int]:

@@ -45,7 +45,7 @@ def test_linear_falloff_and_the_candidate_margin():
     world = FarmWorld(Farm("f", (s,)), DEFAULT_HOME.altitude_amsl_m)
     c = world.collector(DEFAULT_HOME, 1)
     assert c.step((0.0, 0.0, -10.0), 1.0) == 0.0  # far: not even a candidate
-    assert c._near.size == 0
+    assert c._near == []
     # fly towards it in steps shorter than the margin: the candidates are re-chosen on the way
     got = [c.step((n, 0.0, 0.0), 1.0) for n in range(0, 301, int(REACH_MARGIN_M // 2))]
     assert got[-1] == pytest.approx(10.0, abs=1e-2)  # at the sensor (the ground curves 7 mm)
