@@ -10,7 +10,8 @@ from __future__ import annotations
 import time
 from collections.abc import Callable, Sequence
 
-from firmware_sitl.vehicle import Vehicle
+from firmware_sitl.farm_world import FarmWorld
+from firmware_sitl.vehicle import Vehicle, VehicleConfig
 
 
 class Pacer:
@@ -46,10 +47,24 @@ class Pacer:
 
 
 class Fleet:
-    """Several vehicles in one process, stepped in lockstep (same simulated time)."""
+    """Several vehicles in one process, stepped in lockstep (same simulated time); those over
+    a farm share its ``farm_world`` (each sensor's data collected once, by whoever is first
+    in range; within a step, in the order of ``vehicles``)."""
 
-    def __init__(self, vehicles: Sequence[Vehicle]) -> None:
+    def __init__(self, vehicles: Sequence[Vehicle], farm_world: FarmWorld | None = None) -> None:
         self.vehicles = list(vehicles)
+        self.farm_world = farm_world
+
+    @classmethod
+    def of(cls, configs: Sequence[VehicleConfig]) -> Fleet:
+        """Vehicles for ``configs``; with a farm (the same in every config), one FarmWorld on
+        the ground at the first vehicle's home altitude, shared by all."""
+        farms = {c.farm for c in configs}
+        if len(farms) > 1:
+            raise ValueError("the vehicles of one fleet fly one farm (or none)")
+        farm = farms.pop() if farms else None
+        world = FarmWorld(farm, configs[0].home.altitude_amsl_m) if farm is not None else None
+        return cls([Vehicle(c, farm_world=world) for c in configs], world)
 
     @property
     def time_s(self) -> float:

@@ -234,3 +234,11 @@ def test_health_names_a_link_that_cannot_come_up(tmp_path: Path) -> None:
                     break
                 time.sleep(0.05)
     assert link["uri"] == uri and not link["up"] and "Address already in use" in link["error"]
+
+
+def test_farm_progress_needs_a_viewer_and_starts_empty(client: TestClient, admin: dict) -> None:
+    assert client.get("/api/v1/farm/progress").status_code == 401
+    r = client.get("/api/v1/farm/progress", headers=admin)
+    assert r.status_code == 200 and r.json() == {"sensors": [], "data_kb": 0.0,
+                                                  "collected_kb": 0.0, "complete": 0,
+                                                  "fraction": None}

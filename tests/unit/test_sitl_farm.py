@@ -55,10 +55,11 @@ def test_linear_falloff_and_the_candidate_margin():
 def test_two_vehicles_share_one_sensor_and_never_exceed_its_data():
     """Both on the ground within range of one sensor: 20 kB/s together, 100 kB in all."""
     farm = Farm("f", (sensor_at("S1", 10.0, 0.0), sensor_at("far", 5000.0, 0.0)))
-    world = FarmWorld(farm, DEFAULT_HOME.altitude_amsl_m)
     homes = (DEFAULT_HOME, NedToGeodetic(DEFAULT_HOME)((0.0, 20.0, 0.0)))
-    fleet = Fleet([Vehicle(VehicleConfig(sysid=i + 1, home=h, noise=False, farm=farm),
-                           farm_world=world) for i, h in enumerate(homes)])
+    fleet = Fleet.of([VehicleConfig(sysid=i + 1, home=h, noise=False, farm=farm)
+                      for i, h in enumerate(homes)])
+    world = fleet.farm_world
+    assert all(v.farm_world is world for v in fleet.vehicles)
     fleet.step(int(3.0 / Vehicle.STEP_S))  # 3 s: 60 kB
     p = world.progress[0]
     assert p.collected_kb == pytest.approx(60.0, abs=2.1)
@@ -118,6 +119,9 @@ def test_a_world_of_another_farm_is_refused():
     b = Farm("b", (sensor_at("S1", 5.0, 0.0),))
     with pytest.raises(ValueError, match="not the shared world's farm 'a'"):
         Vehicle(VehicleConfig(farm=b), farm_world=FarmWorld(a, 80.0))
+    with pytest.raises(ValueError, match="one farm"):
+        Fleet.of([VehicleConfig(sysid=1, farm=a), VehicleConfig(sysid=2, farm=b)])
+    assert Fleet.of([VehicleConfig(sysid=1), VehicleConfig(sysid=2)]).farm_world is None
 
 
 def _decode(packed) -> tuple[str, float]:
