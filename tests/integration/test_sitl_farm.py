@@ -36,7 +36,8 @@ def farm_file(tmp_path: Path, sensors: list[tuple[str, float, float, float, floa
     return path
 
 
-def start_gcs(links: list[str], state_dir: Path) -> tuple[httpx.Client, object, threading.Thread]:
+def start_gcs(links: list[str], state_dir: Path, **settings: object
+              ) -> tuple[httpx.Client, object, threading.Thread]:
     import uvicorn
 
     from gcs.app import create_app
@@ -45,7 +46,8 @@ def start_gcs(links: list[str], state_dir: Path) -> tuple[httpx.Client, object, 
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))
         port = s.getsockname()[1]
-    app = create_app(Settings(state_dir=state_dir, links=links, heartbeat_hz=5.0))
+    app = create_app(Settings(state_dir=state_dir, links=links, heartbeat_hz=5.0,
+                              **settings))  # type: ignore[arg-type]
     server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="error"))
     thread = threading.Thread(target=server.run, daemon=True)
     thread.start()
@@ -243,3 +245,25 @@ def test_mavsdk_sees_the_reports(sitl_factory, tmp_path: Path) -> None:
         direct.destroy()
     finally:
         sdk.destroy()
+
+
+def test_signed_reports_reach_a_keyed_only_gcs(sitl_factory, tmp_path: Path) -> None:
+    """With signing the reports are signed like every frame: a keyed-only GCS takes them."""
+    from ecoswarm_common.keys import KeyStore
+
+    store = KeyStore(tmp_path / "keys")
+    store.generate(1)
+    farm = farm_file(tmp_path, [("S1", 0.0, 10.0, 300.0, 30.0)])
+    sitl = sitl_factory(instances=1, speedup=SPEEDUP, params={"FS_GCS_ENABLE": 0},
+                        extra_args=["--farm", str(farm), "--signing-keys", str(store.root)])
+    gcs, server, thread = start_gcs([sitl[0].pymavlink_url], tmp_path / "gcs",
+                                    signing_keys=store.root, keyed_only=True)
+    try:
+        p = wait_for(lambda: (r := gcs.get("/farm/progress").json())["complete"] == 1 and r,
+                     60.0, "the keyed-only GCS sees the sensor collected")
+        assert p["sensors"][0]["collected_kb"] == pytest.approx(300.0, abs=1e-2)
+        v = gcs.get("/vehicles/1").json()
+        assert v["signing"]["enabled"] and not any(v["signing"]["rejected"].values())
+    finally:
+        server.should_exit = True
+        thread.join(10)
