@@ -160,7 +160,7 @@ class Vehicle:
         self._events: list[VehicleEvent] = []
         self.est: NavEstimate = self.estimator.estimate()
         self.commands = VehicleCommands(self)
-        self.farm_world, self.farm = self._farm_collector(cfg, farm_world)
+        self.farm_world, self.farm_collector = self._farm_collector(cfg, farm_world)
 
     @staticmethod
     def _farm_collector(cfg: VehicleConfig, world: FarmWorld | None
@@ -295,13 +295,13 @@ class Vehicle:
             self.battery.integrate(v.item(_V_POWER), BATTERY_EVERY * dt)
         if self.steps % SLOW_CHECKS_EVERY == 0:
             self._slow_checks(est)
-        if self.farm is not None and self.steps % FARM_EVERY == 0:
+        if self.farm_collector is not None and self.steps % FARM_EVERY == 0:
             self._collect(FARM_EVERY * dt)
 
     def _collect(self, dt_s: float) -> None:
         """Upload ``dt_s`` seconds from the sensors in range of the true position; a sensor
         this vehicle completes is announced (INFO)."""
-        farm = self.farm
+        farm = self.farm_collector
         x = self._v[:3].tolist()
         farm.step((x[0], x[1], x[2]), dt_s)
         for i in farm.drain_completed():

@@ -78,7 +78,7 @@ class VehicleEndpoint:
         self._rally: tuple[MissionItem, ...] = ()
         self.errors = 0
         v = vehicle
-        farm = getattr(v, "farm", None)  # the vehicle's FarmCollector, if it flies a farm
+        farm = getattr(v, "farm_collector", None)  # its FarmCollector, if it flies a farm
         self.farm_reporter = FarmReporter(farm) if farm is not None else None
         self.params = ParamService(v.params, self._say)
         self.commands = CommandService(self)

@@ -111,7 +111,7 @@ def test_a_farm_far_away_leaves_the_flight_unchanged():
         return v.x, v.est, v.battery.state, v.time_s
 
     assert fly(VehicleConfig(seed=2)) == fly(VehicleConfig(seed=2, farm=farm))
-    assert Vehicle(VehicleConfig()).farm is None
+    assert Vehicle(VehicleConfig()).farm_collector is None
 
 
 def test_a_world_of_another_farm_is_refused():
