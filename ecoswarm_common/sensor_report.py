@@ -64,6 +64,8 @@ class SensorReports:
 
     def __init__(self) -> None:
         self.by_index: dict[int, SensorReport] = {}
+        self._version = 0  # counts the folds that changed something
+        self._rows: tuple[int, list[dict]] = (-1, [])  # rows() as of a version
 
     def fold(self, name: str | bytes, value: float) -> bool:
         """Take one NAMED_VALUE_FLOAT; True when it was a sensor report (finite, ≥ 0)."""
@@ -72,9 +74,12 @@ class SensorReports:
             return False
         kind, index = parsed
         old = self.by_index.get(index) or SensorReport(index)
+        if getattr(old, KINDS[kind]) == value:
+            return True  # the round robin repeats what is known: nothing to rebuild
         fields = {f: getattr(old, f) for f in KINDS.values()}
         fields[KINDS[kind]] = float(value)
         self.by_index[index] = SensorReport(index, **fields)
+        self._version += 1
         return True
 
     def reports(self) -> list[SensorReport]:
@@ -83,8 +88,14 @@ class SensorReports:
         return [snapshot[i] for i in sorted(snapshot)]
 
     def rows(self) -> list[dict]:
-        """Every reported sensor as a dict, by index."""
-        return [r.as_dict() for r in self.reports()]
+        """Every reported sensor as a dict, by index (built again only after a change; the
+        snapshots of a vehicle share the list, so do not modify it)."""
+        version, rows = self._rows
+        now = self._version  # read first: a fold meanwhile (another thread) leaves it stale
+        if version != now:
+            rows = [r.as_dict() for r in self.reports()]
+            self._rows = (now, rows)
+        return rows
 
 
 def farm_progress(by_sysid: Mapping[int, SensorReports]) -> dict:
