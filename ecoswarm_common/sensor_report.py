@@ -7,6 +7,8 @@ NAMED_VALUE_FLOAT values, kB as float32 (docs/sitl.md, "Farm"):
 - ``SC_<i>``: collected so far from it in total, by every vehicle of the SITL process (kB);
 - ``SV_<i>``: collected from it by the reporting vehicle (kB).
 
+Readers keep 3 decimals (1 byte); more digits are only the float32's binary expansion.
+
 Names fit the message's 10 characters up to index 999 (``farm.MAX_SENSORS`` is 1000). One
 grammar for the three readers: the SITL's encoder, the companion's and the GCS's telemetry.
 """
@@ -51,7 +53,7 @@ class SensorReport:
     def remaining_kb(self) -> float | None:
         if self.data_kb is None or self.collected_kb is None:
             return None
-        return max(self.data_kb - self.collected_kb, 0.0)
+        return round(max(self.data_kb - self.collected_kb, 0.0), 3)
 
     def as_dict(self) -> dict:
         return {"index": self.index, "data_kb": self.data_kb,
@@ -73,11 +75,12 @@ class SensorReports:
         if parsed is None or not math.isfinite(value) or value < 0.0:
             return False
         kind, index = parsed
+        value = round(float(value), 3)  # 1 byte: the rest is the float32's binary expansion
         old = self.by_index.get(index) or SensorReport(index)
         if getattr(old, KINDS[kind]) == value:
             return True  # the round robin repeats what is known: nothing to rebuild
         fields = {f: getattr(old, f) for f in KINDS.values()}
-        fields[KINDS[kind]] = float(value)
+        fields[KINDS[kind]] = value
         self.by_index[index] = SensorReport(index, **fields)
         self._version += 1
         return True
@@ -121,8 +124,8 @@ def farm_progress(by_sysid: Mapping[int, SensorReports]) -> dict:
         if row["data_kb"] is None:
             continue
         got = min(row["collected_kb"] or 0.0, row["data_kb"])
-        row["remaining_kb"] = row["data_kb"] - got
+        row["remaining_kb"] = round(row["data_kb"] - got, 3)
         data, collected = data + row["data_kb"], collected + got
         complete += row["remaining_kb"] <= 1e-9 * row["data_kb"]
-    return {"sensors": sensors, "data_kb": data, "collected_kb": collected,
+    return {"sensors": sensors, "data_kb": round(data, 3), "collected_kb": round(collected, 3),
             "complete": complete, "fraction": collected / data if data > 0 else None}
