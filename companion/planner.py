@@ -10,7 +10,10 @@ planning Circle (2-D) or an unbounded vertical Cylinder (3-D); a polygon or box 
 the axis-aligned box around its vertices in the mission frame (conservative). Plans keep
 ``tracking_allowance_m`` more than the mission's safety distance from obstacles and twice it
 more than its separation between vehicles, so that tracking error does not eat the margin that
-is monitored live.
+is monitored live. ``clearance`` says what that distance means, for every planner as in a
+scenario (docs/scenario-schema.md): ``continuous``, the whole path, or ``samples`` (thesis
+eq. 7.8), the δt samples (``dt_s``) outside each obstacle grown by it; every plan passes the
+final obstacle check (``checks.check_obstacles``) in that semantics.
 """
 
 from __future__ import annotations
@@ -22,14 +25,21 @@ import numpy as np
 
 from companion.geo import MissionFrame
 from companion.planning import flight_phases
-from companion.planning.checks import check_all
+from companion.planning.checks import check_all, check_obstacles
 from companion.planning.energy import EnergyEstimate, TrajectorySamples
 from companion.planning.errors import Infeasible, InvalidInput, PlanningError
 from companion.planning.flight_phases import PhaseEnergy
-from companion.planning.geometry import Box, Circle, Cylinder, polyline_clearance
+from companion.planning.geometry import Box, Circle, Cylinder
+from companion.planning.minenergy.scenario_plan import sampled_vehicle_trajectory
 from companion.planning.registry import plan_scenario, planners_of_kind
 from companion.planning.result import SUBSTEPS, VehicleTrajectory
-from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec
+from companion.planning.scenario import (
+    Limits,
+    Options,
+    Scenario,
+    VehicleSpec,
+    clearance_equivalent,
+)
 from companion.reference import HeldReference, PolynomialReference, Reference, SampledReference
 
 ENERGY_PLANNERS = planners_of_kind("energy")
@@ -86,6 +96,9 @@ class MissionSpec:
     time_budget_s: float | None = None
     wind_speed_m_s: float = 0.0  # the operator's wind estimate, for the energy planner
     wind_from_deg: float = 0.0  # direction it blows from, degrees clockwise from north
+    # what safety_distance_m means, for every planner alike (docs/scenario-schema.md):
+    # "continuous" (the whole path) or "samples" (thesis eq. 7.8: the δt samples, dt_s)
+    clearance: str = "continuous"
 
     @property
     def min_separation_m(self) -> float:
@@ -132,8 +145,9 @@ class MissionPlan:
     frame: MissionFrame
     vehicles: tuple[VehiclePlan, ...]
     min_separation_m: float | None
-    min_clearance_m: float | None
+    min_clearance_m: float | None  # closest approach of the continuous path to an obstacle
     info: dict = field(default_factory=dict)
+    min_sample_clearance_m: float | None = None  # smallest face clearance of a δt sample
 
     @property
     def duration_s(self) -> float:
@@ -200,9 +214,10 @@ def _route(points: np.ndarray, start: np.ndarray | None) -> np.ndarray:
     return np.vstack([start[None, :], rest])
 
 
-def _poly_trajectory(vid: str, poly: object, duration: float, dim: int) -> VehicleTrajectory:
-    t = np.append(np.arange(0.0, duration - 1e-9, 0.1), duration)
-    dense_t = np.append(np.arange(0.0, duration - 1e-9, 0.1 / SUBSTEPS), duration)
+def _poly_trajectory(vid: str, poly: object, duration: float, dim: int,
+                     step_s: float = 0.1) -> VehicleTrajectory:
+    t = np.append(np.arange(0.0, duration - 1e-9, step_s), duration)
+    dense_t = np.append(np.arange(0.0, duration - 1e-9, step_s / SUBSTEPS), duration)
     own = poly.duration_s  # type: ignore[attr-defined]
     pos, vel, acc, _ = poly.sample_all(np.minimum(t, own))  # type: ignore[attr-defined]
     moving = (t <= own)[:, None]
@@ -247,10 +262,14 @@ def _plan_polynomial(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles
     duration = max(p.duration_s for p in polys.values())
     trs = tuple(_poly_trajectory(str(s), p, duration, 3) for s, p in polys.items())
     specs = [VehicleSpec(str(s), routes[s]) for s in polys]
-    min_sep = check_all(trs, specs, Limits(spec.v_max_m_s, spec.a_max_m_s2), obstacles,
-                        spec.planned_safety_m, spec.planned_separation_m)
-    clear = min((float(np.min(polyline_clearance(obstacles, tr.dense_position_m)))
-                 for tr in trs), default=None) if obstacles else None
+    samples = spec.clearance == "samples"  # limits on the 0.1 s grid, obstacles on δt's
+    min_sep = check_all(trs, specs, Limits(spec.v_max_m_s, spec.a_max_m_s2),
+                        () if samples else obstacles, spec.planned_safety_m,
+                        spec.planned_separation_m)
+    if samples:
+        trs = tuple(_poly_trajectory(str(s), p, duration, 3, spec.dt_s)
+                    for s, p in polys.items())
+    clear = _final_clearance(spec, trs, obstacles)
     plans = []
     for sysid, poly in polys.items():
         est = TrajectorySamples.from_polynomial(poly, 0.02).fast(wind_m_s=spec.wind_enu_m_s)
@@ -259,6 +278,17 @@ def _plan_polynomial(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles
             np.linspace(0, ref.duration_s, 400)), axis=0), axis=1)))
         plans.append(_whole_flight(spec, sysid, ref, routes[sysid], length, est))
     return plans, min_sep, clear
+
+
+def _final_clearance(spec: MissionSpec, trs, obstacles: tuple) -> tuple[float, float] | None:
+    """The final obstacle check of ``trs`` in the mission's ``clearance`` semantics (raises
+    ``ConstraintViolation``); (closest approach of the continuous paths m, smallest face
+    clearance of a δt sample m), None without obstacles."""
+    if not obstacles:
+        return None
+    got = [check_obstacles(tr, obstacles, spec.planned_safety_m, spec.a_max_m_s2,
+                           spec.clearance) for tr in trs]
+    return min(g[0] for g in got), min(g[1] for g in got)
 
 
 def _finish_phases(spec: MissionSpec, end_m: np.ndarray, home_m: np.ndarray,
@@ -307,6 +337,7 @@ def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles:
     # air flies what is left of such a plan, which ends there too: the autopilot LANDs there
     lands = finish in ("land", "rtl")
     corridor = 2.0 if spec.corridor_m is None else spec.corridor_m
+    around, safety = clearance_equivalent(obstacles, spec.planned_safety_m, spec.clearance)
     plans, info = [], {"status": "optimal", "solve_time_s": 0.0}
     trs = []
     for sysid, pts in routes.items():
@@ -318,8 +349,8 @@ def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles:
             me = plan_min_energy(wps, EnergyLimits(spec.v_max_m_s, spec.a_max_m_s2),
                                  corridor_m=corridor, waypoint_radius_m=spec.waypoint_radius_m,
                                  wind_enu_m_s=spec.wind_enu_m_s,
-                                 time_budget_s=spec.time_budget_s, obstacles=obstacles,
-                                 safety_distance_m=spec.planned_safety_m, home_enu_m=home,
+                                 time_budget_s=spec.time_budget_s, obstacles=around,
+                                 safety_distance_m=safety, home_enu_m=home,
                                  finish=finish if from_ground else "hover")
         except PlanningError as exc:
             raise type(exc)(f"vehicle {sysid}: {exc.message}",
@@ -341,10 +372,8 @@ def _plan_minenergy(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles:
         if me.solver_status != "optimal":
             info["status"] = me.solver_status
     info["finish_action"] = "LAND" if lands else None
-    clear = None
-    if obstacles:
-        clear = min(float(np.min(polyline_clearance(obstacles, tr.position_m[:, :o.dim])))
-                    for _, tr in trs for o in obstacles)
+    clear = _final_clearance(spec, [sampled_vehicle_trajectory(str(s), tr, spec.dt_s, 3)
+                                    for s, tr in trs], obstacles)
     sep = None
     if len(trs) > 1:
         sep = _min_separation([tr for _, tr in trs])
@@ -403,7 +432,7 @@ def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: 
         sc = Scenario(spec.planner, dt, horizon, Limits(spec.v_max_m_s, spec.a_max_m_s2),
                       spec.planned_safety_m, obstacles, vehicles,
                       spec.planned_separation_m if len(vehicles) > 1 else None, Options(),
-                      spec.name)
+                      spec.name, clearance=spec.clearance)  # type: ignore[arg-type]
         try:
             result = plan_scenario(sc)
             break
@@ -422,7 +451,9 @@ def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: 
         plans.append(_whole_flight(spec, sysid, ref, pts, tr.path_length_m, est))
     info = {"status": result.status, "solve_time_s": result.solve_time_s,
             "horizon_s": horizon, "gap": result.gap}
-    return plans, result.min_separation_m, result.min_clearance_m, info
+    clear = None if result.min_clearance_m is None else (result.min_clearance_m,
+                                                         result.min_sample_clearance_m)
+    return plans, result.min_separation_m, clear, info
 
 
 def plan_mission(spec: MissionSpec, frame: MissionFrame | None = None,
@@ -457,7 +488,8 @@ def plan_mission(spec: MissionSpec, frame: MissionFrame | None = None,
         plans, sep, clear, info = _plan_discrete(spec, routes, obs)
     if remaining is not None:  # a replan in the air: what is left of the flight
         plans = [_in_the_air(p) for p in plans]
-    return MissionPlan(frame, tuple(plans), sep, clear, info)
+    path_m, sample_m = clear if clear is not None else (None, None)
+    return MissionPlan(frame, tuple(plans), sep, path_m, info, sample_m)
 
 
 def _in_the_air(vp: VehiclePlan) -> VehiclePlan:

@@ -98,7 +98,8 @@ def plan_out(spec: MissionSpec, timed: TimedPlan, auto: bool = True) -> PlanOut:
     return PlanOut(planner=spec.planner, status=str(plan.info.get("status", "optimal")),
                    solve_time_s=timed.solve_time_s, duration_s=plan.duration_s,
                    min_separation_m=plan.min_separation_m,
-                   min_clearance_m=plan.min_clearance_m,
+                   min_clearance_m=plan.min_clearance_m, clearance=spec.clearance,
+                   min_sample_clearance_m=plan.min_sample_clearance_m,
                    vehicles=vehicle_figures(plan, spec=spec, auto=auto))
 
 

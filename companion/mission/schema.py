@@ -28,6 +28,7 @@ from companion.planner import (
     VehicleMissionSpec,
     WaypointSpec,
 )
+from companion.planning.scenario import Clearance
 
 Planner = Literal[PLANNERS]  # type: ignore[valid-type]  # one tuple names every planner
 Finish = Literal["hold", "land", "rtl"]
@@ -113,6 +114,11 @@ class MissionIn(Strict):
     safety_distance_m: float = Field(1.0, ge=0.0, le=100.0,
                                      description="clearance from obstacles and, unless "
                                                  "separation_m is given, between vehicles")
+    clearance: Clearance = Field(
+        "continuous", description="what safety_distance_m means, for every planner alike: "
+        "continuous (the whole trajectory, between samples included, keeps it from every "
+        "obstacle surface) or samples (thesis eq. 7.8: every dt_s sample lies outside the "
+        "obstacle grown by it, boxes face by face; the motion between samples is free)")
     separation_m: float | None = Field(None, ge=0.0, le=100.0,
                                        description="between vehicles (monitored in flight)")
     altitude_m: Altitude = Field(10.0, description="take-off altitude and default waypoint "
@@ -136,7 +142,8 @@ class MissionIn(Strict):
                                   "estimate for the energy planner and estimates")
     wind_from_deg: float = Field(0.0, ge=0.0, le=360.0,
                                  description="where the wind blows from, degrees from north")
-    dt_s: float = Field(0.5, ge=0.05, le=2.0, description="OPT*/IRRTOPT* time step")
+    dt_s: float = Field(0.5, ge=0.05, le=2.0, description="OPT*/IRRTOPT* time step; the "
+                        "samples of clearance: samples, for every planner")
     auto_estimate: bool = Field(True, description="also estimate the same waypoints flown as "
                                 "the autopilot's AUTO (in-process SITL, ~1 s per vehicle and "
                                 "minute of flight): the plan's auto_energy_wh/auto_duration_s")
@@ -215,5 +222,11 @@ class PlanOut(BaseModel):
     solve_time_s: float = Field(description="wall time of the planning call, s")
     duration_s: float
     min_separation_m: float | None = Field(description="planned, between vehicles")
-    min_clearance_m: float | None = Field(description="planned, from obstacles")
+    min_clearance_m: float | None = Field(description="planned, from obstacles: the closest "
+                                          "approach of the continuous path (m)")
+    clearance: Clearance = Field("continuous", description="the semantics the final check "
+                                 "applied (the mission's)")
+    min_sample_clearance_m: float | None = Field(
+        None, description="planned: smallest margin by which an obstacle could be grown as "
+        "eq. 7.8 grows it with every dt_s sample still outside (m)")
     vehicles: list[VehiclePlanOut]

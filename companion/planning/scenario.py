@@ -347,14 +347,20 @@ def rest_to_rest_reach_m(t_s: float, v_max: float, a_max: float) -> float:
     return v_max * t_s - v_max * v_max / a_max
 
 
-def continuous_equivalent(sc: Scenario) -> tuple[tuple[Obstacle, ...], float]:
+def clearance_equivalent(obstacles: tuple[Obstacle, ...], safety_m: float, clearance: str,
+                         ) -> tuple[tuple[Obstacle, ...], float]:
     """(obstacles, safety distance m) for a planner that keeps a clearance along its whole
-    path to honour ``sc.clearance``: as given for ``continuous``; for ``samples`` the obstacles
+    path to honour ``clearance``: as given for ``continuous``; for ``samples`` the obstacles
     grown as eq. 7.8 grows them (``geometry.grown_obstacle``) with no further margin, so every
     point of the path, the samples a fortiori, lies outside them."""
-    if sc.clearance == "continuous":
-        return sc.obstacles, sc.safety_distance_m
-    return tuple(grown_obstacle(o, sc.safety_distance_m) for o in sc.obstacles), 0.0
+    if clearance == "continuous":
+        return tuple(obstacles), safety_m
+    return tuple(grown_obstacle(o, safety_m) for o in obstacles), 0.0
+
+
+def continuous_equivalent(sc: Scenario) -> tuple[tuple[Obstacle, ...], float]:
+    """``clearance_equivalent`` of the scenario's obstacles, safety distance and clearance."""
+    return clearance_equivalent(sc.obstacles, sc.safety_distance_m, sc.clearance)
 
 
 def _check_point_clear(sc: Scenario, o: Obstacle, j: int, p: np.ndarray, name: str) -> None:

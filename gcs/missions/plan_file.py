@@ -23,7 +23,7 @@ from gcs.missions.items import (
 
 # the mission's fields mission items cannot carry, kept in a key QGC and MAVSDK ignore
 OPTIONS_KEY = "ecoswarm"
-OPTION_FIELDS = ("name", "planner", "limits", "safety_distance_m", "separation_m",
+OPTION_FIELDS = ("name", "planner", "limits", "safety_distance_m", "clearance", "separation_m",
                  "setpoint_rate_hz", "allocation", "dt_s", "sensors")
 
 

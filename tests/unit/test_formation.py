@@ -50,18 +50,26 @@ def test_four_vehicles_with_obstacles_irrtopt():
 
 
 def test_optacc_formation_respects_its_time_limit():
+    """SCIP gets what is left of ``time_limit_s`` and stops there: the result says so (SCIP's
+    status, its own solving time within the limit, "feasible" rather than "optimal" when it
+    stopped on time) or the timeout names the limit. The wall clock only gets a generous bound
+    (4× the limit): the machine is shared, model building and the warm start are not SCIP's."""
     import time
 
     from companion.planning.errors import SolverTimeout
     from companion.planning.formation import with_options
 
-    sc = with_options(formation_scenario(4, "optacc", obstacles=True), time_limit_s=0.5)
+    limit = 2.0
+    sc = with_options(formation_scenario(4, "optacc", obstacles=True), time_limit_s=limit)
     t0 = time.perf_counter()
     try:
         res = plan_optacc(sc)
-    except SolverTimeout:
-        pass
+    except SolverTimeout as exc:
+        assert exc.field == "options.time_limit_s"
     else:
-        assert res.status in ("optimal", "feasible")
+        assert res.info["scip_status"] in ("timelimit", "optimal", "gaplimit"), res.info
+        assert res.info["scip_solve_time_s"] <= 1.1 * limit, res.info
+        if res.info["scip_status"] == "timelimit":
+            assert res.status == "feasible"
         assert _min_distance(res) >= sc.separation_m - 1e-4
-    assert time.perf_counter() - t0 < 3.0
+    assert time.perf_counter() - t0 < 4 * limit

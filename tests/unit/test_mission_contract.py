@@ -11,12 +11,16 @@ from pathlib import Path
 from types import SimpleNamespace
 
 import httpx
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
 from companion.api import create_app as companion_app
+from companion.geo import MissionFrame
 from companion.mission.schema import MissionIn, spec_option_names
-from companion.planner import MissionSpec
+from companion.planner import PATH_DT_S, TRACKING_ALLOWANCE_M, MissionSpec
+from companion.planning.geometry import Box, Circle, face_clearance, polyline_min_distance
+from companion.planning.result import SUBSTEPS
 from companion.service import CompanionService
 from companion.settings import CompanionSettings
 from gcs.app import create_app as gcs_app
@@ -138,13 +142,15 @@ def _bad(body: dict, path: list, value: object) -> dict:
      ["body", "obstacles", 0, "box", "vertices"]),
     (_bad(FORMATION, ["vehicles", 1, "sysid"], 1), ["body", "vehicles"]),
     (_bad(MINACC, ["warp_factor"], 9), ["body", "warp_factor"]),
+    (_bad(FORMATION, ["clearance"], "sample"), ["body", "clearance"]),
+    (_bad(MINACC, ["clearence"], "samples"), ["body", "clearence"]),  # a typo is not ignored
     # refused by the planner, not the schema: a waypoint inside the obstacle
     (_bad(MINACC, ["obstacles", 0], {"kind": "circle", **_wp(1, 0), "radius_m": 3}), None),
     # OPT*/IRRTOPT* fly start to goal: three waypoints are refused naming the vehicle
     (_bad(FORMATION, ["vehicles", 0, "waypoints"], [_wp(0, 0), _wp(1, 1), _wp(2, 2)]),
      ["body", "vehicles", 0, "waypoints"]),
 ], ids=["v_max", "a_max", "sysid", "alt", "separation", "allocation", "box", "twice", "extra",
-        "inside-obstacle", "start-goal"])
+        "clearance", "clearance-typo", "inside-obstacle", "start-goal"])
 def test_same_bad_field_same_422(gcs: TestClient, companion: TestClient, body: dict,
                                  loc: list | None) -> None:
     a = gcs.post("/api/v1/plans?from_vehicle=false", json=body)
@@ -192,3 +198,72 @@ def test_every_mission_option_reaches_the_planner_spec() -> None:
     spec = MissionIn.model_validate(FORMATION).to_spec()
     for name in spec_option_names():
         assert getattr(spec, name) == FORMATION.get(name, MissionIn.model_fields[name].default)
+
+
+# -- clearance: what safety_distance_m means, through the API -----------------------------------
+FRAME = MissionFrame(LAT, LON)  # the mission frame: the first vehicle's first waypoint
+
+
+def _at(x_m: float, y_m: float) -> dict:
+    lat, lon = FRAME.to_geo(x_m, y_m)
+    return {"lat": lat, "lon": lon}
+
+
+# 12 m east past a box and a circle (local metres); δt 1 s: the path's 0.5 s points are each
+# step's start, middle and end, so the held-acceleration motion can be rebuilt from the answer
+SCENE = {"name": "clearance", "limits": {"v_max_m_s": 2, "a_max_m_s2": 2},
+         "safety_distance_m": 1.0, "altitude_m": 10, "finish": "hold", "dt_s": 1.0,
+         "auto_estimate": False, "vehicles": [{"sysid": 1, "waypoints": [_at(0, 0),
+                                                                          _at(12, 0.5)]}],
+         "obstacles": [{"kind": "box", "vertices": [_at(4, -1.5), _at(6, 1.5)]},
+                       {"kind": "circle", **_at(9, 0), "radius_m": 1.0}]}
+SCENE_OBSTACLES = (Box((4.0, -1.5), (6.0, 1.5)), Circle((9.0, 0.0), 1.0))
+
+
+def _fine_grid(path: list[dict], dt_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """(δt samples, 24 points per step) of the motion behind the path's 0.5 s points: per
+    step r(τ) = r_k + v_k τ + u_k τ²/2 through its start, middle and end."""
+    assert dt_s == 2 * PATH_DT_S
+    t = np.array([q["t_s"] for q in path])
+    xy = np.array([FRAME.to_local(q["lat"], q["lon"]) for q in path])
+    assert len(t) % 2 == 1 and np.allclose(t, PATH_DT_S * np.arange(len(t)), atol=1e-3)
+    r0, rm, r1 = xy[0:-1:2], xy[1::2], xy[2::2]
+    u = 4.0 * (r1 - 2.0 * rm + r0) / dt_s ** 2
+    v = (r1 - r0) / dt_s - 0.5 * u * dt_s
+    tau = dt_s * np.arange(SUBSTEPS) / SUBSTEPS
+    dense = (r0[:, None] + v[:, None] * tau[None, :, None]
+             + 0.5 * u[:, None] * tau[None, :, None] ** 2).reshape(-1, 2)
+    return xy[0::2], np.vstack([dense, xy[-1:]])
+
+
+@pytest.mark.parametrize(("planner", "clearance"), [
+    ("irrtoptacc", "continuous"), ("irrtoptacc", "samples"), ("optacc", "samples")])
+def test_each_clearance_is_kept_on_a_fine_grid(gcs: TestClient, planner: str,
+                                               clearance: str) -> None:
+    """The same scene planned in each semantics: a continuous plan keeps the safety distance
+    (plus the tracking allowance) on 24 points per step, a samples plan at every δt sample
+    outside each obstacle grown face by face; the answer says which, and what it measured."""
+    body = {**SCENE, "planner": planner, "clearance": clearance}
+    r = gcs.post("/api/v1/plans?from_vehicle=false", json=body)
+    assert r.status_code == 200, r.text
+    plan = r.json()
+    assert plan["clearance"] == clearance
+    keep = body["safety_distance_m"] + TRACKING_ALLOWANCE_M
+    samples, dense = _fine_grid(plan["vehicles"][0]["path"], body["dt_s"])
+    path_m = min(polyline_min_distance(o, dense)[0] for o in SCENE_OBSTACLES)
+    sample_m = min(float(np.min(face_clearance(o, samples))) for o in SCENE_OBSTACLES)
+    assert plan["min_clearance_m"] == pytest.approx(path_m, abs=2e-3)
+    assert plan["min_sample_clearance_m"] == pytest.approx(sample_m, abs=1e-3)
+    if clearance == "continuous":
+        assert path_m >= keep - 1e-3, (path_m, keep)
+    else:
+        assert sample_m >= keep - 1e-4, (sample_m, keep)
+
+
+def test_a_saved_mission_keeps_its_clearance(gcs: TestClient) -> None:
+    body = {**SCENE, "planner": "irrtoptacc", "clearance": "samples"}
+    stored = gcs.post("/api/v1/missions", json=body)
+    assert stored.status_code == 201, stored.text
+    got = gcs.get(f"/api/v1/missions/{stored.json()['id']}").json()
+    assert got["body"]["clearance"] == "samples"
+    assert MissionIn.model_validate(FORMATION).clearance == "continuous"  # the default

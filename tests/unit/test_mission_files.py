@@ -26,7 +26,8 @@ LAT, LON = 44.418163, 26.086555
 HOME = (LAT, LON, 81.5)
 MISSION = {
     "name": "survey-7", "planner": "minjerk", "limits": {"v_max_m_s": 4.0, "a_max_m_s2": 1.5},
-    "safety_distance_m": 1.5, "separation_m": 2.0, "altitude_m": 12.0, "finish": "land",
+    "safety_distance_m": 1.5, "clearance": "samples", "separation_m": 2.0, "altitude_m": 12.0,
+    "finish": "land",
     "setpoint_rate_hz": 20.0, "allocation": "uniform", "dt_s": 0.25,
     "vehicles": [{"sysid": 3, "waypoints": [
         {"lat": 44.4184630, "lon": 26.0865550, "alt_m": 12.0},

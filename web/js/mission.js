@@ -191,6 +191,7 @@ export function missionBody() {
     planner: $('m-planner').value,
     limits: { v_max_m_s: num('m-vmax'), a_max_m_s2: num('m-amax') },
     safety_distance_m: num('m-safety'),
+    clearance: $('m-clearance').value,
     altitude_m: num('m-alt'),
     finish: $('m-finish').value,
     setpoint_rate_hz: 10,
@@ -218,6 +219,7 @@ export function loadMission(body, id = null) {
   $('m-vmax').value = body.limits.v_max_m_s;
   $('m-amax').value = body.limits.a_max_m_s2;
   $('m-safety').value = body.safety_distance_m;
+  $('m-clearance').value = body.clearance || 'continuous';
   $('m-alt').value = body.altitude_m;
   $('m-finish').value = body.finish;
   const put = (id, v) => { $(id).value = v ?? ''; };

@@ -26,6 +26,19 @@ def _resample(tr: SampledTrajectory, t: np.ndarray, dim: int) -> list[np.ndarray
     return [cols[0], cols[1] * moving, cols[2] * moving]
 
 
+def sampled_vehicle_trajectory(vid: str, tr: SampledTrajectory, dt_s: float, dim: int,
+                               duration_s: float | None = None) -> VehicleTrajectory:
+    """``tr`` on the δt grid (the samples of ``clearance: "samples"``) up to ``duration_s``
+    (default: its own; at rest at its end after it), densely (``SUBSTEPS`` per δt) for the
+    continuous checks."""
+    duration = tr.duration_s if duration_s is None else duration_s
+    t = np.append(np.arange(0.0, duration - 1e-9, dt_s), duration)
+    dense_t = np.append(np.arange(0.0, duration - 1e-9, dt_s / SUBSTEPS), duration)
+    pos, vel, acc = _resample(tr, t, dim)
+    dense = _resample(tr, dense_t, dim)[0]
+    return VehicleTrajectory(vid, t, pos, vel, acc, dense_t, dense, held_acceleration=False)
+
+
 def plan_minenergy(sc: Scenario) -> PlanResult:
     e = sc.energy
     lim = EnergyLimits(sc.limits.v_max_m_s, sc.limits.a_max_m_s2)
@@ -39,15 +52,8 @@ def plan_minenergy(sc: Scenario) -> PlanResult:
     if duration > sc.horizon_s + 1e-9:
         raise Infeasible(f"the minenergy trajectory needs {duration:.2f} s > horizon_s",
                          field="horizon_s")
-    t = np.append(np.arange(0.0, duration - 1e-9, sc.dt_s), duration)
-    dense_t = np.append(np.arange(0.0, duration - 1e-9, sc.dt_s / SUBSTEPS), duration)
-    trs = []
-    for spec, p in zip(sc.vehicles, plans, strict=True):
-        pos, vel, acc = _resample(p.trajectory, t, sc.dim)
-        dense = _resample(p.trajectory, dense_t, sc.dim)[0]
-        trs.append(VehicleTrajectory(spec.id, t, pos, vel, acc, dense_t, dense,
-                                     held_acceleration=False))
-    trs_t = tuple(trs)
+    trs_t = tuple(sampled_vehicle_trajectory(spec.id, p.trajectory, sc.dt_s, sc.dim, duration)
+                  for spec, p in zip(sc.vehicles, plans, strict=True))
     checked = check_scenario(trs_t, sc)
     energy = float(sum(p.energy_wh for p in plans))
     info = {"duration_s": duration, "cost_note": "energy (Wh) of the planned flights",
