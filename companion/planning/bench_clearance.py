@@ -26,7 +26,7 @@ import numpy as np
 from companion.planning.errors import PlanningError
 from companion.planning.formation import with_options
 from companion.planning.geometry import face_clearance, point_distances
-from companion.planning.random_scenes import random_scene
+from companion.planning.random_scenes import IRRT_ITERATIONS, random_scene
 from companion.planning.registry import load_scenario, plan_scenario
 from companion.planning.reproduce_ch7 import thesis_eq_7_8
 from companion.planning.scenario import Options, Scenario
@@ -127,7 +127,8 @@ def run_random(n_scenes: int, dt_s: float, clearance: str, limit_s: float,
         ref = None
         for p in ("optacc", *planners):
             sc = random_scene(seed, dt_s=dt_s, clearance=clearance, planner=p,
-                              options=Options(time_limit_s=limit_s))
+                              options=Options(time_limit_s=limit_s,
+                                              irrt_iterations=IRRT_ITERATIONS))
             row = out[p]
             t0 = time.perf_counter()
             try:

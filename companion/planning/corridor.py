@@ -9,6 +9,8 @@ variant (Σ‖u‖², or its first or second difference, u = 0 outside the horiz
   ρ_mid,k ≤ c_k − safety, c_k the exact clearance of the chord [ref_k, ref_k+1], the continuous
   motion over the step stays in the chord grown by ρ, so it keeps the safety distance
   (the printed eq. 7.9 bounds only the samples);
+- samples (``clearance: "samples"``, optional): rows n·r_k ≥ c, one face of eq. 7.8 per sample
+  and nearby obstacle (``halfspaces``), in place of capping the balls by the obstacles;
 - formation (eq. 7.10 convexified): for each pair and step a separating half-plane with unit
   normal n_k taken from the references, n_k·(Δr) ≥ separation for the three relative control
   points.
@@ -190,9 +192,11 @@ def pair_normals(pos_i: np.ndarray, pos_j: np.ndarray, separation_m: float = 0.0
 def solve_corridor(refs: list[np.ndarray], rad_pts: list[np.ndarray], rad_mid: list[np.ndarray],
                    dt_s: float, v_max_m_s: float, a_max_m_s2: float, planner: str,
                    pairs: tuple[tuple[int, int], ...] = (), normals: list[np.ndarray] = (),
-                   separation_m: float = 0.0, time_limit_s: float = 5.0):
+                   separation_m: float = 0.0, time_limit_s: float = 5.0,
+                   halfspaces: tuple = ()):
     """Solve the corridor SOCP for references (n+1, D), radii at the samples (n+1,) and at the
-    step midpoints (n,) in metres, and one normal array (n, D) per pair.
+    step midpoints (n,) in metres, one normal array (n, D) per pair, and per vehicle optional
+    sample half-spaces (``halfspaces.SampleHalfspaces``, None or none: no rows).
 
     Returns (r, v, u lists per vehicle, status, objective). Raises ``Infeasible`` if Clarabel
     proves the problem infeasible.
@@ -210,6 +214,11 @@ def solve_corridor(refs: list[np.ndarray], rad_pts: list[np.ndarray], rad_mid: l
         rows = _pair_rows(shape, offsets, pairs, normals, dt_s, nv * nc)
         a_mat = sparse.vstack([a_mat, rows]).tocsc()
         b_vec = np.concatenate([b_vec, np.full(rows.shape[0], -separation_m)])
+        cones = cones + [clarabel.NonnegativeConeT(rows.shape[0])]
+    rows, b_rows = _halfspace_rows(shape, offsets, halfspaces, nv * nc)
+    if rows is not None:  # n·r_k ≥ c as  −n·r_k + s = −c, s ≥ 0
+        a_mat = sparse.vstack([a_mat, rows]).tocsc()
+        b_vec = np.concatenate([b_vec, b_rows])
         cones = cones + [clarabel.NonnegativeConeT(rows.shape[0])]
     sol, status = clarabel_solve(p_mat, q_vec, a_mat, b_vec, cones, time_limit_s)
     if status in ("PrimalInfeasible", "AlmostPrimalInfeasible", "DualInfeasible"):
@@ -254,3 +263,23 @@ def _pair_rows(shape: CorridorShape, offsets, pairs, normals, dt: float, n_cols:
                             ci.append(offsets[veh] + shape.col_v(k, d))
             row += n
     return sparse.csc_matrix((data, (ri, ci)), shape=(row, n_cols))
+
+
+def _halfspace_rows(shape: CorridorShape, offsets, halfspaces, n_cols: int):
+    """(rows, b) of −n·r_k ≤ −c for every vehicle's sample half-spaces; (None, None) if none."""
+    data, ri, ci, b = [], [], [], []
+    row = 0
+    for veh, hs in enumerate(halfspaces):
+        if hs is None:
+            continue
+        for k, nrm, c in zip(hs.steps, hs.normals_m, hs.offsets_m, strict=True):
+            for d in range(shape.dim):
+                if nrm[d] != 0.0:
+                    data.append(-float(nrm[d]))
+                    ri.append(row)
+                    ci.append(offsets[veh] + shape.col_r(int(k), d))
+            b.append(-float(c))
+            row += 1
+    if not row:
+        return None, None
+    return sparse.csc_matrix((data, (ri, ci)), shape=(row, n_cols)), np.asarray(b)

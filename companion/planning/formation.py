@@ -9,7 +9,10 @@ Pipeline per call (frame: scenario local, m, s):
    the candidate whose single-vehicle corridor problem is cheapest is kept;
 3. per step, the corridor radius is min(corridor_m, exact clearance of the reference chord −
    safety), so the corridor cannot reach into an obstacle's safety zone (widened where a pair
-   must move apart, never beyond that clearance);
+   must move apart, never beyond that clearance); under ``clearance: "samples"`` the balls are
+   corridor_m wide and each sample instead keeps one face of eq. 7.8 per nearby obstacle
+   (``halfspaces``), and the straight line is one more candidate (eq. 7.8 lets the motion
+   cross an obstacle between samples);
 4. one convex problem for all vehicles with a separating half-plane per close pair and step
    (``corridor.solve_corridor``), re-linearised around the solution (``SCP_ROUNDS``); if the
    references leave no room, one vehicle of the closest pair re-plans around the meeting point
@@ -36,6 +39,7 @@ from companion.planning.geometry import (
     point_inside_inflated,
     segment_distances,
 )
+from companion.planning.halfspaces import sample_halfspaces
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
 from companion.planning.sampling import CHECK_STEP_M, irrt_star_path, side_candidates, time_law
 from companion.planning.scenario import (
@@ -86,8 +90,10 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
         clearance = _irrt_clearance(base, safety, sc.options.irrt_margin_m, spec)
         path = irrt_star_path(spec.start, spec.goal, obstacles, clearance, lo, hi,
                               sc.options.irrt_time_s, sc.options.seed,
-                              min(sc.options.irrt_max_time_s, sc.options.time_limit_s))
-        paths = _distinct([path] + side_candidates(spec.start, spec.goal, obstacles, clearance))
+                              min(sc.options.irrt_max_time_s, sc.options.time_limit_s),
+                              sc.options.irrt_iterations)
+        paths = _distinct([path] + side_candidates(spec.start, spec.goal, obstacles, clearance)
+                          + _straight(sc, spec, detours.get(i, ())))
         (ref, cap, length), *rest = _ranked_references(sc, spec, paths)
         refs.append(ref)
         caps.append(cap)
@@ -104,6 +110,23 @@ def _irrt_clearance(obstacles, safety_m: float, margin_m: float, spec: VehicleSp
     ends = np.vstack([spec.start, spec.goal])
     room = min(float(np.min(point_distances(o, ends))) for o in obstacles)
     return safety_m + max(0.0, min(margin_m, room - safety_m - CHECK_STEP_M / 2 - 1e-3))
+
+
+def _straight(sc: Scenario, spec: VehicleSpec, detours: tuple) -> list[np.ndarray]:
+    """Samples mode: the straight line start → goal as a candidate even when an obstacle
+    blocks it (its samples are pushed out by the half-spaces), unless it has detours."""
+    if sc.clearance != "samples" or detours or not sc.obstacles:
+        return []
+    return [np.vstack([spec.start, spec.goal])]
+
+
+def _halfspaces(sc: Scenario, refs: list[np.ndarray], rad: list[np.ndarray]) -> tuple:
+    """Samples mode: per vehicle the eq. 7.8 faces of the obstacles its balls can reach."""
+    if sc.clearance != "samples" or not sc.obstacles:
+        return ()
+    grown, _ = continuous_equivalent(sc)
+    return tuple(sample_halfspaces(grown, ref, float(np.max(r)) + 1e-6)
+                 for ref, r in zip(refs, rad, strict=True))
 
 
 def _resample(path: np.ndarray, n: int = 24) -> np.ndarray:
@@ -144,7 +167,8 @@ def _ranked_references(sc: Scenario, spec: VehicleSpec, paths: list[np.ndarray])
             *_, obj = solve_corridor([ref], [_point_radii(rad)], [_mid_radii(sc, rad)], sc.dt_s,
                                      sc.limits.v_max_m_s, sc.limits.a_max_m_s2,
                                      sc.planner.removeprefix("irrt"),
-                                     time_limit_s=sc.options.time_limit_s)
+                                     time_limit_s=sc.options.time_limit_s,
+                                     halfspaces=_halfspaces(sc, [ref], [rad]))
         except (Infeasible, Unreachable) as exc:
             first_error = first_error or exc
             continue
@@ -158,14 +182,11 @@ def obstacle_caps(sc: Scenario, ref: np.ndarray) -> np.ndarray:
     """Largest corridor radius (m) per step of the reference ``ref`` (n+1, D) that keeps the
     scenario's clearance semantics. ``continuous``: the exact distance of the chord
     [ref_k, ref_k+1] to the obstacles minus the safety distance (the motion stays within the
-    radius of the chord, ``corridor``); ``samples``: the distance of its two end samples to
-    the obstacles grown as eq. 7.8 grows them (the thesis's eq. 7.9 bounds samples only)."""
+    radius of the chord, ``corridor``); ``samples``: unbounded, the samples' half-spaces
+    (``halfspaces``) keep eq. 7.8 instead."""
     obstacles, safety = continuous_equivalent(sc)
-    if not obstacles:
+    if not obstacles or sc.clearance == "samples":
         return np.full(len(ref) - 1, np.inf)
-    if sc.clearance == "samples":
-        at = np.min([point_distances(o, ref) for o in obstacles], axis=0)
-        return np.minimum(at[:-1], at[1:])
     return np.min([segment_distances(o, ref[:-1], ref[1:], iterations=36)
                    for o in obstacles], axis=0) - safety
 
@@ -307,7 +328,8 @@ def _solve_formation(sc: Scenario, refs, caps, pairs, info: dict, t0: float) -> 
                 refs, [_point_radii(x) for x in rad], [_mid_radii(sc, x) for x in rad], sc.dt_s,
                 sc.limits.v_max_m_s,
                 sc.limits.a_max_m_s2, sc.planner.removeprefix("irrt"), pairs, normals,
-                float(sc.separation_m or 0.0), sc.options.time_limit_s)
+                float(sc.separation_m or 0.0), sc.options.time_limit_s,
+                _halfspaces(sc, refs, rad))
         except Infeasible:
             if best is None:
                 raise

@@ -14,6 +14,9 @@ from companion.planning.geometry import Box, Circle, Obstacle, face_clearance
 from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec
 
 SAFETY_M = 0.35
+# IRRT* budget of the random-scene runs: iterations, not wall time, so that a run's costs do
+# not depend on the machine's load (OMPL seeded once per process: same order, same paths)
+IRRT_ITERATIONS = 20
 
 
 def random_scene(seed: int, *, dt_s: float = 0.5, clearance: str = "continuous",

@@ -31,7 +31,7 @@ from companion.planning.geometry import (
 
 _SEEDED: list[int] = []
 CHECK_STEP_M = 0.05  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
-TIGHTEN_BUDGET_S = 0.006  # wall budget of one elastic-band tightening (s)
+TIGHTEN_CHECKS = 400  # exact segment tests of one elastic-band tightening, at most
 
 
 def seed_once(seed: int) -> None:
@@ -138,12 +138,14 @@ def shortcut(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: flo
 
 def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
                    clearance_m: float, lo: np.ndarray, hi: np.ndarray, time_s: float,
-                   seed: int = 1, max_time_s: float = 1.0) -> np.ndarray:
+                   seed: int = 1, max_time_s: float = 1.0, iterations: int = 0) -> np.ndarray:
     """Informed RRT* shortest path (K, D) from start to goal keeping ``clearance_m`` (exactly).
 
-    ``lo``/``hi`` bound the sampling box (m); ``time_s`` is OMPL's planning budget, extended up
-    to ``max_time_s`` while no solution exists. The path is then shortcut and pulled taut
-    (``tighten``) with exact checks. Raises ``Unreachable`` when no solution is found in time.
+    ``lo``/``hi`` bound the sampling box (m); OMPL's budget is ``iterations`` planner
+    iterations when > 0 (deterministic for a given seed and call order, whatever the load),
+    else ``time_s`` of wall time; either is extended up to ``max_time_s`` while no solution
+    exists. The path is then shortcut and pulled taut (``tighten``) with exact checks. Raises
+    ``Unreachable`` when no solution is found in time.
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     if path_free(obstacles, np.vstack([start, goal]), clearance_m):
@@ -181,9 +183,17 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     planner.setProblemDefinition(pdef)
     planner.setup()
     t_end = time.perf_counter() + float(max_time_s)
-    planner.solve(float(time_s))
-    while not pdef.hasExactSolution() and time.perf_counter() < t_end:
-        planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
+    if iterations > 0:  # a condition latches once true: a new one per extension
+        def until(n: int):
+            return ob.PlannerTerminationCondition(
+                lambda: planner.numIterations() >= n or time.perf_counter() > t_end)
+        planner.solve(until(int(iterations)))
+        while not pdef.hasExactSolution() and time.perf_counter() < t_end:
+            planner.solve(until(planner.numIterations() + int(iterations)))
+    else:
+        planner.solve(float(time_s))
+        while not pdef.hasExactSolution() and time.perf_counter() < t_end:
+            planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
     if not pdef.hasExactSolution():
         raise Unreachable(f"IRRT* found no collision-free path in {max_time_s:.3f} s",
                           field="vehicles")
@@ -248,25 +258,27 @@ def subdivide(path: np.ndarray, max_seg_m: float) -> np.ndarray:
 
 def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: float,
             rounds: int = 60, max_seg_m: float = 0.5,
-            budget_s: float = TIGHTEN_BUDGET_S) -> np.ndarray:
+            max_checks: int = TIGHTEN_CHECKS) -> np.ndarray:
     """Pull the path taut in its homotopy class (elastic band with exact segment checks).
 
     Each interior vertex moves toward its neighbours' midpoint as far as its two segments stay
-    free (bisection); the result is shortcut again. Stops after ``budget_s`` seconds (checked
-    per vertex). Only ever shortens the path.
+    free (bisection); the result is shortcut again. Stops after ``max_checks`` segment tests
+    (a work budget, not a wall-clock one: the result does not depend on the machine's load).
+    Only ever shortens the path.
     """
     p = subdivide(path, max_seg_m)
-    deadline = time.perf_counter() + budget_s
+    checks = 0
     for _ in range(rounds):
         moved = 0.0
         for i in range(1, len(p) - 1):
-            if time.perf_counter() > deadline:
+            if checks >= max_checks:
                 break
             target = 0.5 * (p[i - 1] + p[i + 1])
             lo_t, hi_t = 0.0, 1.0
             for _ in range(5):  # bisection on the largest free fraction of the move
                 t = hi_t if hi_t == 1.0 and lo_t == 0.0 else 0.5 * (lo_t + hi_t)
                 cand = p[i] + t * (target - p[i])
+                checks += 2
                 if segment_free(obstacles, p[i - 1], cand, clearance_m) and \
                         segment_free(obstacles, cand, p[i + 1], clearance_m):
                     lo_t = t
@@ -277,7 +289,7 @@ def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: floa
             if lo_t > 0.0:
                 moved = max(moved, lo_t * float(np.linalg.norm(target - p[i])))
                 p[i] = p[i] + lo_t * (target - p[i])
-        if moved < 1e-3 or time.perf_counter() > deadline:
+        if moved < 1e-3 or checks >= max_checks:
             break
     return shortcut(obstacles, p, clearance_m)
 

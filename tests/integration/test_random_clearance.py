@@ -1,7 +1,8 @@
 """Issue 12 must-show on 50 seeded random scenes (2D, 1–6 boxes and circles, safety 0.35 m),
 both clearance semantics, δt = 1 s to stay fast: every trajectory a planner returns keeps its
 clearance on a fine grid (24 points per step of the exact held-acceleration motion, or the
-planner's own dense samples), and IRRTOPTACC's median cost is within 1.10× of OPTACC's.
+planner's own dense samples), and IRRTOPTACC's median cost is within 1.10× of OPTACC's (IRRT*
+on an iteration budget: the same costs whatever the load).
 
 The grid check is written here, independent of ``checks.py``. Planners may refuse a scene (a
 typed error); only returned trajectories are judged. Integration tier: about five minutes.
@@ -16,7 +17,7 @@ import pytest
 
 from companion.planning.errors import PlanningError
 from companion.planning.geometry import Box, Circle
-from companion.planning.random_scenes import random_scene
+from companion.planning.random_scenes import IRRT_ITERATIONS, random_scene
 from companion.planning.registry import plan_scenario
 from companion.planning.scenario import Options
 
@@ -57,7 +58,8 @@ def test_every_returned_trajectory_keeps_its_clearance(clearance):
         costs = {}
         for planner in PLANNERS:
             sc = random_scene(seed, dt_s=1.0, clearance=clearance, planner=planner,
-                              options=Options(time_limit_s=3.0))
+                              options=Options(time_limit_s=3.0,
+                                              irrt_iterations=IRRT_ITERATIONS))
             try:
                 res = plan_scenario(sc)
             except PlanningError:
@@ -78,9 +80,7 @@ def test_every_returned_trajectory_keeps_its_clearance(clearance):
             ratios.append(costs["irrtoptacc"] / costs["optacc"])
     assert returned >= 100  # the check judged many trajectories, not none
     assert len(ratios) >= 40
-    # issue 12's goal is a median <= 1.10 in both semantics. Continuous mode holds it (1.01).
-    # Samples mode measured 1.066-1.104: IRRT* is anytime on a wall-clock budget, and this
-    # depends on the machine's load. So here it guards against regressions at 1.15, and the
-    # goal stays open (docs/scenario-schema.md).
-    limit = 1.10 if clearance == "continuous" else 1.15
-    assert statistics.median(ratios) <= limit, statistics.median(ratios)
+    # issue 12's goal: a median <= 1.10 in both semantics. IRRT* runs on an iteration budget
+    # here (IRRT_ITERATIONS), so the figure does not depend on the machine's load; measured
+    # 1.000 (samples) and 1.012 (continuous).
+    assert statistics.median(ratios) <= 1.10, statistics.median(ratios)

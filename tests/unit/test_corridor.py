@@ -86,3 +86,31 @@ def test_irrtopt_3d_scene_keeps_the_safety_distance_between_samples():
         for t in np.linspace(0, sc.dt_s, 30):
             p = r + v * t + 0.5 * a * t * t
             assert min(point_distance(o, p) for o in sc.obstacles) >= sc.safety_distance_m - 1e-6
+
+
+def test_samples_mode_halfspaces_keep_eq_7_8_and_let_the_motion_cross_a_thin_wall():
+    """A thin wall across the straight line, δt 1 s: under ``clearance: "samples"`` eq. 7.8
+    lets the motion jump it between samples, and IRRTOPTACC (one face of eq. 7.8 per sample
+    and nearby obstacle, the straight line as a candidate) does, as OPTACC does, within 10 %
+    of its cost; every sample stays outside the wall grown face by face."""
+    from companion.planning.geometry import Box, face_clearance
+    from companion.planning.halfspaces import sample_halfspaces
+    from companion.planning.sampling import path_free
+    from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec
+
+    wall = Box((4.0, -3.0), (4.1, 3.0))
+    sc = Scenario("irrtoptacc", 1.0, 9.0, Limits(2.0, 2.0), 0.35, (wall,),
+                  (VehicleSpec("uav1", np.array([[0.0, 0.0], [9.0, 0.0]])),), None,
+                  Options(irrt_iterations=20), "wall", clearance="samples")
+    irrt, opt = plan_irrtopt(sc), plan_optacc(with_planner(sc, "optacc"))
+    for res in (irrt, opt):
+        tr = res.vehicles[0]
+        assert np.all(face_clearance(wall, tr.position_m) >= 0.35 - 1e-5)
+        assert not path_free((wall,), tr.dense_position_m, 0.0)  # through the wall, between
+    assert irrt.cost <= 1.10 * opt.cost, (irrt.cost, opt.cost)
+    # the rows: one per interior sample within reach, the face it lies farthest outside of
+    ref = np.column_stack([np.linspace(0.0, 9.0, 10), np.zeros(10)])
+    hs = sample_halfspaces((Box((3.65, -3.35), (4.45, 3.35)),), ref, 1.0)
+    assert hs.steps.tolist() == [3, 4, 5]
+    assert hs.normals_m.tolist() == [[-1.0, 0.0], [-1.0, 0.0], [1.0, 0.0]]
+    assert hs.offsets_m.tolist() == [-3.65, -3.65, 4.45]
