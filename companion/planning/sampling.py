@@ -15,6 +15,7 @@ the discrete double integrator under v_max and a_max.
 from __future__ import annotations
 
 import functools
+import math
 import time
 
 import numpy as np
@@ -30,7 +31,7 @@ from companion.planning.geometry import (
 )
 
 _SEEDED: list[int] = []
-CHECK_STEP_M = 0.05  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
+CHECK_STEP_M = 0.1  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
 TIGHTEN_CHECKS = 400  # exact segment tests of one elastic-band tightening, at most
 
 
@@ -69,6 +70,61 @@ def _fast_point_test(obs: Obstacle, d: float):
     return lambda p: z0 < p[2] < z1 and (p[0] - cx) ** 2 + (p[1] - cy) ** 2 < r2
 
 
+def _validity_checker(obstacles: tuple[Obstacle, ...], d: float, dim: int):
+    """OMPL's state validity callback: no obstacle within ``d`` of the state. In 2D boxes and
+    circles are flattened into float tuples tested inline (OMPL calls this tens of thousands of
+    times per plan); otherwise the per-obstacle closures of ``_fast_point_test``."""
+    if dim == 2 and all(isinstance(o, Box | Circle) for o in obstacles):
+        d = max(float(d), 1e-9)
+        d2 = d * d
+        boxes = tuple((o.min_m[0], o.min_m[1], o.max_m[0], o.max_m[1]) for o in obstacles
+                      if isinstance(o, Box))
+        circles = tuple((o.center_m[0], o.center_m[1], (o.radius_m + d) ** 2)
+                        for o in obstacles if isinstance(o, Circle))
+
+        def valid2(s) -> bool:
+            x, y = s[0], s[1]
+            for x0, y0, x1, y1 in boxes:
+                ex = x0 - x if x < x0 else x - x1 if x > x1 else 0.0
+                ey = y0 - y if y < y0 else y - y1 if y > y1 else 0.0
+                if ex * ex + ey * ey < d2:
+                    return False
+            return all((x - cx) ** 2 + (y - cy) ** 2 >= r2 for cx, cy, r2 in circles)
+        return valid2
+    tests = [_fast_point_test(o, d) for o in obstacles]
+
+    def valid(s) -> bool:
+        p = [s[i] for i in range(dim)]
+        return not any(t(p) for t in tests)
+    return valid
+
+
+def _box2_segment_test(obs: Box, d: float):
+    """'Segment (p, q) comes closer than d to the 2D box', unrolled floats: a slab test on the
+    box grown by d (a superset), the exact distance only when that is hit."""
+    x0, y0 = obs.min_m[0] - d, obs.min_m[1] - d
+    x1, y1 = obs.max_m[0] + d, obs.max_m[1] + d
+    lo, hi = obs.min_m, obs.max_m
+
+    def box2(p, q) -> bool:
+        px, py = p[0], p[1]
+        ex, ey = q[0] - px, q[1] - py
+        t0, t1 = 0.0, 1.0
+        for a, b, x, e in ((x0, x1, px, ex), (y0, y1, py, ey)):
+            if -1e-12 < e < 1e-12:
+                if x < a or x > b:
+                    return False
+                continue
+            u, w = (a - x) / e, (b - x) / e
+            if u > w:
+                u, w = w, u
+            t0, t1 = max(t0, u), min(t1, w)
+            if t0 > t1:
+                return False
+        return box2_distance(lo, hi, p, q) < d
+    return box2
+
+
 @functools.lru_cache(maxsize=64)
 def _segment_tests(obstacles: tuple[Obstacle, ...], d: float):
     """Per-obstacle closures 'segment (p, q) comes closer than d', plain floats on the common
@@ -83,6 +139,8 @@ def _segment_tests(obstacles: tuple[Obstacle, ...], d: float):
             def circle(p, q, cx=cx, cy=cy, rr=rr) -> bool:
                 return point_segment_distance2(cx, cy, p, q) < rr
             tests.append(circle)
+        elif isinstance(obs, Box) and obs.dim == 2:
+            tests.append(_box2_segment_test(obs, d))
         elif isinstance(obs, Box):
             lo = [a - d for a in obs.min_m]
             hi = [b + d for b in obs.max_m]
@@ -164,11 +222,7 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     si = ob.SpaceInformation(space)
     grown = clearance_m + CHECK_STEP_M / 2.0
 
-    tests = [_fast_point_test(o, grown) for o in obstacles]
-
-    def valid(s) -> bool:
-        p = [s[i] for i in range(dim)]
-        return not any(t(p) for t in tests)
+    valid = _validity_checker(obstacles, grown, dim)
 
     si.setStateValidityChecker(valid)
     si.setStateValidityCheckingResolution(CHECK_STEP_M / space.getMaximumExtent())
@@ -264,34 +318,39 @@ def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: floa
     Each interior vertex moves toward its neighbours' midpoint as far as its two segments stay
     free (bisection); the result is shortcut again. Stops after ``max_checks`` segment tests
     (a work budget, not a wall-clock one: the result does not depend on the machine's load).
-    Only ever shortens the path.
+    Only ever shortens the path. Plain floats inside: it is IRRTOPT*'s hot loop.
     """
-    p = subdivide(path, max_seg_m)
+    tests = _segment_tests(tuple(obstacles), float(clearance_m))
+
+    def free(a: list[float], b: list[float]) -> bool:
+        return not any(t(a, b) for t in tests)
+
+    p = [[float(x) for x in row] for row in subdivide(path, max_seg_m)]
     checks = 0
     for _ in range(rounds):
         moved = 0.0
         for i in range(1, len(p) - 1):
             if checks >= max_checks:
                 break
-            target = 0.5 * (p[i - 1] + p[i + 1])
+            a, b, c = p[i - 1], p[i], p[i + 1]
+            delta = [0.5 * (x + z) - y for x, y, z in zip(a, b, c, strict=True)]
             lo_t, hi_t = 0.0, 1.0
             for _ in range(5):  # bisection on the largest free fraction of the move
                 t = hi_t if hi_t == 1.0 and lo_t == 0.0 else 0.5 * (lo_t + hi_t)
-                cand = p[i] + t * (target - p[i])
+                cand = [y + t * d for y, d in zip(b, delta, strict=True)]
                 checks += 2
-                if segment_free(obstacles, p[i - 1], cand, clearance_m) and \
-                        segment_free(obstacles, cand, p[i + 1], clearance_m):
+                if free(a, cand) and free(cand, c):
                     lo_t = t
                     if t == 1.0:
                         break
                 else:
                     hi_t = t
             if lo_t > 0.0:
-                moved = max(moved, lo_t * float(np.linalg.norm(target - p[i])))
-                p[i] = p[i] + lo_t * (target - p[i])
+                moved = max(moved, lo_t * math.sqrt(sum(d * d for d in delta)))
+                p[i] = [y + lo_t * d for y, d in zip(b, delta, strict=True)]
         if moved < 1e-3 or checks >= max_checks:
             break
-    return shortcut(obstacles, p, clearance_m)
+    return shortcut(obstacles, np.asarray(p), clearance_m)
 
 
 _LAW_CACHE: dict[tuple[int, float], tuple] = {}
