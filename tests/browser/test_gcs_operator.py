@@ -4,7 +4,8 @@ route per vehicle previewed together, a geofence imported from a real QGC file, 
 shown to the operator (altitude above the fence, a file item that cannot be flown, a viewer
 pressing Arm), the vehicle the editor's clicks belong to (the lowest sysid, then the one the
 operator last chose, remembered across a reload; each route labelled with its vehicle), and the
-energy planner's typed refusals (a time budget below the minimum, a corridor out of bounds)."""
+energy planner's typed refusals (a time budget below the minimum, a corridor out of bounds), and
+the clearance semantics saved and loaded with the mission."""
 
 from __future__ import annotations
 
@@ -162,6 +163,19 @@ def test_two_vehicles_editing_and_refusals(browser, two_vehicles, artifacts) -> 
     page.click("#btn-preview")
     page.wait_for_selector(".toast.error:has-text('corridor_m')", timeout=15_000)
     page.fill("#m-corridor", "2")
+
+    # the clearance semantics (next to the safety distance) is saved and loaded with the mission
+    assert page.locator("#m-clearance").input_value() == "continuous"  # the contract's default
+    page.select_option("#m-clearance", "samples")
+    page.fill("#m-name", "clearance-at-samples")
+    page.click("#btn-save")
+    page.locator(".toast.info:has-text('Mission saved')").wait_for(timeout=15_000)
+    page.click("#btn-clear")
+    page.select_option("#m-clearance", "continuous")
+    saved = page.locator("#mission-list li", has_text="clearance-at-samples")
+    saved.locator("[data-load]").click()
+    assert page.locator("#m-clearance").input_value() == "samples"
+    assert page.locator("#m-name").input_value() == "clearance-at-samples"
 
     # a viewer sees everything and cannot command
     page.click("#logout")
