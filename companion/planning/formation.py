@@ -41,7 +41,14 @@ from companion.planning.geometry import (
 )
 from companion.planning.halfspaces import sample_halfspaces
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
-from companion.planning.sampling import CHECK_STEP_M, irrt_star_path, side_candidates, time_law
+from companion.planning.sampling import (
+    CHECK_STEP_M,
+    irrt_star_path,
+    same_class_2d,
+    side_candidates,
+    tighten,
+    time_law,
+)
 from companion.planning.scenario import (
     Limits,
     Options,
@@ -88,11 +95,12 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
             continue
         obstacles = base + detours.get(i, ())
         clearance = _irrt_clearance(base, safety, sc.options.irrt_margin_m, spec)
-        path = irrt_star_path(spec.start, spec.goal, obstacles, clearance, lo, hi,
-                              sc.options.irrt_time_s, sc.options.seed,
-                              min(sc.options.irrt_max_time_s, sc.options.time_limit_s),
-                              sc.options.irrt_iterations)
-        paths = _distinct([path] + side_candidates(spec.start, spec.goal, obstacles, clearance)
+        raw = irrt_star_path(spec.start, spec.goal, obstacles, clearance, lo, hi,
+                             sc.options.irrt_time_s, sc.options.seed,
+                             min(sc.options.irrt_max_time_s, sc.options.time_limit_s),
+                             sc.options.irrt_iterations, taut=False)
+        sides = side_candidates(spec.start, spec.goal, obstacles, clearance)
+        paths = _distinct(_irrt_candidate(raw, sides, obstacles, clearance) + sides
                           + _straight(sc, spec, detours.get(i, ())))
         (ref, cap, length), *rest = _ranked_references(sc, spec, paths)
         refs.append(ref)
@@ -110,6 +118,18 @@ def _irrt_clearance(obstacles, safety_m: float, margin_m: float, spec: VehicleSp
     ends = np.vstack([spec.start, spec.goal])
     room = min(float(np.min(point_distances(o, ends))) for o in obstacles)
     return safety_m + max(0.0, min(margin_m, room - safety_m - CHECK_STEP_M / 2 - 1e-3))
+
+
+def _irrt_candidate(raw: np.ndarray, sides: list[np.ndarray], obstacles: tuple,
+                    clearance_m: float) -> list[np.ndarray]:
+    """The IRRT* path pulled taut, unless (2D) a side candidate is in its homotopy class
+    already: that one starts nearer its taut form, the IRRT* path would only cost another
+    tightening to reach the same path."""
+    if len(raw) == 2:
+        return [raw]  # the straight line
+    if raw.shape[1] == 2 and any(same_class_2d(raw, s, obstacles) for s in sides):
+        return []
+    return [tighten(obstacles, raw, clearance_m)]
 
 
 def _straight(sc: Scenario, spec: VehicleSpec, detours: tuple) -> list[np.ndarray]:

@@ -32,7 +32,7 @@ from companion.planning.geometry import (
 
 _SEEDED: list[int] = []
 CHECK_STEP_M = 0.1  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
-TIGHTEN_CHECKS = 400  # exact segment tests of one elastic-band tightening, at most
+TIGHTEN_CHECKS = 200  # exact segment tests of one elastic-band tightening, at most
 
 
 def seed_once(seed: int) -> None:
@@ -196,14 +196,15 @@ def shortcut(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: flo
 
 def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
                    clearance_m: float, lo: np.ndarray, hi: np.ndarray, time_s: float,
-                   seed: int = 1, max_time_s: float = 1.0, iterations: int = 0) -> np.ndarray:
+                   seed: int = 1, max_time_s: float = 1.0, iterations: int = 0,
+                   taut: bool = True) -> np.ndarray:
     """Informed RRT* shortest path (K, D) from start to goal keeping ``clearance_m`` (exactly).
 
     ``lo``/``hi`` bound the sampling box (m); OMPL's budget is ``iterations`` planner
     iterations when > 0 (deterministic for a given seed and call order, whatever the load),
     else ``time_s`` of wall time; either is extended up to ``max_time_s`` while no solution
-    exists. The path is then shortcut and pulled taut (``tighten``) with exact checks. Raises
-    ``Unreachable`` when no solution is found in time.
+    exists. The path is then shortcut and, if ``taut``, pulled taut (``tighten``) with exact
+    checks. Raises ``Unreachable`` when no solution is found in time.
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     if path_free(obstacles, np.vstack([start, goal]), clearance_m):
@@ -256,23 +257,50 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     path[0], path[-1] = start, goal
     if not path_free(obstacles, path, clearance_m):
         raise Unreachable("IRRT* path failed the exact segment check", field="vehicles")
-    return tighten(obstacles, shortcut(obstacles, path, clearance_m), clearance_m)
+    path = shortcut(obstacles, path, clearance_m)
+    return tighten(obstacles, path, clearance_m) if taut else path
 
 
 def side_candidates(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
-                    clearance_m: float, depth: int = 2, limit: int = 6) -> list[np.ndarray]:
+                    clearance_m: float, depth: int = 2, limit: int = 6,
+                    known: tuple[np.ndarray, ...] = ()) -> list[np.ndarray]:
     """Paths around the obstacles that block the straight line, on each of their sides.
 
     IRRT* returns one homotopy class, the shortest it found, which is not always the cheapest
     in energy; these candidates let the caller compare classes. A blocked segment gets a
     waypoint beside its first blocking obstacle (left or right, and above it in 3D); up to
-    ``depth`` levels, at most ``limit`` paths, each pulled taut. Only exactly free paths.
+    ``depth`` levels, at most ``limit`` paths, each pulled taut. Only exactly free paths. In 2D
+    a route in the class of a ``known`` path or of an earlier route is not tightened again
+    (``same_class_2d``): it would be pulled to the same taut path.
     """
     routes = _routes(np.asarray(start, float), np.asarray(goal, float), obstacles,
                      clearance_m, depth)
     if len(routes) == 1 and len(routes[0]) == 2:
         return []  # the straight line is free
-    return [tighten(obstacles, np.asarray(r), clearance_m) for r in routes[:limit]]
+    out: list[np.ndarray] = []
+    seen = list(known)
+    for r in routes[:limit]:
+        route = np.asarray(r)
+        if route.shape[1] == 2 and any(same_class_2d(route, k, obstacles) for k in seen):
+            continue
+        seen.append(route)
+        out.append(tighten(obstacles, route, clearance_m))
+    return out
+
+
+def same_class_2d(a: np.ndarray, b: np.ndarray, obstacles: tuple[Obstacle, ...]) -> bool:
+    """Whether two 2D paths with the same ends are homotopic among the obstacles: the loop a
+    then b reversed winds zero times around a point inside each obstacle (its centre). Exact
+    for convex obstacles the paths keep clear of: a segment that does not pass through the
+    centre subtends less than π there, so the wrapped angle steps add up to the winding."""
+    loop = np.vstack([a, b[::-1]])
+    for o in obstacles:
+        c = np.mean(o.bounds(), axis=0)[:2]
+        ang = np.arctan2(loop[:, 1] - c[1], loop[:, 0] - c[0])
+        step = (np.diff(ang) + np.pi) % (2 * np.pi) - np.pi
+        if abs(float(np.sum(step))) > np.pi:
+            return False
+    return True
 
 
 def _routes(p: np.ndarray, q: np.ndarray, obstacles, clearance_m: float, depth: int) -> list:
@@ -316,24 +344,41 @@ def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: floa
     """Pull the path taut in its homotopy class (elastic band with exact segment checks).
 
     Each interior vertex moves toward its neighbours' midpoint as far as its two segments stay
-    free (bisection); the result is shortcut again. Stops after ``max_checks`` segment tests
-    (a work budget, not a wall-clock one: the result does not depend on the machine's load).
-    Only ever shortens the path. Plain floats inside: it is IRRTOPT*'s hot loop.
+    free (bisection); the result is shortcut again. Two levels: vertices every 2·``max_seg_m``
+    first (few vertices: the band converges in a few rounds), then every ``max_seg_m`` from
+    there. At most ``max_checks`` segment tests in all (a work budget, not a wall-clock one:
+    the result does not depend on the machine's load). Only ever shortens the path. Plain
+    floats inside: it is IRRTOPT*'s hot loop.
     """
     tests = _segment_tests(tuple(obstacles), float(clearance_m))
 
     def free(a: list[float], b: list[float]) -> bool:
         return not any(t(a, b) for t in tests)
 
-    p = [[float(x) for x in row] for row in subdivide(path, max_seg_m)]
     checks = 0
+    for seg_m in (2.0 * max_seg_m, max_seg_m):
+        p = [[float(x) for x in row] for row in subdivide(np.asarray(path), seg_m)]
+        p, checks = _band(p, free, rounds, checks, max_checks)
+        path = shortcut(obstacles, np.asarray(p), clearance_m)
+    return path
+
+
+def _band(p: list[list[float]], free, rounds: int, checks: int, max_checks: int):
+    """The elastic band of ``tighten`` on the vertices ``p`` (changed in place); returns them
+    and the segment tests used so far."""
+    # a vertex that could not move stays put until a neighbour moves (its test would repeat)
+    stuck = [False] * len(p)
     for _ in range(rounds):
         moved = 0.0
         for i in range(1, len(p) - 1):
             if checks >= max_checks:
                 break
+            if stuck[i]:
+                continue
             a, b, c = p[i - 1], p[i], p[i + 1]
             delta = [0.5 * (x + z) - y for x, y, z in zip(a, b, c, strict=True)]
+            if sum(d * d for d in delta) < 1e-10:  # already taut here: nothing to test
+                continue
             lo_t, hi_t = 0.0, 1.0
             for _ in range(5):  # bisection on the largest free fraction of the move
                 t = hi_t if hi_t == 1.0 and lo_t == 0.0 else 0.5 * (lo_t + hi_t)
@@ -345,12 +390,16 @@ def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: floa
                         break
                 else:
                     hi_t = t
-            if lo_t > 0.0:
-                moved = max(moved, lo_t * math.sqrt(sum(d * d for d in delta)))
+            step = lo_t * math.sqrt(sum(d * d for d in delta))
+            if step > 1e-5:
+                moved = max(moved, step)
                 p[i] = [y + lo_t * d for y, d in zip(b, delta, strict=True)]
+                stuck[i - 1] = stuck[i + 1] = False
+            else:
+                stuck[i] = True
         if moved < 1e-3 or checks >= max_checks:
             break
-    return shortcut(obstacles, np.asarray(p), clearance_m)
+    return p, checks
 
 
 _LAW_CACHE: dict[tuple[int, float], tuple] = {}
