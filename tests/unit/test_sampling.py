@@ -62,3 +62,17 @@ def test_time_law_respects_limits_and_ends_at_rest():
     assert step[0] < step[len(step) // 2] and step[-1] < step[len(step) // 2]
     with pytest.raises(Infeasible):
         time_law(path, 4.0, dt, 2.0, 2.0)  # 11.8 m in 4 s at 2 m/s: impossible
+
+
+def test_same_class_2d_tells_the_sides_of_an_obstacle_apart():
+    from companion.planning.sampling import same_class_2d
+
+    obstacles = (Box((4.0, -1.0), (6.0, 1.0)), Circle((10.0, 3.0), 0.5))
+    left = np.array([[0.0, 0.0], [5.0, 2.0], [12.0, 0.0]])
+    far_left = np.array([[0.0, 0.0], [3.0, 3.0], [7.0, 1.5], [12.0, 0.0]])
+    right = np.array([[0.0, 0.0], [5.0, -2.0], [12.0, 0.0]])
+    above_circle = np.array([[0.0, 0.0], [5.0, 2.0], [10.0, 4.0], [12.0, 0.0]])
+    assert same_class_2d(left, far_left, obstacles)
+    assert not same_class_2d(left, right, obstacles)
+    assert not same_class_2d(left, above_circle, obstacles)  # the circle on the other side
+    assert same_class_2d(right, right, obstacles)
