@@ -15,6 +15,7 @@ the discrete double integrator under v_max and a_max.
 from __future__ import annotations
 
 import functools
+import math
 import time
 
 import numpy as np
@@ -30,8 +31,8 @@ from companion.planning.geometry import (
 )
 
 _SEEDED: list[int] = []
-CHECK_STEP_M = 0.05  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
-TIGHTEN_BUDGET_S = 0.006  # wall budget of one elastic-band tightening (s)
+CHECK_STEP_M = 0.1  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
+TIGHTEN_CHECKS = 200  # exact segment tests of one elastic-band tightening, at most
 
 
 def seed_once(seed: int) -> None:
@@ -69,6 +70,61 @@ def _fast_point_test(obs: Obstacle, d: float):
     return lambda p: z0 < p[2] < z1 and (p[0] - cx) ** 2 + (p[1] - cy) ** 2 < r2
 
 
+def _validity_checker(obstacles: tuple[Obstacle, ...], d: float, dim: int):
+    """OMPL's state validity callback: no obstacle within ``d`` of the state. In 2D boxes and
+    circles are flattened into float tuples tested inline (OMPL calls this tens of thousands of
+    times per plan); otherwise the per-obstacle closures of ``_fast_point_test``."""
+    if dim == 2 and all(isinstance(o, Box | Circle) for o in obstacles):
+        d = max(float(d), 1e-9)
+        d2 = d * d
+        boxes = tuple((o.min_m[0], o.min_m[1], o.max_m[0], o.max_m[1]) for o in obstacles
+                      if isinstance(o, Box))
+        circles = tuple((o.center_m[0], o.center_m[1], (o.radius_m + d) ** 2)
+                        for o in obstacles if isinstance(o, Circle))
+
+        def valid2(s) -> bool:
+            x, y = s[0], s[1]
+            for x0, y0, x1, y1 in boxes:
+                ex = x0 - x if x < x0 else x - x1 if x > x1 else 0.0
+                ey = y0 - y if y < y0 else y - y1 if y > y1 else 0.0
+                if ex * ex + ey * ey < d2:
+                    return False
+            return all((x - cx) ** 2 + (y - cy) ** 2 >= r2 for cx, cy, r2 in circles)
+        return valid2
+    tests = [_fast_point_test(o, d) for o in obstacles]
+
+    def valid(s) -> bool:
+        p = [s[i] for i in range(dim)]
+        return not any(t(p) for t in tests)
+    return valid
+
+
+def _box2_segment_test(obs: Box, d: float):
+    """'Segment (p, q) comes closer than d to the 2D box', unrolled floats: a slab test on the
+    box grown by d (a superset), the exact distance only when that is hit."""
+    x0, y0 = obs.min_m[0] - d, obs.min_m[1] - d
+    x1, y1 = obs.max_m[0] + d, obs.max_m[1] + d
+    lo, hi = obs.min_m, obs.max_m
+
+    def box2(p, q) -> bool:
+        px, py = p[0], p[1]
+        ex, ey = q[0] - px, q[1] - py
+        t0, t1 = 0.0, 1.0
+        for a, b, x, e in ((x0, x1, px, ex), (y0, y1, py, ey)):
+            if -1e-12 < e < 1e-12:
+                if x < a or x > b:
+                    return False
+                continue
+            u, w = (a - x) / e, (b - x) / e
+            if u > w:
+                u, w = w, u
+            t0, t1 = max(t0, u), min(t1, w)
+            if t0 > t1:
+                return False
+        return box2_distance(lo, hi, p, q) < d
+    return box2
+
+
 @functools.lru_cache(maxsize=64)
 def _segment_tests(obstacles: tuple[Obstacle, ...], d: float):
     """Per-obstacle closures 'segment (p, q) comes closer than d', plain floats on the common
@@ -83,6 +139,8 @@ def _segment_tests(obstacles: tuple[Obstacle, ...], d: float):
             def circle(p, q, cx=cx, cy=cy, rr=rr) -> bool:
                 return point_segment_distance2(cx, cy, p, q) < rr
             tests.append(circle)
+        elif isinstance(obs, Box) and obs.dim == 2:
+            tests.append(_box2_segment_test(obs, d))
         elif isinstance(obs, Box):
             lo = [a - d for a in obs.min_m]
             hi = [b + d for b in obs.max_m]
@@ -138,12 +196,15 @@ def shortcut(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: flo
 
 def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
                    clearance_m: float, lo: np.ndarray, hi: np.ndarray, time_s: float,
-                   seed: int = 1, max_time_s: float = 1.0) -> np.ndarray:
+                   seed: int = 1, max_time_s: float = 1.0, iterations: int = 0,
+                   taut: bool = True) -> np.ndarray:
     """Informed RRT* shortest path (K, D) from start to goal keeping ``clearance_m`` (exactly).
 
-    ``lo``/``hi`` bound the sampling box (m); ``time_s`` is OMPL's planning budget, extended up
-    to ``max_time_s`` while no solution exists. The path is then shortcut and pulled taut
-    (``tighten``) with exact checks. Raises ``Unreachable`` when no solution is found in time.
+    ``lo``/``hi`` bound the sampling box (m); OMPL's budget is ``iterations`` planner
+    iterations when > 0 (deterministic for a given seed and call order, whatever the load),
+    else ``time_s`` of wall time; either is extended up to ``max_time_s`` while no solution
+    exists. The path is then shortcut and, if ``taut``, pulled taut (``tighten``) with exact
+    checks. Raises ``Unreachable`` when no solution is found in time.
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     if path_free(obstacles, np.vstack([start, goal]), clearance_m):
@@ -162,11 +223,7 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     si = ob.SpaceInformation(space)
     grown = clearance_m + CHECK_STEP_M / 2.0
 
-    tests = [_fast_point_test(o, grown) for o in obstacles]
-
-    def valid(s) -> bool:
-        p = [s[i] for i in range(dim)]
-        return not any(t(p) for t in tests)
+    valid = _validity_checker(obstacles, grown, dim)
 
     si.setStateValidityChecker(valid)
     si.setStateValidityCheckingResolution(CHECK_STEP_M / space.getMaximumExtent())
@@ -181,9 +238,17 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     planner.setProblemDefinition(pdef)
     planner.setup()
     t_end = time.perf_counter() + float(max_time_s)
-    planner.solve(float(time_s))
-    while not pdef.hasExactSolution() and time.perf_counter() < t_end:
-        planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
+    if iterations > 0:  # a condition latches once true: a new one per extension
+        def until(n: int):
+            return ob.PlannerTerminationCondition(
+                lambda: planner.numIterations() >= n or time.perf_counter() > t_end)
+        planner.solve(until(int(iterations)))
+        while not pdef.hasExactSolution() and time.perf_counter() < t_end:
+            planner.solve(until(planner.numIterations() + int(iterations)))
+    else:
+        planner.solve(float(time_s))
+        while not pdef.hasExactSolution() and time.perf_counter() < t_end:
+            planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
     if not pdef.hasExactSolution():
         raise Unreachable(f"IRRT* found no collision-free path in {max_time_s:.3f} s",
                           field="vehicles")
@@ -192,23 +257,50 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     path[0], path[-1] = start, goal
     if not path_free(obstacles, path, clearance_m):
         raise Unreachable("IRRT* path failed the exact segment check", field="vehicles")
-    return tighten(obstacles, shortcut(obstacles, path, clearance_m), clearance_m)
+    path = shortcut(obstacles, path, clearance_m)
+    return tighten(obstacles, path, clearance_m) if taut else path
 
 
 def side_candidates(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
-                    clearance_m: float, depth: int = 2, limit: int = 6) -> list[np.ndarray]:
+                    clearance_m: float, depth: int = 2, limit: int = 6,
+                    known: tuple[np.ndarray, ...] = ()) -> list[np.ndarray]:
     """Paths around the obstacles that block the straight line, on each of their sides.
 
     IRRT* returns one homotopy class, the shortest it found, which is not always the cheapest
     in energy; these candidates let the caller compare classes. A blocked segment gets a
     waypoint beside its first blocking obstacle (left or right, and above it in 3D); up to
-    ``depth`` levels, at most ``limit`` paths, each pulled taut. Only exactly free paths.
+    ``depth`` levels, at most ``limit`` paths, each pulled taut. Only exactly free paths. In 2D
+    a route in the class of a ``known`` path or of an earlier route is not tightened again
+    (``same_class_2d``): it would be pulled to the same taut path.
     """
     routes = _routes(np.asarray(start, float), np.asarray(goal, float), obstacles,
                      clearance_m, depth)
     if len(routes) == 1 and len(routes[0]) == 2:
         return []  # the straight line is free
-    return [tighten(obstacles, np.asarray(r), clearance_m) for r in routes[:limit]]
+    out: list[np.ndarray] = []
+    seen = list(known)
+    for r in routes[:limit]:
+        route = np.asarray(r)
+        if route.shape[1] == 2 and any(same_class_2d(route, k, obstacles) for k in seen):
+            continue
+        seen.append(route)
+        out.append(tighten(obstacles, route, clearance_m))
+    return out
+
+
+def same_class_2d(a: np.ndarray, b: np.ndarray, obstacles: tuple[Obstacle, ...]) -> bool:
+    """Whether two 2D paths with the same ends are homotopic among the obstacles: the loop a
+    then b reversed winds zero times around a point inside each obstacle (its centre). Exact
+    for convex obstacles the paths keep clear of: a segment that does not pass through the
+    centre subtends less than π there, so the wrapped angle steps add up to the winding."""
+    loop = np.vstack([a, b[::-1]])
+    for o in obstacles:
+        c = np.mean(o.bounds(), axis=0)[:2]
+        ang = np.arctan2(loop[:, 1] - c[1], loop[:, 0] - c[0])
+        step = (np.diff(ang) + np.pi) % (2 * np.pi) - np.pi
+        if abs(float(np.sum(step))) > np.pi:
+            return False
+    return True
 
 
 def _routes(p: np.ndarray, q: np.ndarray, obstacles, clearance_m: float, depth: int) -> list:
@@ -248,38 +340,66 @@ def subdivide(path: np.ndarray, max_seg_m: float) -> np.ndarray:
 
 def tighten(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: float,
             rounds: int = 60, max_seg_m: float = 0.5,
-            budget_s: float = TIGHTEN_BUDGET_S) -> np.ndarray:
+            max_checks: int = TIGHTEN_CHECKS) -> np.ndarray:
     """Pull the path taut in its homotopy class (elastic band with exact segment checks).
 
     Each interior vertex moves toward its neighbours' midpoint as far as its two segments stay
-    free (bisection); the result is shortcut again. Stops after ``budget_s`` seconds (checked
-    per vertex). Only ever shortens the path.
+    free (bisection); the result is shortcut again. Two levels: vertices every 2·``max_seg_m``
+    first (few vertices: the band converges in a few rounds), then every ``max_seg_m`` from
+    there. At most ``max_checks`` segment tests in all (a work budget, not a wall-clock one:
+    the result does not depend on the machine's load). Only ever shortens the path. Plain
+    floats inside: it is IRRTOPT*'s hot loop.
     """
-    p = subdivide(path, max_seg_m)
-    deadline = time.perf_counter() + budget_s
+    tests = _segment_tests(tuple(obstacles), float(clearance_m))
+
+    def free(a: list[float], b: list[float]) -> bool:
+        return not any(t(a, b) for t in tests)
+
+    checks = 0
+    for seg_m in (2.0 * max_seg_m, max_seg_m):
+        p = [[float(x) for x in row] for row in subdivide(np.asarray(path), seg_m)]
+        p, checks = _band(p, free, rounds, checks, max_checks)
+        path = shortcut(obstacles, np.asarray(p), clearance_m)
+    return path
+
+
+def _band(p: list[list[float]], free, rounds: int, checks: int, max_checks: int):
+    """The elastic band of ``tighten`` on the vertices ``p`` (changed in place); returns them
+    and the segment tests used so far."""
+    # a vertex that could not move stays put until a neighbour moves (its test would repeat)
+    stuck = [False] * len(p)
     for _ in range(rounds):
         moved = 0.0
         for i in range(1, len(p) - 1):
-            if time.perf_counter() > deadline:
+            if checks >= max_checks:
                 break
-            target = 0.5 * (p[i - 1] + p[i + 1])
+            if stuck[i]:
+                continue
+            a, b, c = p[i - 1], p[i], p[i + 1]
+            delta = [0.5 * (x + z) - y for x, y, z in zip(a, b, c, strict=True)]
+            if sum(d * d for d in delta) < 1e-10:  # already taut here: nothing to test
+                continue
             lo_t, hi_t = 0.0, 1.0
             for _ in range(5):  # bisection on the largest free fraction of the move
                 t = hi_t if hi_t == 1.0 and lo_t == 0.0 else 0.5 * (lo_t + hi_t)
-                cand = p[i] + t * (target - p[i])
-                if segment_free(obstacles, p[i - 1], cand, clearance_m) and \
-                        segment_free(obstacles, cand, p[i + 1], clearance_m):
+                cand = [y + t * d for y, d in zip(b, delta, strict=True)]
+                checks += 2
+                if free(a, cand) and free(cand, c):
                     lo_t = t
                     if t == 1.0:
                         break
                 else:
                     hi_t = t
-            if lo_t > 0.0:
-                moved = max(moved, lo_t * float(np.linalg.norm(target - p[i])))
-                p[i] = p[i] + lo_t * (target - p[i])
-        if moved < 1e-3 or time.perf_counter() > deadline:
+            step = lo_t * math.sqrt(sum(d * d for d in delta))
+            if step > 1e-5:
+                moved = max(moved, step)
+                p[i] = [y + lo_t * d for y, d in zip(b, delta, strict=True)]
+                stuck[i - 1] = stuck[i + 1] = False
+            else:
+                stuck[i] = True
+        if moved < 1e-3 or checks >= max_checks:
             break
-    return shortcut(obstacles, p, clearance_m)
+    return p, checks
 
 
 _LAW_CACHE: dict[tuple[int, float], tuple] = {}

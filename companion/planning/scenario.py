@@ -56,7 +56,8 @@ class Options:
     mip_gap: float = 1e-4        # relative gap at which SCIP stops and reports "optimal"
     corridor_m: float = 1.0      # IRRTOPT*: largest corridor radius d of eq. 7.9
     irrt_margin_m: float = 0.3   # IRRTOPT*: extra clearance of the IRRT* path over safety
-    irrt_time_s: float = 0.012   # OMPL Informed RRT* budget per vehicle
+    irrt_time_s: float = 0.012   # OMPL Informed RRT* budget per vehicle (wall time)
+    irrt_iterations: int = 0     # > 0: that many IRRT* iterations instead (load-independent)
     irrt_max_time_s: float = 2.0  # extensions of that budget while no path exists (Unreachable)
     seed: int = 1                # OMPL RNG seed (set once per process)
     polygon_sides: int = 8       # sides of the polygon circumscribing circles in OPTACC
@@ -267,7 +268,7 @@ def scenario_from_dict(d: Any, planners: Mapping[str, Requirements]) -> Scenario
     if not isinstance(opts, dict):
         raise InvalidInput("options must be an object", field="options")
     _known_keys(opts, set(Options.__dataclass_fields__), "options.")
-    ints = ("seed", "polygon_sides", "optacc_substeps")
+    ints = ("seed", "polygon_sides", "optacc_substeps", "irrt_iterations")
     options = Options(**{k: (int(_num(opts, k, "options.", allow_zero=True)) if k in ints
                              else _num(opts, k, "options.")) for k in opts})
     sc = Scenario(planner, dt, horizon, limits, safety, obstacles, vehicles, sep, options,
@@ -347,14 +348,20 @@ def rest_to_rest_reach_m(t_s: float, v_max: float, a_max: float) -> float:
     return v_max * t_s - v_max * v_max / a_max
 
 
-def continuous_equivalent(sc: Scenario) -> tuple[tuple[Obstacle, ...], float]:
+def clearance_equivalent(obstacles: tuple[Obstacle, ...], safety_m: float, clearance: str,
+                         ) -> tuple[tuple[Obstacle, ...], float]:
     """(obstacles, safety distance m) for a planner that keeps a clearance along its whole
-    path to honour ``sc.clearance``: as given for ``continuous``; for ``samples`` the obstacles
+    path to honour ``clearance``: as given for ``continuous``; for ``samples`` the obstacles
     grown as eq. 7.8 grows them (``geometry.grown_obstacle``) with no further margin, so every
     point of the path, the samples a fortiori, lies outside them."""
-    if sc.clearance == "continuous":
-        return sc.obstacles, sc.safety_distance_m
-    return tuple(grown_obstacle(o, sc.safety_distance_m) for o in sc.obstacles), 0.0
+    if clearance == "continuous":
+        return tuple(obstacles), safety_m
+    return tuple(grown_obstacle(o, safety_m) for o in obstacles), 0.0
+
+
+def continuous_equivalent(sc: Scenario) -> tuple[tuple[Obstacle, ...], float]:
+    """``clearance_equivalent`` of the scenario's obstacles, safety distance and clearance."""
+    return clearance_equivalent(sc.obstacles, sc.safety_distance_m, sc.clearance)
 
 
 def _check_point_clear(sc: Scenario, o: Obstacle, j: int, p: np.ndarray, name: str) -> None:
