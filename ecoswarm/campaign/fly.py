@@ -6,8 +6,11 @@ waypoints flown as ArduCopter AUTO) and flies every vehicle in the in-process SI
 same for the same task except ``WALL_COLUMNS``. ``fly_mavlink_task`` flies one vehicle through
 the full stack on loopback with the energy bench's machinery (``ecoswarm.energy_bench.fly``:
 an in-process SITL behind its TCP MAVLink server, a real ``ecoswarm companion`` process, or a
-pymavlink AUTO upload). Neither raises: a planning error, a refused command or a simulated-time
-cap is a row with status ``failed`` / ``timeout`` and the cause in ``failure``.
+pymavlink AUTO upload). Flown energy and duration run from arming to disarming in both kinds
+(AUTO's estimate's span; the energy bench's own figure ends at touchdown). Neither raises: a
+planning error, a refused command or a simulated-time cap is a row with status ``failed`` /
+``timeout`` and the cause in ``failure``. The task's planner is the one flown (the mission's
+``planner`` field is replaced by it).
 
 Task options read here (besides the scenario and the planner's own): ``turbulence_m_s`` (the
 SITL's SIM_WIND_TURB, seeded by the task's seed; default 0, off), ``sensor_noise`` (default
@@ -21,6 +24,7 @@ import json
 import socket
 import time
 from collections.abc import Mapping
+from dataclasses import replace
 from typing import Any
 
 import numpy as np
@@ -128,6 +132,7 @@ def fly_task(task: Task, spec: MissionSpec) -> dict[str, Any]:
             row["path_length_m"] = _auto_length_m(spec)
             flight = fly_auto_mission(spec, seed, noise, turb)
         else:
+            spec = replace(spec, planner=task.planner)
             t0 = time.perf_counter()
             plan = plan_mission(spec)
             row["solve_time_s"] = time.perf_counter() - t0
@@ -160,6 +165,18 @@ def bench_mission(spec: MissionSpec):
     pts = local_waypoints(spec, mission_frame(spec))[spec.vehicles[0].sysid]
     return Mission(spec.name, spec.name, tuple((float(x), float(y), float(z))
                                                for x, y, z in pts))
+
+
+def _arm_to_disarm(samples: list) -> tuple[float, float]:
+    """Energy (Wh) and duration (s) from the arming tick to the disarm after the flight, the
+    span of ``fly`` and of AUTO's estimate (the energy bench's own ends at touchdown)."""
+    arm = next(i for i, s in enumerate(samples) if s.armed)
+    air = [i for i in range(arm, len(samples)) if not samples[i].contact]
+    last = air[-1] if air else arm
+    end = next((i for i in range(last, len(samples)) if not samples[i].armed),
+               len(samples) - 1)
+    before = samples[arm - 1] if arm > 0 else samples[arm]
+    return samples[end].energy_wh - before.energy_wh, samples[end].t_s - before.t_s
 
 
 def fly_mavlink_task(task: Task, spec: MissionSpec) -> dict[str, Any]:
@@ -198,7 +215,8 @@ def fly_mavlink_task(task: Task, spec: MissionSpec) -> dict[str, Any]:
                    failure=out.reason, solve_time_s=out.solve_time_s,
                    planned_energy_wh=out.planned_wh)
         m = flight_metrics(samples, mission, home_down)
-        row.update(flown_energy_wh=m.energy_wh, flown_duration_s=m.duration_s,
+        energy_wh, duration_s = _arm_to_disarm(samples)
+        row.update(flown_energy_wh=energy_wh, flown_duration_s=duration_s,
                    tracking_rms_m=m.track_rms_m, tracking_max_m=None)
         if out.companion.get("tracking_max_m") is not None:
             row["tracking_max_m"] = float(out.companion["tracking_max_m"])
