@@ -9,7 +9,8 @@ Two ways, each the in-process twin of what the full stack does on loopback:
   ``setpoint_rate_hz`` with the yaw held from take-off, 1 s (``settle_s``) at the end, then the
   finish action (LAND, RTL, or hold) until every vehicle has disarmed;
 - ``fly_auto_mission``: the same mission as ArduCopter-style AUTO, the mission items and
-  parameters of ``companion.mission.auto_estimate.auto_mission`` (what a GCS uploads).
+  parameters of ``companion.mission.auto_estimate.auto_mission`` (what a GCS uploads), less a
+  first waypoint at the take-off point, as the energy bench uploads it.
 
 Every vehicle's home is its first waypoint (AUTO's home too), on the ground; its frame in the
 mission frame is its EKF origin's (a ``companion.geo.VehicleFrame``, exact, where the companion
@@ -28,13 +29,14 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from companion.geo import MissionFrame, VehicleFrame, vec_enu_to_ned
-from companion.mission.auto_estimate import AutoVehicle, auto_mission
+from companion.mission.auto_estimate import AutoMission, AutoVehicle, auto_mission
 from companion.planner import MissionPlan, MissionSpec, mission_frame
+from firmware_sitl.mission import NAV_WAYPOINT
 from firmware_sitl.types import FlightMode, GeoPoint, GuidedTarget
 from firmware_sitl.vehicle import DEFAULT_HOME, Vehicle, VehicleConfig
 
@@ -287,6 +289,20 @@ def _result(tracks: Sequence[_Track]) -> FleetFlight:
     return FleetFlight(tuple(tr.result() for tr in tracks), tracks[0].v.time_s)
 
 
+def _without_takeoff_point(am: AutoMission) -> AutoMission:
+    """The mission without a first NAV_WAYPOINT where NAV_TAKEOFF ends (within 0.5 m: the
+    take-off point itself), as the energy bench uploads it (energy_bench.fly.mission_items):
+    AUTO would stop there once more, a zero-length leg that costs ~4 % on a 40 m square."""
+    home, takeoff, first = am.items[0], am.items[1], am.items[2]
+    here = MissionFrame(home.latitude_deg, home.longitude_deg)
+    if first.command != NAV_WAYPOINT or \
+            math.hypot(*here.to_local(first.latitude_deg, first.longitude_deg)) >= 0.5 or \
+            abs(first.altitude_m - takeoff.altitude_m) >= 0.5:
+        return am
+    rest = tuple(replace(it, seq=it.seq - 1) for it in am.items[3:])
+    return replace(am, items=(home, takeoff, *rest))
+
+
 def fly_auto_mission(spec: MissionSpec, seed: int, noise: bool = True,
                      turbulence_m_s: float = 0.0,
                      step_s: float = AutoVehicle.STEP_S) -> FleetFlight:
@@ -294,7 +310,7 @@ def fly_auto_mission(spec: MissionSpec, seed: int, noise: bool = True,
     frame = mission_frame(spec)
     tracks = []
     for k, vm in enumerate(spec.vehicles):
-        am = auto_mission(spec, vm.sysid, frame)
+        am = _without_takeoff_point(auto_mission(spec, vm.sysid, frame))
         params = {**BASE_PARAMS, **am.params, **_wind_params(spec, turbulence_m_s)}
         v = _new_vehicle(vm.sysid, am.home, seed + 1000 * k, noise, params, step_s)
         _command(v, "mission", v.commands.set_mission(am.items))
