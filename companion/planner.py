@@ -86,6 +86,7 @@ class MissionSpec:
     time_budget_s: float | None = None
     wind_speed_m_s: float = 0.0  # the operator's wind estimate, for the energy planner
     wind_from_deg: float = 0.0  # direction it blows from, degrees clockwise from north
+    planning_options: Options | None = None  # OPT*/IRRTOPT* knobs (None: the defaults)
 
     @property
     def min_separation_m(self) -> float:
@@ -402,7 +403,8 @@ def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: 
     for _ in range(4):
         sc = Scenario(spec.planner, dt, horizon, Limits(spec.v_max_m_s, spec.a_max_m_s2),
                       spec.planned_safety_m, obstacles, vehicles,
-                      spec.planned_separation_m if len(vehicles) > 1 else None, Options(),
+                      spec.planned_separation_m if len(vehicles) > 1 else None,
+                      spec.planning_options or Options(),
                       spec.name)
         try:
             result = plan_scenario(sc)

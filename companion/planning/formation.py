@@ -20,6 +20,7 @@ The OPTACC formation (big-M per pair and step) lives in ``milp.build_optacc``.
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import replace
 
@@ -37,7 +38,13 @@ from companion.planning.geometry import (
     segment_distances,
 )
 from companion.planning.result import PlanResult, discrete_cost, held_trajectory
-from companion.planning.sampling import CHECK_STEP_M, irrt_star_path, side_candidates, time_law
+from companion.planning.sampling import (
+    CHECK_STEP_M,
+    TIGHTEN_BUDGET_S,
+    irrt_star_path,
+    side_candidates,
+    time_law,
+)
 from companion.planning.scenario import (
     Limits,
     Options,
@@ -86,8 +93,11 @@ def plan_references(sc: Scenario, detours: dict[int, tuple] | None = None,
         clearance = _irrt_clearance(base, safety, sc.options.irrt_margin_m, spec)
         path = irrt_star_path(spec.start, spec.goal, obstacles, clearance, lo, hi,
                               sc.options.irrt_time_s, sc.options.seed,
-                              min(sc.options.irrt_max_time_s, sc.options.time_limit_s))
-        paths = _distinct([path] + side_candidates(spec.start, spec.goal, obstacles, clearance))
+                              min(sc.options.irrt_max_time_s, sc.options.time_limit_s),
+                              sc.options.irrt_samples)
+        paths = _distinct([path] + side_candidates(
+            spec.start, spec.goal, obstacles, clearance,
+            budget_s=math.inf if sc.options.irrt_samples else TIGHTEN_BUDGET_S))
         (ref, cap, length), *rest = _ranked_references(sc, spec, paths)
         refs.append(ref)
         caps.append(cap)

@@ -15,6 +15,7 @@ the discrete double integrator under v_max and a_max.
 from __future__ import annotations
 
 import functools
+import math
 import time
 
 import numpy as np
@@ -32,6 +33,7 @@ from companion.planning.geometry import (
 _SEEDED: list[int] = []
 CHECK_STEP_M = 0.05  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
 TIGHTEN_BUDGET_S = 0.006  # wall budget of one elastic-band tightening (s)
+SAMPLE_EXTENSIONS = 16  # samples mode: at most this many more budgets while no path exists
 
 
 def seed_once(seed: int) -> None:
@@ -42,6 +44,32 @@ def seed_once(seed: int) -> None:
         ou.setLogLevel(ou.LogLevel.LOG_ERROR)
         ou.RNG.setSeed(int(seed))
         _SEEDED.append(int(seed))
+
+
+def reseed(seed: int) -> None:
+    """Reseed OMPL's seed generator now (samples mode): the RNGs a planner creates after this
+    draw the same streams in any process, whatever ran before (OMPL logs an error that
+    reseeding is late and does reseed; the log is silenced around it)."""
+    from ompl import util as ou
+
+    seed_once(seed)
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    try:
+        ou.RNG.setSeed(max(1, int(seed)))
+    finally:
+        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+
+
+def _iterations(n: int):
+    """An OMPL termination condition that stops after ``n`` planner iterations."""
+    from ompl import base as ob
+
+    count = [0]
+
+    def stop() -> bool:
+        count[0] += 1
+        return count[0] > n
+    return ob.PlannerTerminationCondition(stop)
 
 
 def _fast_point_test(obs: Obstacle, d: float):
@@ -138,12 +166,17 @@ def shortcut(obstacles: tuple[Obstacle, ...], path: np.ndarray, clearance_m: flo
 
 def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
                    clearance_m: float, lo: np.ndarray, hi: np.ndarray, time_s: float,
-                   seed: int = 1, max_time_s: float = 1.0) -> np.ndarray:
+                   seed: int = 1, max_time_s: float = 1.0, samples: int = 0) -> np.ndarray:
     """Informed RRT* shortest path (K, D) from start to goal keeping ``clearance_m`` (exactly).
 
     ``lo``/``hi`` bound the sampling box (m); ``time_s`` is OMPL's planning budget, extended up
     to ``max_time_s`` while no solution exists. The path is then shortcut and pulled taut
     (``tighten``) with exact checks. Raises ``Unreachable`` when no solution is found in time.
+
+    ``samples`` > 0 (samples mode, for campaigns): the budget is that many IRRT* iterations,
+    extended up to ``SAMPLE_EXTENSIONS`` times while no solution exists, OMPL is reseeded with
+    ``seed`` first and the tightening has no wall budget: the path is a function of the inputs,
+    the same on any machine under any load.
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     if path_free(obstacles, np.vstack([start, goal]), clearance_m):
@@ -151,7 +184,10 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     from ompl import base as ob
     from ompl import geometric as og
 
-    seed_once(seed)
+    if samples > 0:
+        reseed(seed)
+    else:
+        seed_once(seed)
     dim = len(start)
     space = ob.RealVectorStateSpace(dim)
     bounds = ob.RealVectorBounds(dim)
@@ -180,35 +216,47 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     planner = og.InformedRRTstar(si)
     planner.setProblemDefinition(pdef)
     planner.setup()
-    t_end = time.perf_counter() + float(max_time_s)
-    planner.solve(float(time_s))
-    while not pdef.hasExactSolution() and time.perf_counter() < t_end:
-        planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
+    if samples > 0:
+        planner.solve(_iterations(samples))
+        for _ in range(SAMPLE_EXTENSIONS):
+            if pdef.hasExactSolution():
+                break
+            planner.solve(_iterations(samples))
+        budget = f"{samples * (SAMPLE_EXTENSIONS + 1)} samples"
+    else:
+        t_end = time.perf_counter() + float(max_time_s)
+        planner.solve(float(time_s))
+        while not pdef.hasExactSolution() and time.perf_counter() < t_end:
+            planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
+        budget = f"{max_time_s:.3f} s"
     if not pdef.hasExactSolution():
-        raise Unreachable(f"IRRT* found no collision-free path in {max_time_s:.3f} s",
-                          field="vehicles")
+        raise Unreachable(f"IRRT* found no collision-free path in {budget}", field="vehicles")
     sol = pdef.getSolutionPath()
     path = np.array([[sol.getState(k)[i] for i in range(dim)] for k in range(sol.getStateCount())])
     path[0], path[-1] = start, goal
     if not path_free(obstacles, path, clearance_m):
         raise Unreachable("IRRT* path failed the exact segment check", field="vehicles")
-    return tighten(obstacles, shortcut(obstacles, path, clearance_m), clearance_m)
+    return tighten(obstacles, shortcut(obstacles, path, clearance_m), clearance_m,
+                   budget_s=math.inf if samples > 0 else TIGHTEN_BUDGET_S)
 
 
 def side_candidates(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacle, ...],
-                    clearance_m: float, depth: int = 2, limit: int = 6) -> list[np.ndarray]:
+                    clearance_m: float, depth: int = 2, limit: int = 6,
+                    budget_s: float = TIGHTEN_BUDGET_S) -> list[np.ndarray]:
     """Paths around the obstacles that block the straight line, on each of their sides.
 
     IRRT* returns one homotopy class, the shortest it found, which is not always the cheapest
     in energy; these candidates let the caller compare classes. A blocked segment gets a
     waypoint beside its first blocking obstacle (left or right, and above it in 3D); up to
-    ``depth`` levels, at most ``limit`` paths, each pulled taut. Only exactly free paths.
+    ``depth`` levels, at most ``limit`` paths, each pulled taut (``budget_s`` each, inf:
+    rounds only, deterministic). Only exactly free paths.
     """
     routes = _routes(np.asarray(start, float), np.asarray(goal, float), obstacles,
                      clearance_m, depth)
     if len(routes) == 1 and len(routes[0]) == 2:
         return []  # the straight line is free
-    return [tighten(obstacles, np.asarray(r), clearance_m) for r in routes[:limit]]
+    return [tighten(obstacles, np.asarray(r), clearance_m, budget_s=budget_s)
+            for r in routes[:limit]]
 
 
 def _routes(p: np.ndarray, q: np.ndarray, obstacles, clearance_m: float, depth: int) -> list:

@@ -58,7 +58,8 @@ class Options:
     irrt_margin_m: float = 0.3   # IRRTOPT*: extra clearance of the IRRT* path over safety
     irrt_time_s: float = 0.012   # OMPL Informed RRT* budget per vehicle
     irrt_max_time_s: float = 2.0  # extensions of that budget while no path exists (Unreachable)
-    seed: int = 1                # OMPL RNG seed (set once per process)
+    seed: int = 1                # OMPL RNG seed (set once per process; per plan with samples)
+    irrt_samples: int = 0        # > 0: IRRT* budget in iterations, reseeded (deterministic)
     polygon_sides: int = 8       # sides of the polygon circumscribing circles in OPTACC
     optacc_substeps: int = 0     # OPTACC pieces per step in one half-space; 0: ceil(δt/0.5 s)
 
@@ -267,7 +268,7 @@ def scenario_from_dict(d: Any, planners: Mapping[str, Requirements]) -> Scenario
     if not isinstance(opts, dict):
         raise InvalidInput("options must be an object", field="options")
     _known_keys(opts, set(Options.__dataclass_fields__), "options.")
-    ints = ("seed", "polygon_sides", "optacc_substeps")
+    ints = ("seed", "polygon_sides", "optacc_substeps", "irrt_samples")
     options = Options(**{k: (int(_num(opts, k, "options.", allow_zero=True)) if k in ints
                              else _num(opts, k, "options.")) for k in opts})
     sc = Scenario(planner, dt, horizon, limits, safety, obstacles, vehicles, sep, options,
