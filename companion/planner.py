@@ -423,7 +423,7 @@ def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: 
             wind_m_s=spec.wind_enu_m_s[:2])
         plans.append(_whole_flight(spec, sysid, ref, pts, tr.path_length_m, est))
     info = {"status": result.status, "solve_time_s": result.solve_time_s,
-            "horizon_s": horizon, "gap": result.gap}
+            "horizon_s": horizon, "gap": result.gap, "cost": result.cost}
     return plans, result.min_separation_m, result.min_clearance_m, info
 
 

@@ -34,7 +34,7 @@ from collections.abc import Mapping
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationInfo, field_validator
 
 from companion.geo import MissionFrame
 from companion.planner import (
@@ -81,17 +81,18 @@ class ScenarioParams(BaseModel):
     finish: Literal["hold", "land", "rtl"] = "hold"
     setpoint_rate_hz: float = Field(10.0, gt=0.0, le=100.0)
 
-    @model_validator(mode="after")
-    def _ranges(self) -> ScenarioParams:
-        for name in ("length_m", "n_waypoints", "obstacle_size_m"):
-            lo, hi = getattr(self, name)
-            if not (0 < lo <= hi):
-                raise ValueError(f"{name} must be a range 0 < low <= high, got {[lo, hi]}")
-        if self.length_m[1] > 20_000.0:
-            raise ValueError("length_m above 20 km is not a campaign mission")
-        if self.mission == "polygon" and self.n_waypoints[0] < 3:
-            raise ValueError("n_waypoints of a polygon must be >= 3")
-        return self
+    @field_validator("length_m", "n_waypoints", "obstacle_size_m")
+    @classmethod
+    def _range(cls, v: tuple, info: ValidationInfo) -> tuple:
+        lo, hi = v
+        if not (0 < lo <= hi):
+            raise ValueError(f"must be a range 0 < low <= high, got {[lo, hi]}")
+        if info.field_name == "length_m" and hi > 20_000.0:
+            raise ValueError("above 20 km is not a campaign mission")
+        if info.field_name == "n_waypoints" and info.data.get("mission") == "polygon" \
+                and lo < 3:
+            raise ValueError("a polygon needs n_waypoints >= 3")
+        return v
 
 
 def scenario_params(params: ScenarioParams | Mapping[str, Any]) -> ScenarioParams:
