@@ -17,6 +17,7 @@ SUBCOMMANDS: dict[str, tuple[str, str]] = {
     "companion": ("companion.cli", "run the companion-computer service"),
     "gcs": ("gcs.cli", "run the browser ground control station"),
     "demo": ("ecoswarm.demo", "start SITL vehicles, companion and GCS on localhost"),
+    "campaign": ("ecoswarm.campaign.cli", "run a campaign spec on Dask; `campaign report DIR`"),
     "bench": ("ecoswarm.bench", "benchmarks that print their figures (sitl, plan, ...)"),
     "keys": ("ecoswarm_common.keys", "MAVLink signing keys, one per vehicle (new, rotate, list)"),
     "faultproxy": ("ecoswarm.faultproxy", "a lossy MAVLink link (drop, duplicate, delay, cut)"),

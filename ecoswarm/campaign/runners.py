@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import fields
@@ -33,7 +34,7 @@ from ecoswarm.campaign.scenarios import generate
 from ecoswarm.campaign.spec import OPTIONS_TO_PLANNING
 from ecoswarm.campaign.task import RESULT_COLUMNS, Task
 
-DEFAULT_IRRT_SAMPLES = 1000  # IRRT* iterations when a task sets no IRRT* budget
+DEFAULT_IRRT_SAMPLES = 100  # IRRT* iterations when a task sets no IRRT* budget
 MISSION_FIELDS = {f.name for f in fields(MissionSpec)}
 
 
@@ -99,11 +100,13 @@ def _fly_runner(kind: str) -> Callable[[Task, MissionSpec], dict]:
 
 def worker_name() -> str:
     """The Dask worker running this (its address), or "local"."""
-    try:
-        from distributed import get_worker
+    if "distributed" not in sys.modules:  # not on a worker (and importing it costs seconds)
+        return "local"
+    from distributed import get_worker
 
+    try:
         return str(get_worker().address)
-    except (ImportError, ValueError):
+    except ValueError:
         return "local"
 
 
