@@ -135,19 +135,23 @@ def _spec_file(tmp: Path, spec: dict = SPEC) -> Path:
     return path
 
 
-def test_cluster_equals_local_cluster_and_in_process(cluster: Cluster, reference: dict,
-                                                     tmp_path: Path) -> None:
+def test_scheduler_and_two_workers_equal_in_process(cluster: Cluster, reference: dict,
+                                                    tmp_path: Path) -> None:
     spec = validate_spec(SPEC)
-    remote = run_campaign(spec, tmp_path / "remote", scheduler=cluster.address, progress=None)
+    remote = run_campaign(spec, tmp_path, scheduler=cluster.address, progress=None)
     assert (remote.ran, remote.missing) == (40, 0)
     assert _comparable(remote.directory) == reference
     workers = {r["worker"] for r in read_rows(remote.directory)}
     assert len(workers) == 2 and "local" not in workers  # both worker processes ran tasks
-    local = run_campaign(spec, tmp_path / "local", workers=2, progress=None)
+    again = run_campaign(spec, tmp_path, scheduler=cluster.address, progress=None)
+    assert (again.skipped, again.ran) == (40, 0)  # a finished campaign is not re-run
+
+
+def test_local_cluster_equals_in_process(reference: dict, tmp_path: Path) -> None:
+    local = run_campaign(validate_spec(SPEC), tmp_path, workers=2, progress=None)
     assert (local.ran, local.missing) == (40, 0)
     assert _comparable(local.directory) == reference
-    again = run_campaign(spec, tmp_path / "remote", scheduler=cluster.address, progress=None)
-    assert (again.skipped, again.ran) == (40, 0)  # a finished campaign is not re-run
+    assert len({r["worker"] for r in read_rows(local.directory)}) == 2
 
 
 def _wait_rows(directory_root: Path, proc: subprocess.Popen, at_least: int) -> int:
