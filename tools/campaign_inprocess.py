@@ -111,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("spec", type=Path)
     p.add_argument("out", type=Path)
     p.add_argument("--workers", type=int, default=2)
+    p.add_argument("--batch", type=int, default=50, help="rows per Parquet part")
     args = p.parse_args(argv)
     doc, tasks = tasks_of(args.spec)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -128,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         batch, n = [], len(parts)
         for k, fut in enumerate(as_completed(futures), 1):
             batch.append(fut.result())
-            if len(batch) >= 50 or k == len(todo):
+            if len(batch) >= args.batch or k == len(todo):
                 pq.write_table(pa.Table.from_pylist(batch, schema=schema),
                                args.out / f"part-{n:05d}.parquet")
                 n += 1

@@ -20,8 +20,6 @@ True: the SITL's seeded sensor noise; False: ideal sensors), and for ``fly-mavli
 
 from __future__ import annotations
 
-import json
-import socket
 import time
 from collections.abc import Mapping
 from dataclasses import replace
@@ -46,20 +44,16 @@ from ecoswarm.campaign.lockstep import (
     fly_auto_mission,
     fly_plan,
 )
-from ecoswarm.campaign.task import RESULT_COLUMNS, Task
+from ecoswarm.campaign.task import Task
 
 AUTO = "auto"  # the planner name of ArduCopter-style AUTO (no companion plan)
 FLY_OPTIONS = ("turbulence_m_s", "sensor_noise", "speedup")  # read here, not by the planner
 
 
 def _empty_row(task: Task) -> dict[str, Any]:
-    row: dict[str, Any] = dict.fromkeys(RESULT_COLUMNS)
-    row.update(key=task.key, spec_hash=task.spec_hash, kind=task.kind, planner=task.planner,
-               seed=int(task.seed), repetition=int(task.repetition),
-               scenario=json.dumps(task.scenario, sort_keys=True, default=str),
-               options=json.dumps(task.options, sort_keys=True, default=str),
-               status="ok", failure="", worker="local")
-    return row
+    from ecoswarm.campaign.runners import empty_row, worker_name
+
+    return empty_row(task, worker_name())
 
 
 def _fail(row: dict[str, Any], exc: BaseException) -> None:
@@ -188,7 +182,6 @@ def fly_mavlink_task(task: Task, spec: MissionSpec) -> dict[str, Any]:
 
     t_wall = time.perf_counter()
     row = _empty_row(task)
-    row["worker"] = socket.gethostname()
     try:
         _mission_row(row, spec)
         mission = bench_mission(spec)
