@@ -9,8 +9,9 @@
   rate is within 5 points of the best budget's and whose median cost ratio is ≤ 1.02 at every
   density.
 
-``python -m ecoswarm.campaign.studies energy|irrt DIR [--out DIR]`` reads every
-``*.parquet`` under DIR (RESULT_COLUMNS rows) and writes ``<study>.md`` and PNG figures.
+``python -m ecoswarm.campaign.studies energy|irrt DIR [--out DIR]`` reads a campaign results
+directory (``ecoswarm campaign``'s) and writes ``<study>.md`` and a PNG figure; ``ecoswarm
+campaign report DIR`` gives the generic per-factor tables beside it.
 """
 
 from __future__ import annotations
@@ -30,18 +31,13 @@ RECOMMEND_COST_RATIO = 1.02
 
 
 def read_rows(directory: Path) -> list[dict]:
-    import pyarrow.parquet as pq
+    """The directory's rows (``results.read_rows``: one per key); FileNotFoundError if none."""
+    from ecoswarm.campaign.results import read_rows as rows_of
 
-    files = sorted(directory.rglob("*.parquet"))
-    if not files:
-        raise FileNotFoundError(f"no Parquet results under {directory}")
-    rows: list[dict] = []
-    for f in files:
-        rows += pq.read_table(f).to_pylist()
-    seen: dict[str, dict] = {}
-    for r in rows:  # a task appears once; a re-run keeps the first row
-        seen.setdefault(r["key"], r)
-    return list(seen.values())
+    rows = rows_of(directory)
+    if not rows:
+        raise FileNotFoundError(f"no campaign results under {directory}")
+    return rows
 
 
 @dataclass(frozen=True, slots=True)

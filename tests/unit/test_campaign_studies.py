@@ -6,10 +6,9 @@ from __future__ import annotations
 
 import json
 
-import pyarrow as pa
-import pyarrow.parquet as pq
 import pytest
 
+from ecoswarm.campaign.results import write_batch
 from ecoswarm.campaign.studies import energy_table, irrt_table, main, read_rows
 from ecoswarm.campaign.task import RESULT_COLUMNS
 
@@ -27,8 +26,7 @@ def _row(key: str, planner: str, seed: int, scenario: dict, options: dict | None
 
 
 def _write(tmp_path, rows: list[dict]) -> None:
-    schema = pa.schema([(n, getattr(pa, t)()) for n, (t, _) in RESULT_COLUMNS.items()])
-    pq.write_table(pa.Table.from_pylist(rows, schema=schema), tmp_path / "part-0.parquet")
+    write_batch(tmp_path, rows)
 
 
 def test_energy_ratio_pairs_each_flight_with_auto_on_the_same_mission(tmp_path) -> None:
