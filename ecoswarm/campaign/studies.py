@@ -6,8 +6,8 @@
 - ``irrt``: IRRTOPT*'s success rate and cost over the best cost known for the scene (the least
   cost any task of the same scenario and seed reached, at any budget) per obstacle density and
   sample budget, with the solve time; and the recommended budget: the smallest whose success
-  rate is within 5 points of the best budget's and whose median cost ratio is ≤ 1.02 at every
-  density.
+  rate is within 5 points of the best budget's and whose cost ratio's upper quartile is ≤ 1.02
+  (three scenes in four within 2 % of the best known) at every density.
 
 ``python -m ecoswarm.campaign.studies energy|irrt DIR [--out DIR]`` reads a campaign results
 directory (``ecoswarm campaign``'s) and writes ``<study>.md`` and a PNG figure; ``ecoswarm
@@ -161,8 +161,8 @@ def irrt_table(rows: list[dict]) -> tuple[list[dict], int | None]:
 
 
 def recommend(lines: list[dict]) -> int | None:
-    """The smallest budget within RECOMMEND_SUCCESS_SLACK of the best success rate and with a
-    median cost ratio ≤ RECOMMEND_COST_RATIO, at every density."""
+    """The smallest budget within RECOMMEND_SUCCESS_SLACK of the best success rate and with an
+    upper-quartile cost ratio ≤ RECOMMEND_COST_RATIO, at every density."""
     budgets = sorted({ln["budget"] for ln in lines})
     by = {(ln["density"], ln["budget"]): ln for ln in lines}
     densities = sorted({ln["density"] for ln in lines})
@@ -172,7 +172,7 @@ def recommend(lines: list[dict]) -> int | None:
             best = max(by[(d, x)]["success"] for x in budgets if (d, x) in by)
             ln = by.get((d, b))
             if ln is None or ln["success"] < best - RECOMMEND_SUCCESS_SLACK or \
-                    not ln["ratio"].median <= RECOMMEND_COST_RATIO:
+                    not ln["ratio"].q3 <= RECOMMEND_COST_RATIO:
                 good = False
                 break
         if good:
