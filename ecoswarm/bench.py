@@ -14,6 +14,8 @@ BENCHES: dict[str, tuple[str, str]] = {
                     "signing, bad links, fuzzing, crash recovery, web security, soak (markdown)"),
     "energy": ("ecoswarm.energy_bench.report",
                "missions x planners x wind flown in the SITL: energy, polyline distance"),
+    "campaign": ("ecoswarm.campaign.bench",
+                 "campaign tasks/min on 1 and 2 Dask workers, overhead per task, fly cost"),
 }
 
 

@@ -150,18 +150,20 @@ def _run_dask(todo: list[Task], runner: Runner, writer: _Writer, bar: Progress,
         client = Client(scheduler, timeout="30s")
     missing = 0
     try:
-        futures = [client.submit(runner, t, key=f"campaign-{t.key}", retries=RETRIES)
-                   for t in todo]
-        for fut in as_completed(futures):
-            try:
-                row = fut.result()
-            except Exception as exc:  # noqa: BLE001 - KilledWorker & co: missing, retried later
-                logging.getLogger(__name__).warning("task %s gave no row: %s", fut.key, exc)
-                missing += 1
-            else:
+        futures = client.map(runner, todo, key=[f"campaign-{t.key}" for t in todo],
+                             retries=RETRIES)  # one graph update, not one per task
+        for batch in as_completed(futures).batches():  # each future once, gathered together
+            done = [f for f in batch if f.status == "finished"]
+            for f in batch:
+                if f.status != "finished":  # KilledWorker & co: missing, retried by a re-run
+                    logging.getLogger(__name__).warning("task %s gave no row: %s", f.key,
+                                                        f.exception())
+                    missing += 1
+            for row in client.gather(done):
                 writer.add(row)
-            fut.release()
-            bar.step()
+            for f in batch:
+                f.release()
+            bar.step(len(batch))
     finally:
         client.close()
         if cluster is not None:
