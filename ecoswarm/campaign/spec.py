@@ -55,8 +55,9 @@ class Strict(BaseModel):
 
 
 class PlannerOptions(Strict):
-    """Planner options a campaign may set or sweep (None: the planner's default). Where each
-    goes: ``OPTIONS_TO_PLANNING`` into companion.planning Options, the rest MissionSpec."""
+    """Task options a campaign may set or sweep (None: the default). Where each goes:
+    ``OPTIONS_TO_PLANNING`` into companion.planning Options, MissionSpec fields into the
+    mission, the flight options to the fly runners."""
 
     irrt_samples: int | None = Field(None, ge=1, le=1_000_000,
                                      description="IRRT* budget in iterations (deterministic)")
@@ -72,6 +73,11 @@ class PlannerOptions(Strict):
     waypoint_radius_m: float | None = Field(None, gt=0.0, le=50.0)
     time_budget_s: float | None = Field(None, gt=0.0, le=36_000.0)
     tracking_allowance_m: float | None = Field(None, ge=0.0, le=10.0)
+    # read by the fly runners (ecoswarm.campaign.fly), not by the planners
+    turbulence_m_s: float | None = Field(None, ge=0.0, le=10.0, description="SIM_WIND_TURB")
+    sensor_noise: bool | None = Field(None, description="the SITL's seeded sensor noise")
+    speedup: float | None = Field(None, gt=0.0, le=1000.0, description="fly-mavlink: "
+                                                                        "simulated/wall")
 
 
 OPTIONS_TO_PLANNING = {"irrt_samples": "irrt_samples", "irrt_time_s": "irrt_time_s",
