@@ -208,3 +208,36 @@ def test_worker_killed_mid_campaign_every_task_once(cluster: Cluster, reference:
     keys = _raw_keys(directory)
     assert len(keys) == 40 and len(set(keys)) == 40  # every task exactly once
     assert _comparable(directory) == reference
+
+
+def _group_alive(pgid: int) -> list[int]:
+    out = subprocess.run(["ps", "-eo", "pid=,pgid="], capture_output=True, text=True).stdout
+    return [int(p) for p, g in (line.split() for line in out.splitlines()) if int(g) == pgid]
+
+
+def test_killed_local_cluster_client_leaves_no_workers_and_resumes(reference: dict,
+                                                                   tmp_path: Path) -> None:
+    """The default mode: the client owns a LocalCluster. SIGKILLed, its worker processes go
+    too (no orphans left computing); the re-run runs only the missing tasks."""
+    spec_path, root = _spec_file(tmp_path), tmp_path / "results"
+    proc = subprocess.Popen(_campaign_cmd(spec_path, root, "--workers", "2", "--quiet"),
+                            env=_env(), cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, start_new_session=True)
+    _wait_rows(root, proc, 1)
+    assert len(_group_alive(proc.pid)) > 1  # the client and its cluster's processes
+    proc.send_signal(signal.SIGKILL)
+    proc.wait(30)
+    deadline = time.monotonic() + 60
+    while _group_alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    assert _group_alive(proc.pid) == [], "worker processes outlived their client"
+    directory = next(root.glob("dask-it-*"))
+    before = _raw_keys(directory)
+    assert 0 < len(before) < 40
+    out = subprocess.run(_campaign_cmd(spec_path, root, "--in-process", "--quiet"), env=_env(),
+                         cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    assert f"{len(before)} already done, {40 - len(before)} ran" in out.stdout, out.stdout
+    after = _raw_keys(directory)
+    assert len(after) == 40 and len(set(after)) == 40
+    assert _comparable(directory) == reference
