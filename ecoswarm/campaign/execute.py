@@ -77,11 +77,11 @@ class Progress:
             return
         elapsed = now - self.t0
         rate = self.done / elapsed if elapsed > 0 else 0.0
-        eta = (self.total - self.done) / rate if rate > 0 else float("nan")
+        eta = f"{(self.total - self.done) / rate:.0f} s" if rate > 0 else "?"
         width = 30
         fill = int(width * self.done / max(self.total, 1))
         line = (f"[{'#' * fill}{'.' * (width - fill)}] {self.done}/{self.total}  "
-                f"{rate * 60:.1f} tasks/min  elapsed {elapsed:.0f} s  ETA {eta:.0f} s")
+                f"{rate * 60:.1f} tasks/min  elapsed {elapsed:.0f} s  ETA {eta}")
         end = "\n" if not self.tty or self.done == self.total else ""
         self.stream.write(("\r" if self.tty else "") + line + end)
         self.stream.flush()
@@ -156,8 +156,8 @@ def _run_dask(todo: list[Task], runner: Runner, writer: _Writer, bar: Progress,
             done = [f for f in batch if f.status == "finished"]
             for f in batch:
                 if f.status != "finished":  # KilledWorker & co: missing, retried by a re-run
-                    logging.getLogger(__name__).warning("task %s gave no row: %s", f.key,
-                                                        f.exception())
+                    logging.getLogger(__name__).warning("task %s gave no row (%s)", f.key,
+                                                        f.status)
                     missing += 1
             for row in client.gather(done):
                 writer.add(row)

@@ -28,7 +28,7 @@ from typing import Any
 import numpy as np
 
 from companion.planner import ENERGY_PLANNERS, MissionSpec, plan_mission
-from companion.planning.errors import PlanningError, SolverTimeout
+from companion.planning.errors import SolverTimeout
 from companion.planning.scenario import Options
 from ecoswarm.campaign.scenarios import generate
 from ecoswarm.campaign.spec import OPTIONS_TO_PLANNING
@@ -131,7 +131,7 @@ def run_task(task: Task) -> dict[str, Any]:
         row.update(figures)
     except SolverTimeout as exc:
         row.update(status="timeout", failure=f"{type(exc).__name__}: {exc}")
-    except (PlanningError, Exception) as exc:  # noqa: BLE001 - a failure is a row
+    except Exception as exc:  # noqa: BLE001 - a failure (PlanningError or other) is a row
         row.update(status="failed", failure=f"{type(exc).__name__}: {exc}")
     row["wall_time_s"] = time.perf_counter() - t0
     return row

@@ -95,3 +95,17 @@ def test_in_process_run_resumes_and_reports(tmp_path: Path,
         mine = [r for r in rows if r["planner"] == planner]
         assert value == sum(r["status"] == "ok" for r in mine) / len(mine)
     assert report_main([str(tmp_path)]) == 2  # not a results directory
+
+
+def test_progress_line_has_counts_rate_and_eta() -> None:
+    import io
+
+    from ecoswarm.campaign.execute import Progress
+
+    buf = io.StringIO()
+    bar = Progress(4, buf, every_s=0.0)
+    bar.step()
+    bar.step(3)
+    lines = buf.getvalue().splitlines()
+    assert lines[0].startswith("[") and "1/4" in lines[0] and "tasks/min" in lines[0]
+    assert "ETA" in lines[0] and lines[-1].endswith("ETA 0 s") and "4/4" in lines[-1]
