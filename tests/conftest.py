@@ -61,6 +61,7 @@ def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str
 WALL_CLOCK_FILES = frozenset({
     "tests/browser/test_gcs_flight.py",
     "tests/integration/test_bench_energy.py",
+    "tests/integration/test_campaign_dask.py",
     "tests/integration/test_companion_control.py",
     "tests/integration/test_companion_formation.py",
     "tests/integration/test_companion_links.py",
