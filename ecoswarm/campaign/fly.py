@@ -28,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from companion.planner import (
+    ENERGY_PLANNERS,
     MissionPlan,
     MissionSpec,
     local_waypoints,
@@ -74,9 +75,12 @@ def _mission_row(row: dict[str, Any], spec: MissionSpec) -> None:
     row["n_obstacles"] = len(spec.obstacles)
 
 
-def _plan_figures(row: dict[str, Any], plan: MissionPlan) -> None:
-    row["cost"] = plan.info.get("cost")
-    row["planned_energy_wh"] = float(sum(vp.energy_wh for vp in plan.vehicles))
+def _plan_figures(row: dict[str, Any], plan: MissionPlan, planner: str) -> None:
+    energy = float(sum(vp.energy_wh for vp in plan.vehicles))
+    # the plan kind's rule (runners.plan_figures): minenergy's objective is its energy
+    cost = plan.info.get("cost")
+    row["cost"] = energy if cost is None and planner in ENERGY_PLANNERS else cost
+    row["planned_energy_wh"] = energy
     # the whole flight the energy covers: take-off, trajectory, settle, finish
     row["planned_duration_s"] = float(max(
         vp.reference.duration_s + sum(ph.duration_s for ph in vp.phases)
@@ -130,7 +134,7 @@ def fly_task(task: Task, spec: MissionSpec) -> dict[str, Any]:
             t0 = time.perf_counter()
             plan = plan_mission(spec)
             row["solve_time_s"] = time.perf_counter() - t0
-            _plan_figures(row, plan)
+            _plan_figures(row, plan, spec.planner)
             flight = fly_plan(spec, plan, seed, noise, turb)
         row.update(flight_figures(spec, flight))
     except (PlanningError, FlightError, ValueError, ArithmeticError) as exc:
