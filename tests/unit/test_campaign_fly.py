@@ -133,3 +133,20 @@ def test_the_8_ms_step_keeps_the_energy_of_the_4_ms_loop(planner: str) -> None:
             f = lockstep.fly_plan(spec, plan_mission(spec), 0, noise=False, step_s=step_s)
         energy[step_s] = f.vehicles[0].energy_wh
     assert energy[0.008] == pytest.approx(energy[0.004], rel=5e-4)
+
+
+def test_a_campaign_spec_of_fly_tasks_runs_through_the_campaign_runner() -> None:
+    from ecoswarm.campaign.runners import run_task as campaign_task
+    from ecoswarm.campaign.spec import expand, validate_spec
+
+    spec = validate_spec({"name": "fly-smoke", "kind": "fly", "repetitions": 1,
+                          "scenario": {"mission": "polygon", "length_m": [40.0, 60.0],
+                                       "finish": "land", "wind_speed_m_s": 3.0},
+                          "factors": {"planner": ["auto", "minenergy"]}})
+    rows = {t.planner: campaign_task(t) for t in expand(spec)}
+    for planner, row in rows.items():
+        assert row["status"] == "ok", (planner, row["failure"])
+        assert row["kind"] == "fly" and row["worker"] == "local"
+        assert row["flown_energy_wh"] > 0 and row["sim_time_s"] > 0
+    assert rows["minenergy"]["cost"] == rows["minenergy"]["planned_energy_wh"]
+    assert rows["minenergy"]["flown_energy_wh"] < rows["auto"]["flown_energy_wh"]
