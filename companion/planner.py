@@ -99,6 +99,7 @@ class MissionSpec:
     # what safety_distance_m means, for every planner alike (docs/scenario-schema.md):
     # "continuous" (the whole path) or "samples" (thesis eq. 7.8: the δt samples, dt_s)
     clearance: str = "continuous"
+    planning_options: Options | None = None  # OPT*/IRRTOPT* knobs (None: the defaults)
 
     @property
     def min_separation_m(self) -> float:
@@ -431,8 +432,9 @@ def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: 
     for _ in range(4):
         sc = Scenario(spec.planner, dt, horizon, Limits(spec.v_max_m_s, spec.a_max_m_s2),
                       spec.planned_safety_m, obstacles, vehicles,
-                      spec.planned_separation_m if len(vehicles) > 1 else None, Options(),
-                      spec.name, clearance=spec.clearance)  # type: ignore[arg-type]
+                      spec.planned_separation_m if len(vehicles) > 1 else None,
+                      spec.planning_options or Options(), spec.name,
+                      clearance=spec.clearance)  # type: ignore[arg-type]
         try:
             result = plan_scenario(sc)
             break
@@ -450,7 +452,7 @@ def _plan_discrete(spec: MissionSpec, routes: dict[int, np.ndarray], obstacles: 
             wind_m_s=spec.wind_enu_m_s[:2])
         plans.append(_whole_flight(spec, sysid, ref, pts, tr.path_length_m, est))
     info = {"status": result.status, "solve_time_s": result.solve_time_s,
-            "horizon_s": horizon, "gap": result.gap}
+            "horizon_s": horizon, "gap": result.gap, "cost": result.cost}
     clear = None if result.min_clearance_m is None else (result.min_clearance_m,
                                                          result.min_sample_clearance_m)
     return plans, result.min_separation_m, clear, info

@@ -45,6 +45,20 @@ def seed_once(seed: int) -> None:
         _SEEDED.append(int(seed))
 
 
+def reseed(seed: int) -> None:
+    """Reseed OMPL's seed generator now (iteration budgets): the RNGs a planner creates after
+    this draw the same streams in any process, whatever ran before (OMPL logs an error that
+    reseeding is late and does reseed; the log is silenced around it)."""
+    from ompl import util as ou
+
+    seed_once(seed)
+    ou.setLogLevel(ou.LogLevel.LOG_NONE)
+    try:
+        ou.RNG.setSeed(max(1, int(seed)))
+    finally:
+        ou.setLogLevel(ou.LogLevel.LOG_ERROR)
+
+
 def _fast_point_test(obs: Obstacle, d: float):
     """Plain-float closure 'is p strictly within d of obs' (same sets as point_inside_inflated);
     OMPL calls it for every sample, so no numpy here."""
@@ -201,7 +215,8 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     """Informed RRT* shortest path (K, D) from start to goal keeping ``clearance_m`` (exactly).
 
     ``lo``/``hi`` bound the sampling box (m); OMPL's budget is ``iterations`` planner
-    iterations when > 0 (deterministic for a given seed and call order, whatever the load),
+    iterations when > 0 (OMPL reseeded with ``seed`` first: the same path in any process,
+    whatever the load, unless no path is found before the ``max_time_s`` extensions end),
     else ``time_s`` of wall time; either is extended up to ``max_time_s`` while no solution
     exists. The path is then shortcut and, if ``taut``, pulled taut (``tighten``) with exact
     checks. Raises ``Unreachable`` when no solution is found in time.
@@ -212,7 +227,10 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     from ompl import base as ob
     from ompl import geometric as og
 
-    seed_once(seed)
+    if iterations > 0:
+        reseed(seed)  # the same stream in any process: an iteration budget is reproducible
+    else:
+        seed_once(seed)
     dim = len(start)
     space = ob.RealVectorStateSpace(dim)
     bounds = ob.RealVectorBounds(dim)

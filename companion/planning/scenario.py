@@ -59,7 +59,7 @@ class Options:
     irrt_time_s: float = 0.012   # OMPL Informed RRT* budget per vehicle (wall time)
     irrt_iterations: int = 0     # > 0: that many IRRT* iterations instead (load-independent)
     irrt_max_time_s: float = 2.0  # extensions of that budget while no path exists (Unreachable)
-    seed: int = 1                # OMPL RNG seed (set once per process)
+    seed: int = 1                # OMPL RNG seed (once per process; per plan with iterations)
     polygon_sides: int = 8       # sides of the polygon circumscribing circles in OPTACC
     optacc_substeps: int = 0     # OPTACC pieces per step in one half-space; 0: ceil(δt/0.5 s)
 
