@@ -11,8 +11,9 @@ Determinism: numpy's global RNG is seeded with the task's seed and OMPL is resee
 iteration mode (the spec's ``irrt_samples`` -> ``Options.irrt_iterations``; campaigns default
 to ``DEFAULT_IRRT_SAMPLES`` when a task sets neither ``irrt_samples`` nor ``irrt_time_s``),
 so a ``plan`` task gives the same row in any process, except ``WALL_COLUMNS`` and tasks whose
-solver hits ``time_limit_s`` (SCIP, Clarabel stop on the wall clock). A failure is a row: status ``failed`` (or ``timeout`` for a solver
-time limit) and ``failure`` "<ErrorClass>: <message>".
+solver hits ``time_limit_s`` (SCIP, Clarabel stop on the wall clock). A failure is a row:
+status ``failed`` (or ``timeout`` for a solver time limit) and ``failure``
+"<ErrorClass>: <message>".
 """
 
 from __future__ import annotations
