@@ -250,21 +250,13 @@ def polyline_clearance(obstacles: tuple[Obstacle, ...], pts: np.ndarray) -> np.n
     """
     out = np.full(len(pts) - 1, np.inf)
     arr = np.asarray(pts, dtype=float)
-    flat = arr.tolist()
     for obs in obstacles:
         if isinstance(obs, Cylinder):  # segment_hits_inflated(d) iff max(radial, vertical) < d
             # somewhere on the segment, both convex along it: one vectorised search
             worst = _segment_minima(lambda x, o=obs: face_clearance(o, x), arr[:-1], arr[1:])
             out = np.minimum(out, np.maximum(0.0, worst))
-            continue
-        for k in range(len(pts) - 1):
-            if len(flat[k]) == 2 and isinstance(obs, Box):
-                out[k] = min(out[k], box2_distance(obs.min_m, obs.max_m, flat[k], flat[k + 1]))
-            elif isinstance(obs, Circle):
-                out[k] = min(out[k], max(0.0, point_segment_distance2(
-                    obs.center_m[0], obs.center_m[1], flat[k], flat[k + 1]) - obs.radius_m))
-            else:
-                out[k] = min(out[k], segment_distance(obs, pts[k], pts[k + 1]))
+        else:  # closed forms (circles, 2D boxes), a vectorised convex search (3D boxes)
+            out = np.minimum(out, segment_distances(obs, arr[:-1], arr[1:]))
     return out
 
 

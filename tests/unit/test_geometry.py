@@ -120,3 +120,20 @@ def test_polyline_clearance_of_cylinders_is_where_the_inflated_cylinder_starts_t
             continue
         assert not segment_hits_inflated(cyl, p, q, c - 1e-3), (k, c)
         assert segment_hits_inflated(cyl, p, q, c + 1e-3), (k, c)
+
+
+def test_polyline_clearance_is_the_exact_segment_distance_in_2d_and_3d():
+    """The vectorised per-segment clearance agrees with the per-segment exact distance (box
+    edges and corners, circles) on random polylines through and around the obstacles."""
+    rng = np.random.default_rng(7)
+    cases = (
+        ((Box(np.array([2.0, 2.0, -100.0]), np.array([4.0, 5.0, 100.0])),
+          Box(np.array([-3.0, 1.0, 0.0]), np.array([-1.0, 2.0, 3.0]))), 3),
+        ((Box(np.array([2.0, 2.0]), np.array([4.0, 5.0])), Circle(np.array([0.0, -3.0]), 1.0)),
+         2),
+    )
+    for obstacles, dim in cases:
+        pts = rng.uniform(-6.0, 6.0, (400, dim))
+        exact = [min(segment_distance(o, pts[k], pts[k + 1]) for o in obstacles)
+                 for k in range(len(pts) - 1)]
+        assert polyline_clearance(obstacles, pts) == pytest.approx(exact, abs=1e-9)
