@@ -32,6 +32,7 @@ from companion.planning.geometry import (
 
 _SEEDED: list[int] = []
 CHECK_STEP_M = 0.1  # spacing of OMPL's discrete motion checks (m); paths keep h/2 extra
+ITERATION_EXTENSIONS = 16  # iteration budgets: at most this many more while no path exists
 TIGHTEN_CHECKS = 200  # exact segment tests of one elastic-band tightening, at most
 
 
@@ -215,11 +216,12 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     """Informed RRT* shortest path (K, D) from start to goal keeping ``clearance_m`` (exactly).
 
     ``lo``/``hi`` bound the sampling box (m); OMPL's budget is ``iterations`` planner
-    iterations when > 0 (OMPL reseeded with ``seed`` first: the same path in any process,
-    whatever the load, unless no path is found before the ``max_time_s`` extensions end),
-    else ``time_s`` of wall time; either is extended up to ``max_time_s`` while no solution
-    exists. The path is then shortcut and, if ``taut``, pulled taut (``tighten``) with exact
-    checks. Raises ``Unreachable`` when no solution is found in time.
+    iterations when > 0 (OMPL reseeded with ``seed`` first, extended at most
+    ``ITERATION_EXTENSIONS`` times while no path exists: the same path, or the same
+    ``Unreachable``, in any process whatever the load), else ``time_s`` of wall time,
+    extended up to ``max_time_s`` while no solution exists. The path is then shortcut and, if
+    ``taut``, pulled taut (``tighten``) with exact checks. Raises ``Unreachable`` when no
+    solution is found within the budget.
     """
     start, goal = np.asarray(start, float), np.asarray(goal, float)
     if path_free(obstacles, np.vstack([start, goal]), clearance_m):
@@ -258,18 +260,20 @@ def irrt_star_path(start: np.ndarray, goal: np.ndarray, obstacles: tuple[Obstacl
     t_end = time.perf_counter() + float(max_time_s)
     if iterations > 0:  # a condition latches once true: a new one per extension
         def until(n: int):
-            return ob.PlannerTerminationCondition(
-                lambda: planner.numIterations() >= n or time.perf_counter() > t_end)
+            return ob.PlannerTerminationCondition(lambda: planner.numIterations() >= n)
         planner.solve(until(int(iterations)))
-        while not pdef.hasExactSolution() and time.perf_counter() < t_end:
+        for _ in range(ITERATION_EXTENSIONS):  # counted, not timed: the same in any process
+            if pdef.hasExactSolution():
+                break
             planner.solve(until(planner.numIterations() + int(iterations)))
+        budget = f"{int(iterations) * (ITERATION_EXTENSIONS + 1)} iterations"
     else:
         planner.solve(float(time_s))
         while not pdef.hasExactSolution() and time.perf_counter() < t_end:
             planner.solve(float(min(time_s, max(1e-3, t_end - time.perf_counter()))))
+        budget = f"{max_time_s:.3f} s"
     if not pdef.hasExactSolution():
-        raise Unreachable(f"IRRT* found no collision-free path in {max_time_s:.3f} s",
-                          field="vehicles")
+        raise Unreachable(f"IRRT* found no collision-free path in {budget}", field="vehicles")
     sol = pdef.getSolutionPath()
     path = np.array([[sol.getState(k)[i] for i in range(dim)] for k in range(sol.getStateCount())])
     path[0], path[-1] = start, goal
