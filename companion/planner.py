@@ -31,11 +31,13 @@ from companion.planning.registry import plan_scenario, planners_of_kind
 from companion.planning.result import SUBSTEPS, VehicleTrajectory
 from companion.planning.scenario import Limits, Options, Scenario, VehicleSpec
 from companion.reference import HeldReference, PolynomialReference, Reference, SampledReference
+from ecoswarm_common.farm import Sensor
 
 ENERGY_PLANNERS = planners_of_kind("energy")
 POLYNOMIAL_PLANNERS = planners_of_kind("polynomial")
 DISCRETE_PLANNERS = planners_of_kind("discrete")
 PLANNERS = ENERGY_PLANNERS + POLYNOMIAL_PLANNERS + DISCRETE_PLANNERS
+MISSION_KINDS = ("waypoints", "collect")  # collect: companion.mission.collect
 Z_FLOOR_M, Z_CEILING_M = -100.0, 10_000.0  # vertical extent of 2-D obstacles in 3-D plans
 PATH_DT_S = 0.5
 TRACKING_ALLOWANCE_M = 0.15  # planned margin for tracking error, per vehicle (m)
@@ -61,7 +63,8 @@ class ObstacleSpec:
 @dataclass(frozen=True)
 class VehicleMissionSpec:
     sysid: int
-    waypoints: tuple[WaypointSpec, ...]
+    waypoints: tuple[WaypointSpec, ...]  # a collect mission's may be empty
+    battery_wh: float | None = None  # collect: usable battery (None: the vehicle's)
 
 
 @dataclass(frozen=True)
@@ -86,6 +89,11 @@ class MissionSpec:
     time_budget_s: float | None = None
     wind_speed_m_s: float = 0.0  # the operator's wind estimate, for the energy planner
     wind_from_deg: float = 0.0  # direction it blows from, degrees clockwise from north
+    # collect missions (kind "collect", companion.mission.collect): the farm's sensors in the
+    # SITL farm file's order, and what each battery keeps on landing (fraction of it)
+    kind: str = "waypoints"
+    sensors: tuple[Sensor, ...] = ()
+    reserve_fraction: float = 0.2
 
     @property
     def min_separation_m(self) -> float:
@@ -158,6 +166,9 @@ class MissionPlan:
 
 
 def mission_frame(spec: MissionSpec) -> MissionFrame:
+    """At the first vehicle's first waypoint; a collect mission without one: its first sensor."""
+    if not spec.vehicles[0].waypoints and spec.sensors:
+        return MissionFrame(spec.sensors[0].lat_deg, spec.sensors[0].lon_deg)
     w = spec.vehicles[0].waypoints[0]
     return MissionFrame(w.lat_deg, w.lon_deg)
 

@@ -22,6 +22,7 @@ from companion.autopilot import Autopilot, AutopilotError
 from companion.clock import Clock, Periodic, raise_thread_priority
 from companion.executor import Command, ExecutorSettings, MissionRun, measure_frame
 from companion.link import Frame, Link, open_transport
+from companion.mission.collect import battery_wh, plan_collect
 from companion.mission_store import ACTIVE, MissionRecord, MissionStore
 from companion.planner import MissionPlan, MissionSpec, ObstacleSpec, mission_frame, plan_mission
 from companion.router import Router
@@ -182,8 +183,22 @@ class CompanionService:
             vf = measure_frame(ap, probe)
             p = vf.to_enu(ap.position_ned() or (0.0, 0.0, 0.0))
             flying = ap.armed and ap.landed is False
-            starts[v.sysid] = np.array([p[0], p[1], p[2] if flying else v.waypoints[0].alt_m])
+            alt = v.waypoints[0].alt_m if v.waypoints else spec.altitude_m
+            starts[v.sysid] = np.array([p[0], p[1], p[2] if flying else alt])
+        if spec.kind == "collect":
+            return plan_collect(spec, frame, starts, self.batteries_wh(spec))
         return plan_mission(spec, frame, starts)
+
+    def batteries_wh(self, spec: MissionSpec) -> dict[int, float]:
+        """Each vehicle's battery (Wh) unless the mission sets it: its BATT_CAPACITY × its
+        airframe's nominal voltage (blocking: a parameter read)."""
+        out = {}
+        for v in spec.vehicles:
+            ap = self.autopilot(v.sysid)
+            if v.battery_wh is None:
+                mah = ap.read_param("BATT_CAPACITY") if ap is not None and ap.connected else None
+                out[v.sysid] = battery_wh(mah)
+        return out
 
     def create_mission(self, request: dict, spec: MissionSpec,
                        figures: Callable[[MissionPlan], tuple[dict, ...]]) -> MissionRecord:

@@ -24,6 +24,7 @@ import numpy as np
 
 from companion.geo import MissionFrame
 from companion.mission.auto_estimate import AutoEstimate, auto_estimate
+from companion.mission.collect import battery_wh, plan_collect
 from companion.mission.schema import MissionIn, PathPoint, PhaseOut, PlanOut, VehiclePlanOut
 from companion.planner import MissionPlan, MissionSpec, mission_frame, plan_mission
 
@@ -54,7 +55,8 @@ def starts_from_fixes(spec: MissionSpec, frame: MissionFrame,
         if fix is None:
             continue
         x, y = frame.to_local(fix.lat_deg, fix.lon_deg)
-        z = fix.alt_rel_m if fix.flying and fix.alt_rel_m is not None else v.waypoints[0].alt_m
+        first = v.waypoints[0].alt_m if v.waypoints else spec.altitude_m
+        z = fix.alt_rel_m if fix.flying and fix.alt_rel_m is not None else first
         out[v.sysid] = np.array([x, y, z])
     return out
 
@@ -63,6 +65,10 @@ def plan_spec(spec: MissionSpec, frame: MissionFrame | None = None,
               starts: Mapping[int, np.ndarray] | None = None) -> TimedPlan:
     """Blocking (seconds for OPT*): call it in a worker thread. Raises PlanningError."""
     t0 = time.perf_counter()
+    if spec.kind == "collect":  # batteries: the mission's, else the airframe's
+        plan = plan_collect(spec, frame or mission_frame(spec), dict(starts or {}),
+                            {v.sysid: battery_wh() for v in spec.vehicles})
+        return TimedPlan(plan, time.perf_counter() - t0)
     plan = plan_mission(spec, frame or mission_frame(spec), dict(starts) if starts else None)
     return TimedPlan(plan, time.perf_counter() - t0)
 
@@ -70,6 +76,8 @@ def plan_spec(spec: MissionSpec, frame: MissionFrame | None = None,
 def auto_figures(spec: MissionSpec, plan: MissionPlan,
                  budget_s: float = AUTO_BUDGET_S) -> dict[int, AutoEstimate | None]:
     """Each vehicle's AUTO estimate from where its plan starts (None: not to be had)."""
+    if spec.kind == "collect":  # no waypoint list to fly as AUTO
+        return {}
     deadline = time.perf_counter() + budget_s
     return {v.sysid: auto_estimate(spec, v.sysid, plan.frame, v.waypoints_m[0], deadline)
             for v in plan.vehicles}

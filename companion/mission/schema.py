@@ -19,18 +19,21 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
 
 from companion.planner import (
+    MISSION_KINDS,
     PLANNERS,
     MissionSpec,
     ObstacleSpec,
     VehicleMissionSpec,
     WaypointSpec,
 )
+from ecoswarm_common.farm import FarmError, Sensor
 
 Planner = Literal[PLANNERS]  # type: ignore[valid-type]  # one tuple names every planner
 Finish = Literal["hold", "land", "rtl"]
+Kind = Literal[MISSION_KINDS]  # type: ignore[valid-type]  # "waypoints" | "collect"
 Allocation = Literal["per_segment", "uniform", "thesis", "energy"]
 Lat = Annotated[float, Field(ge=-90.0, le=90.0, description="latitude, degrees WGS-84")]
 Lon = Annotated[float, Field(ge=-180.0, le=180.0, description="longitude, degrees WGS-84")]
@@ -92,22 +95,62 @@ class LimitsIn(Strict):
 
 class VehiclePlanIn(Strict):
     sysid: int = Field(ge=1, le=254)
-    waypoints: list[WaypointIn] = Field(min_length=1, max_length=500)
+    waypoints: list[WaypointIn] = Field(
+        default_factory=list, max_length=500, description="≥ 1 for a waypoint mission; a "
+        "collect mission needs none (its start is the vehicle's position; a first waypoint "
+        "stands for it when the vehicle's position is not known, e.g. a preview)")
+    battery_wh: float | None = Field(None, gt=0.0, le=10_000.0, description="collect: usable "
+                                     "battery energy (Wh); default: the vehicle's "
+                                     "BATT_CAPACITY × its airframe's nominal voltage")
 
 
 class SensorIn(Strict):
-    """A ground sensor (thesis fig. 1.2) and the range of its radio; not planned around."""
+    """A ground sensor (thesis fig. 1.2) and the range of its radio; not planned around. A
+    collect mission also needs its data (kB) and link rate (kB/s): the fields of
+    ``ecoswarm_common.farm.Sensor`` (``to_sensor``), in the order of the SITL's farm file (the
+    vehicles report each sensor's collected volume by that index)."""
 
     name: str = Field("", max_length=64)
     lat: Lat
     lon: Lon
     range_m: float = Field(gt=0.0, le=10000.0)
+    data_kb: float | None = Field(None, gt=0.0, le=1e7, description="collect: data it holds")
+    link_rate_kb_s: float | None = Field(None, gt=0.0, le=1e6,
+                                         description="collect: upload rate in range")
+    falloff: Literal["none", "linear"] = "none"
+    edge_rate_fraction: float = Field(1.0, gt=0.0, le=1.0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _range_named(cls, raw: object) -> object:
+        """A range ≤ 0 is refused naming the sensor (the field check would name its index)."""
+        if isinstance(raw, dict):
+            r = raw.get("range_m")
+            if isinstance(r, (int, float)) and not isinstance(r, bool) and r <= 0.0:
+                raise ValueError(f"sensor {raw.get('name') or '(unnamed)'!r}: range_m {r!r} "
+                                 "must be > 0")
+        return raw
+
+    def label(self, index: int) -> str:
+        """Its name, or ``S<index + 1>`` when unnamed."""
+        return self.name or f"S{index + 1}"
+
+    def to_sensor(self, index: int) -> Sensor:
+        """The one sensor definition; FarmError names the sensor and the field."""
+        if self.data_kb is None or self.link_rate_kb_s is None:
+            raise FarmError("a collect mission needs data_kb and link_rate_kb_s",
+                            self.label(index), "data_kb" if self.data_kb is None
+                            else "link_rate_kb_s")
+        return Sensor(self.label(index), self.lat, self.lon, self.range_m, self.data_kb,
+                      self.link_rate_kb_s, self.falloff, self.edge_rate_fraction)
 
 
 class MissionIn(Strict):
     """A mission: vehicles with GPS waypoints, obstacles, planner, limits, finish action."""
 
     name: str = Field("mission", min_length=1, max_length=128)
+    kind: Kind = Field("waypoints", description="waypoints: fly each vehicle's waypoints; "  # type: ignore[valid-type]
+                       "collect: collect the sensors' data (companion.mission.collect)")
     planner: Planner = "minenergy"  # type: ignore[valid-type]
     limits: LimitsIn = LimitsIn()
     safety_distance_m: float = Field(1.0, ge=0.0, le=100.0,
@@ -143,6 +186,29 @@ class MissionIn(Strict):
     vehicles: list[VehiclePlanIn] = Field(min_length=1, max_length=20)
     obstacles: list[Obstacle] = Field(default_factory=list, max_length=100)
     sensors: list[SensorIn] = Field(default_factory=list, max_length=200)
+    reserve_pct: float = Field(20.0, ge=0.0, lt=100.0, description="collect: battery each "
+                               "vehicle must still hold on landing, % of its battery")
+
+    @model_validator(mode="after")
+    def _kind_needs(self) -> MissionIn:
+        if self.kind == "waypoints":
+            for i, v in enumerate(self.vehicles):
+                if not v.waypoints:
+                    raise ValueError(f"vehicles[{i}].waypoints: a waypoint mission needs ≥ 1 "
+                                     f"waypoint for sysid {v.sysid}")
+            return self
+        if not self.sensors:
+            raise ValueError("sensors: a collect mission needs ≥ 1 sensor")
+        names: set[str] = set()
+        for i, s in enumerate(self.sensors):
+            try:
+                s.to_sensor(i)
+            except FarmError as exc:
+                raise ValueError(f"sensors[{i}]: {exc}") from None
+            if s.label(i) in names:
+                raise ValueError(f"sensors[{i}]: sensor {s.label(i)!r}: name used twice")
+            names.add(s.label(i))
+        return self
 
     @field_validator("vehicles")
     @classmethod
@@ -156,16 +222,19 @@ class MissionIn(Strict):
         """The planner's typed mission; fields of the same name are copied as they are."""
         vehicles = tuple(VehicleMissionSpec(v.sysid, tuple(
             WaypointSpec(w.lat, w.lon, w.alt_m if w.alt_m is not None else self.altitude_m)
-            for w in v.waypoints)) for v in self.vehicles)
+            for w in v.waypoints), v.battery_wh) for v in self.vehicles)
         same = {n: getattr(self, n) for n in spec_option_names()}
+        sensors = tuple(s.to_sensor(i) for i, s in enumerate(self.sensors)) \
+            if self.kind == "collect" else ()
         return MissionSpec(**same, v_max_m_s=self.limits.v_max_m_s,
                            a_max_m_s2=self.limits.a_max_m_s2,
                            setpoint_rate_hz=self.setpoint_rate_hz or default_rate_hz,
-                           vehicles=vehicles, obstacles=tuple(o.to_spec() for o in self.obstacles))
+                           vehicles=vehicles, obstacles=tuple(o.to_spec() for o in self.obstacles),
+                           sensors=sensors, reserve_fraction=self.reserve_pct / 100.0)
 
 
 BUILT = frozenset({"vehicles", "obstacles", "setpoint_rate_hz", "limits", "sensors",
-                   "auto_estimate"})  # auto_estimate: an output option, not the planner's
+                   "auto_estimate", "reserve_pct"})  # auto_estimate: an output option
 
 
 def spec_option_names() -> tuple[str, ...]:

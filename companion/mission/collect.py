@@ -1,0 +1,241 @@
+"""Collect missions (``MissionIn.kind = "collect"``): the collection planner as a mission plan.
+
+A collect mission names the farm's sensors and the vehicles, no waypoints. Planning it builds a
+``CollectionProblem`` (``companion.planning.collection``) from the mission — each vehicle's
+start (its measured position, or a first waypoint standing for it) is its home, its battery is
+the mission's ``battery_wh`` or the vehicle's own, the reserve is ``reserve_pct`` — and turns
+``plan_collection``'s ``CollectionPlan`` into the ``MissionPlan`` every mission is flown as
+(``companion.executor``): per vehicle the reference after take-off at its altitude layer, the
+vertices it passes, the priced energy. The visits (sensor, pass point, dwell, times on the
+reference) ride along in ``MissionPlan.info["visits"]`` for the in-flight watch
+(``companion.collect_watch``).
+
+``replan_collection``: the same planner in flight, from where the flying vehicles are, over
+what the sensors still hold (kB, from the vehicles' reports), each vehicle with the energy its
+battery still holds; a vehicle no longer in the flight keeps its layer index (so nobody changes
+altitude) but takes nothing. The router and the pass-point SOCP are the planner's own
+(``routing.solve_routes``, ``passes.solve_passes``); only the route's ends differ: it starts
+where the vehicle is and ends over its home, where the autopilot lands.
+
+Errors: ``CollectionError`` (a ``PlanningError``, 422 naming the sensor or vehicle and the
+cause); a vehicle whose position and first waypoint are both unknown is an ``InvalidInput``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from dataclasses import dataclass, fields, replace
+
+import numpy as np
+
+from companion.geo import MissionFrame
+from companion.planner import MissionPlan, MissionSpec, VehiclePlan, planning_obstacles
+from companion.planning import flight_phases
+from companion.planning.collection.cost import CostModel
+from companion.planning.collection.detour import corners, shortest_path
+from companion.planning.collection.passes import solve_passes
+from companion.planning.collection.plan import CollectionPlan, Visit, plan_collection
+from companion.planning.collection.problem import (
+    CollectionProblem,
+    CollectionVehicle,
+    Reserve,
+)
+from companion.planning.collection.routing import solve_routes, upload_s
+from companion.planning.collection.trajectory import Timeline, timeline
+from companion.planning.energy import TrajectorySamples
+from companion.planning.errors import InvalidInput
+from companion.reference import SampledReference
+from ecoswarm_common.farm import Farm
+
+NOMINAL_CELL_V = 3.7  # LiPo nominal cell voltage: BATT_CAPACITY (mAh) × cells × this = Wh
+DONE_FRACTION = 1e-6  # a sensor with less than this fraction of its data left is complete
+
+
+def battery_wh(capacity_mah: float | None = None, airframe: str = "f450") -> float:
+    """A pack's nominal energy (Wh): ``capacity_mah`` (a vehicle's BATT_CAPACITY; None: the
+    airframe file's) × the airframe's cells × NOMINAL_CELL_V."""
+    from firmware_sitl.airframe import load_airframe
+
+    pack = load_airframe(airframe).battery
+    mah = pack.capacity_mah if capacity_mah is None else capacity_mah
+    return mah / 1000.0 * pack.cells * NOMINAL_CELL_V
+
+
+def homes_from_starts(spec: MissionSpec, frame: MissionFrame,
+                      starts: Mapping[int, np.ndarray]) -> dict[int, np.ndarray]:
+    """Each vehicle's home (x east, y north, m): its measured start, else its first waypoint;
+    InvalidInput naming the vehicle when neither is known."""
+    out = {}
+    for i, v in enumerate(spec.vehicles):
+        if v.sysid in starts:
+            out[v.sysid] = np.asarray(starts[v.sysid], float)[:2]
+        elif v.waypoints:
+            out[v.sysid] = np.array(frame.to_local(v.waypoints[0].lat_deg,
+                                                   v.waypoints[0].lon_deg))
+        else:
+            raise InvalidInput(f"vehicle {v.sysid}: its position is not known (not connected "
+                               "or no fix); give a first waypoint as its home",
+                               field=f"vehicles[{i}].waypoints")
+    return out
+
+
+def collection_problem(spec: MissionSpec, frame: MissionFrame, homes: Mapping[int, np.ndarray],
+                       batteries_wh: Mapping[int, float]) -> CollectionProblem:
+    """The planner's problem for ``spec`` (mission frame ``frame``)."""
+    vehicles = []
+    for i, v in enumerate(spec.vehicles):
+        wh = v.battery_wh if v.battery_wh is not None else batteries_wh.get(v.sysid)
+        if wh is None:
+            raise InvalidInput(f"vehicle {v.sysid}: battery energy unknown (set battery_wh)",
+                               field=f"vehicles[{i}].battery_wh")
+        h = homes[v.sysid]
+        vehicles.append(CollectionVehicle(v.sysid, float(h[0]), float(h[1]), float(wh)))
+    return CollectionProblem(
+        farm=Farm(spec.name, spec.sensors), frame=frame, vehicles=tuple(vehicles),
+        reserve=Reserve(fraction=spec.reserve_fraction), altitude_m=spec.altitude_m,
+        separation_m=max(spec.planned_separation_m, 1.0), v_max_m_s=spec.v_max_m_s,
+        a_max_m_s2=spec.a_max_m_s2, obstacles=planning_obstacles(spec.obstacles, frame, 2),
+        safety_distance_m=spec.planned_safety_m, wind_speed_m_s=spec.wind_speed_m_s,
+        wind_from_deg=spec.wind_from_deg)
+
+
+def plan_collect(spec: MissionSpec, frame: MissionFrame, starts: Mapping[int, np.ndarray],
+                 batteries_wh: Mapping[int, float]) -> MissionPlan:
+    """Plan a collect mission from the vehicles' ``starts`` (mission frame). Raises
+    PlanningError (CollectionError names the sensor or vehicle)."""
+    problem = collection_problem(spec, frame, homes_from_starts(spec, frame, starts),
+                                 batteries_wh)
+    return to_mission_plan(plan_collection(problem), spec)
+
+
+def to_mission_plan(cplan: CollectionPlan, spec: MissionSpec,
+                    visits: Mapping[int, tuple[Visit, ...]] | None = None) -> MissionPlan:
+    """The collection plan as the plan every mission is flown as (module docstring)."""
+    out = []
+    for v in cplan.vehicles:
+        tl = v.timeline
+        ref = SampledReference(tl.t_s, tl.position_m, tl.velocity_m_s, tl.acceleration_m_s2,
+                               tuple(float(t) for t in tl.arrive_s[1:]))
+        duration = max(tl.duration_s, 1e-6)
+        out.append(VehiclePlan(v.sysid, ref, tl.vertices_m, tl.length_m, v.energy_wh,
+                               v.path_energy_wh * 3600.0 / duration, v.path_energy_wh,
+                               v.phases, None, None))
+    info = {"status": "optimal" if all(v.status in ("optimal", "empty") for v in
+                                       cplan.vehicles) else "feasible",
+            "solve_time_s": cplan.solve_time_s, "kind": "collect",
+            "visits": dict(visits) if visits is not None else
+            {v.sysid: v.visits for v in cplan.vehicles},
+            "homes": {v.sysid: v.home_m for v in cplan.problem.vehicles},
+            "layers": {v.sysid: v.layer_m for v in cplan.vehicles},
+            "problem": cplan.problem}
+    return MissionPlan(cplan.problem.frame, tuple(out), cplan.min_separation_m, None, info)
+
+
+# -- in flight ---------------------------------------------------------------------------------
+def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
+                      remaining_kb: Mapping[int, float],
+                      energy_left_wh: Mapping[int, float]) -> MissionPlan:
+    """A new plan for the vehicles in ``here`` (mission frame, m) over the sensors' remaining
+    data (kB by sensor index), each with ``energy_left_wh`` in its battery (module docstring).
+    Raises CollectionError when the batteries cannot take what is left."""
+    problem: CollectionProblem = plan.info["problem"]
+    homes: dict[int, np.ndarray] = plan.info["homes"]
+    left = [(i, s) for i, s in enumerate(problem.sensors)
+            if remaining_kb.get(i, s.data_kb) > DONE_FRACTION * s.data_kb]
+    reserve = {v.sysid: problem.reserve.of(v.battery_wh) for v in problem.vehicles}
+    common = min(reserve.values())
+    flying = [(k, v) for k, v in enumerate(problem.vehicles) if v.sysid in here]
+    vehicles = []
+    for _, v in flying:  # the energy it may spend from here, over the common reserve
+        wh = max(energy_left_wh.get(v.sysid, v.battery_wh) - reserve[v.sysid], 0.0)
+        xy = here[v.sysid][:2]
+        vehicles.append(CollectionVehicle(v.sysid, float(xy[0]), float(xy[1]),
+                                          common + max(wh, 1e-6)))
+    # only the flying vehicles, each at its own layer (nobody changes altitude)
+    sub = _Layered(**{f.name: getattr(problem, f.name) for f in fields(problem)},
+                   layers=tuple(problem.layer_m(k) for k, _ in flying))
+    sub = replace(sub, vehicles=tuple(vehicles), reserve=Reserve(wh=common))
+    orders: list[tuple[int, ...]] = [() for _ in vehicles]
+    cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2)
+    if left:
+        sub = replace(sub, farm=Farm(problem.farm.name, tuple(
+            replace(s, data_kb=remaining_kb.get(i, s.data_kb)) for i, s in left)))
+        orders = list(solve_routes(sub, cost).order)
+    corner_pts = corners(sub.obstacles, sub.safety_distance_m) if sub.obstacles else None
+    out, visits = [], {}
+    for k, v in enumerate(sub.vehicles):
+        layer = sub.layer_m(k)
+        order = orders[k]
+        idx = list(order)
+        xy = sub.sensor_xy_m()
+        if idx:
+            radii = np.array([sub.disk_radius_m(sub.sensors[j], k) for j in idx])
+            passes = solve_passes(v.home_m, xy[idx], radii, upload_s(sub, k)[idx], cost,
+                                  sub.obstacles, sub.safety_distance_m, sub.socp_time_limit_s)
+            points, dwell = passes.points_m, passes.dwell_s
+        else:
+            points, dwell = np.zeros((0, 2)), np.zeros(0)
+        tl, where = _route(sub, np.asarray(here[v.sysid], float), homes[v.sysid], points,
+                           dwell, layer, cost, corner_pts)
+        visits[v.sysid] = tuple(
+            Visit(sub.sensors[j].name, left[j][0], float(points[n, 0]), float(points[n, 1]),
+                  float(dwell[n]), sub.sensors[j].data_kb, float(tl.arrive_s[where[n]]),
+                  float(tl.leave_s[where[n]]), where[n]) for n, j in enumerate(idx))
+        est = TrajectorySamples(tl.t_s, tl.position_m, tl.velocity_m_s,
+                                tl.acceleration_m_s2).fast(wind_m_s=problem.wind_enu_m_s)
+        landing = tuple(flight_phases.landing(layer))
+        ref = SampledReference(tl.t_s, tl.position_m, tl.velocity_m_s, tl.acceleration_m_s2,
+                               tuple(float(t) for t in tl.arrive_s[1:]))
+        duration = max(tl.duration_s, 1e-6)
+        out.append(VehiclePlan(v.sysid, ref, tl.vertices_m, tl.length_m,
+                               est.energy_wh + flight_phases.total_wh(list(landing)),
+                               est.energy_wh * 3600.0 / duration, est.energy_wh, landing))
+    info = {**plan.info, "visits": visits}
+    return MissionPlan(plan.frame, tuple(out), _min_separation(out), None, info)
+
+
+@dataclass(frozen=True)
+class _Layered(CollectionProblem):
+    """A problem over some of the vehicles, each keeping the layer it flies."""
+
+    layers: tuple[float, ...] = ()
+
+    def layer_m(self, k: int) -> float:
+        return self.layers[k]
+
+
+def _route(problem: CollectionProblem, start_m: np.ndarray, home_m: np.ndarray,
+           points_m: np.ndarray, dwell_s: np.ndarray, layer_m: float, cost: CostModel,
+           corner_pts: np.ndarray | None) -> tuple[Timeline, list[int]]:
+    """start (3-D) → pass points → over home at the layer, around obstacles; the timeline and
+    each pass point's vertex index."""
+    stops = [start_m[:2]] + list(points_m) + [np.asarray(home_m, float)[:2]]
+    verts, where = [stops[0]], []
+    for i in range(1, len(stops)):
+        path = (shortest_path(problem.obstacles, stops[i - 1], stops[i],
+                              problem.safety_distance_m, corner_pts)
+                if problem.obstacles else np.array([stops[i - 1], stops[i]]))
+        verts += list(path[1:])
+        if i < len(stops) - 1:
+            where.append(len(verts) - 1)
+    v3 = np.column_stack([np.array(verts), np.full(len(verts), layer_m)])
+    v3[0, 2] = start_m[2]
+    dwell = np.zeros(len(v3))
+    dwell[where] = dwell_s
+    return timeline(v3, dwell, cost.speed_m_s, problem.a_max_m_s2), where
+
+
+def _min_separation(vehicles: list[VehiclePlan]) -> float | None:
+    if len(vehicles) < 2:
+        return None
+    end = max(v.reference.duration_s for v in vehicles)
+    t = np.arange(0.0, end + 0.1, 0.1)
+    pos = [v.reference.positions(t) for v in vehicles]
+    return float(min(np.min(np.linalg.norm(a - b, axis=1))
+                     for i, a in enumerate(pos) for b in pos[i + 1:]))
+
+
+def complete(data_kb: float, remaining_kb: float) -> bool:
+    return remaining_kb <= DONE_FRACTION * data_kb or math.isclose(remaining_kb, 0.0,
+                                                                    abs_tol=1e-3)
