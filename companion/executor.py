@@ -18,12 +18,15 @@ import math
 import queue
 import threading
 from collections.abc import Callable
+from dataclasses import replace
 
 import numpy as np
 
 from companion.autopilot import Autopilot, AutopilotError
 from companion.clock import Clock, Periodic, raise_thread_priority
+from companion.collect_watch import CollectWatch
 from companion.geo import VehicleFrame, vec_enu_to_ned
+from companion.mission.plan import vehicle_figures
 from companion.mission_store import MissionLog, MissionStore
 from companion.mission_types import Command, ExecutorSettings, MissionFailure, _Ended
 from companion.monitor import VehicleMonitor, formation_stats
@@ -42,6 +45,7 @@ from companion.planner import (
     planning_obstacles,
     replan_from,
 )
+from companion.planning.collection.problem import CollectionProblem
 from companion.planning.geometry import point_distance
 from companion.preflight import PreflightError, at_altitude, measure_frame, preflight_problem
 from companion.replanning import Replanner
@@ -55,6 +59,8 @@ log = logging.getLogger(__name__)
 # how long an autopilot flies a stalled stream on along its last setpoint (the SITL's
 # GUID_CARRY_ON default): how far past its newest telemetry a vehicle's clock is taken to run
 EXTRAPOLATION_S = GUIDED_CARRY_ON_S
+# a collect plan shrinks every sensor's disk by this (m): deviations within it need no replan
+COLLECT_TRACKING_MARGIN_M = CollectionProblem.__dataclass_fields__["tracking_margin_m"].default
 
 
 class MissionRun(threading.Thread):
@@ -79,9 +85,16 @@ class MissionRun(threading.Thread):
         self.min_sep = math.inf
         self.min_clear = math.inf
         self.energy = EnergyMeter()
+        if spec.kind == "collect":  # the plan counts on its tracking margin in every disk
+            settings = replace(settings, replan_deviation_m=max(
+                settings.replan_deviation_m, COLLECT_TRACKING_MARGIN_M))
         self.replanner = Replanner(settings, self.mission, self._plan_from,
                                    self._current_positions)
         self.loop: Periodic | None = None
+        # a collect mission: members leave the flight (their sensors handed to the others)
+        # instead of failing it; companion.collect_watch
+        self.collect = CollectWatch(spec, autopilots) if spec.kind == "collect" else None
+        self.left: dict[int, tuple[Autopilot, VehicleMonitor]] = {}
         self._paused_by_operator = False
         self._last_persist = -1e9
         self.stop_event = threading.Event()
@@ -103,8 +116,10 @@ class MissionRun(threading.Thread):
         return formation_stats(self.monitors.values(), self.min_sep, self.min_clear)
 
     def _measure_end(self) -> None:
-        self._update(measured=self.energy.figures(self.aps, self.monitors, self.clock,
-                                                  self.loop), **self._stats())
+        aps = {**self.aps, **{s: ap for s, (ap, _) in self.left.items()}}
+        mons = {**self.monitors, **{s: m for s, (_, m) in self.left.items()}}
+        self._update(measured=self.energy.figures(aps, mons, self.clock, self.loop),
+                     **self._stats())
 
     def _persist_progress(self, now: float, tau_s: float) -> None:
         persist = now - self._last_persist >= 1.0
@@ -243,6 +258,10 @@ class MissionRun(threading.Thread):
             if outcome:
                 return outcome
             w = warp.state(now)
+            if self.collect is not None:
+                outcome = self._collect_tick(w.tau_s)
+                if outcome:
+                    return outcome
             for sysid, ap in self.aps.items():
                 if not ap.connected:
                     return self._end("failed", link_lost_reason(self.aps, sysid, self.mission))
@@ -385,7 +404,44 @@ class MissionRun(threading.Thread):
         return max(0.5, 1.5 * speed / self.spec.a_max_m_s2)
 
     def _plan_from(self, here: dict[int, np.ndarray], tau_s: float) -> MissionPlan:
+        if self.collect is not None:
+            return self.collect.replan(self.plan, here, self.aps)
         return replan_from(self.spec, self.plan, here, tau_s, self.obstacles)
+
+    # -- collect missions (companion.collect_watch) --------------------------------------------
+    def _collect_tick(self, tau_s: float) -> str | None:
+        """Members that must go home leave the flight and the others replan over their
+        sensors (the handoff); a sensor left incomplete after its pass asks for a replan."""
+        assert self.collect is not None
+        gone = self.collect.returning(self.aps)
+        for sysid, why, rtl in gone:
+            self._leave(sysid, why, rtl)
+        if not self.aps:
+            return self._end("failed", "every vehicle left the flight: "
+                             + "; ".join(f"sysid {s}: {why}" for s, why, _ in gone))
+        if gone:
+            self.replanner.request(f"sysid {[s for s, _, _ in gone]} left the flight: its "
+                                   f"sensors go to sysid {sorted(self.aps)}")
+        elif not self.replanner.busy and not self.replanner.pending:
+            why = self.collect.incomplete(self.plan, tau_s)
+            if why:
+                self.replanner.request(why)
+        return None
+
+    def _leave(self, sysid: int, why: str, rtl: bool) -> None:
+        ap, mon = self.aps.pop(sysid), self.monitors.pop(sysid)
+        self.left[sysid] = (ap, mon)
+        if mon.on_sample in ap.position_listeners:
+            ap.position_listeners.remove(mon.on_sample)
+        if rtl:  # not from the setpoint loop: the mode's confirmation takes a while
+            threading.Thread(target=self._rtl, args=(ap,), daemon=True).start()
+        self._update(event=f"sysid {sysid} leaves the flight: {why}")
+
+    def _rtl(self, ap: Autopilot) -> None:
+        try:
+            ap.set_mode("RTL")
+        except AutopilotError as exc:
+            self._update(event=f"sysid {ap.sysid}: RTL not confirmed: {exc}")
 
     def _start_plan(self, plan: MissionPlan, now: float, warp: TimeWarp) -> None:
         """Fly ``plan`` from its start, every vehicle at one common time."""
@@ -395,6 +451,8 @@ class MissionRun(threading.Thread):
         warp.restart(now)
         if self._paused_by_operator:
             warp.ramp_to(now, 0.0, 0.0)
+        figures = tuple(plan_figures(plan)) if self.collect is None else tuple(
+            v.model_dump() for v in vehicle_figures(plan, auto=False))  # new routes, visits
         self._update(event=f"replanned: {plan.duration_s:.1f} s to go", phase="tracking",
-                     vehicles=tuple(plan_figures(plan)))
+                     vehicles=figures)
 

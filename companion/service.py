@@ -225,7 +225,10 @@ class CompanionService:
             self._specs[mission_id] = (spec, self.plan(spec))
         spec, plan = self._specs[mission_id]
         aps = {}
+        planned = {vp.sysid for vp in plan.vehicles}  # a collect plan may leave some out
         for v in spec.vehicles:
+            if v.sysid not in planned:
+                continue
             ap = self.autopilot(v.sysid)
             if ap is None or not ap.connected:
                 raise ServiceError(f"sysid {v.sysid} is not connected", 409)

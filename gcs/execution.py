@@ -74,6 +74,9 @@ class Executor:
             via = "companion" if await self.companion_available() else "mavlink"
         if via == "companion" and not self.companion_url:
             raise Conflict("no companion configured (ECOSWARM_GCS_COMPANION_URL)", field="via")
+        if via == "mavlink" and body.get("kind") == "collect":
+            raise Conflict("a collect mission is planned and flown by the companion (it "
+                           "replans from the sensors' progress); no companion answers", field="via")
         sysids = [v["sysid"] for v in body["vehicles"]]
         missing = [s for s in sysids if s not in self.hub.vehicles
                    or not self.hub.vehicles[s].connected()]

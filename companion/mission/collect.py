@@ -147,8 +147,10 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
     common = min(reserve.values())
     flying = [(k, v) for k, v in enumerate(problem.vehicles) if v.sysid in here]
     vehicles = []
-    for _, v in flying:  # the energy it may spend from here, over the common reserve
-        wh = max(energy_left_wh.get(v.sysid, v.battery_wh) - reserve[v.sysid], 0.0)
+    for k, v in flying:  # the energy it may spend from here, over the common reserve; the
+        # router charges a take-off it no longer flies: credited back
+        takeoff = flight_phases.total_wh(flight_phases.takeoff(problem.layer_m(k)))
+        wh = max(energy_left_wh.get(v.sysid, v.battery_wh) - reserve[v.sysid], 0.0) + takeoff
         xy = here[v.sysid][:2]
         vehicles.append(CollectionVehicle(v.sysid, float(xy[0]), float(xy[1]),
                                           common + max(wh, 1e-6)))

@@ -25,7 +25,14 @@ import numpy as np
 from companion.geo import MissionFrame
 from companion.mission.auto_estimate import AutoEstimate, auto_estimate
 from companion.mission.collect import battery_wh, plan_collect
-from companion.mission.schema import MissionIn, PathPoint, PhaseOut, PlanOut, VehiclePlanOut
+from companion.mission.schema import (
+    MissionIn,
+    PathPoint,
+    PhaseOut,
+    PlanOut,
+    VehiclePlanOut,
+    VisitOut,
+)
 from companion.planner import MissionPlan, MissionSpec, mission_frame, plan_mission
 
 AUTO_BUDGET_S = 12.0  # wall time for all vehicles' AUTO estimates of one plan (preview: 30 s)
@@ -97,7 +104,19 @@ def vehicle_figures(plan: MissionPlan, with_path: bool = True, spec: MissionSpec
             cruise_speed_m_s=v.cruise_speed_m_s, mean_power_w=v.mean_power_w,
             auto_energy_wh=None if a is None else a.energy_wh,
             auto_duration_s=None if a is None else a.duration_s,
-            path=[PathPoint(**p) for p in plan.path(v.sysid)] if with_path else []))
+            path=[PathPoint(**p) for p in plan.path(v.sysid)] if with_path else [],
+            visits=visit_figures(plan, v.sysid)))
+    return out
+
+
+def visit_figures(plan: MissionPlan, sysid: int) -> list[VisitOut]:
+    """A collect plan's visits of one vehicle (none for a waypoint plan)."""
+    out = []
+    for vis in plan.info.get("visits", {}).get(sysid, ()):
+        lat, lon = plan.frame.to_geo(vis.pass_east_m, vis.pass_north_m)
+        out.append(VisitOut(sensor=vis.sensor, index=vis.sensor_index, lat=lat, lon=lon,
+                            dwell_s=vis.dwell_s, expected_kb=vis.expected_kb,
+                            arrive_s=vis.arrive_s, leave_s=vis.leave_s))
     return out
 
 

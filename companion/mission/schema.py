@@ -259,6 +259,19 @@ class PhaseOut(BaseModel):
     duration_s: float
 
 
+class VisitOut(BaseModel):
+    """Collect: one sensor on a vehicle's route (its assignment), in visiting order."""
+
+    sensor: str
+    index: int = Field(description="the sensor's place in the mission's (and farm file's) list")
+    lat: float = Field(description="where the vehicle passes, degrees")
+    lon: float
+    dwell_s: float = Field(description="stop there this long (0: passes without stopping)")
+    expected_kb: float
+    arrive_s: float = Field(description="on the trajectory's clock (after take-off), s")
+    leave_s: float
+
+
 class VehiclePlanOut(BaseModel):
     sysid: int
     duration_s: float
@@ -276,6 +289,8 @@ class VehiclePlanOut(BaseModel):
                                           "arming to disarming (hold: to the last waypoint), s")
     mean_power_w: float
     path: list[PathPoint] = Field(default_factory=list)
+    visits: list[VisitOut] = Field(default_factory=list, description="collect: the sensors "
+                                   "this vehicle collects, in visiting order")
 
 
 class PlanOut(BaseModel):

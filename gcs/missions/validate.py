@@ -1,4 +1,5 @@
-"""Checks a schema cannot express: the fence ceiling and the mission extent (GCS settings).
+"""Checks a schema cannot express: the fence ceiling and the mission extent (GCS settings),
+measured from the first waypoint (a collect mission without waypoints: its first sensor).
 
 The rest (bounds, one sysid per vehicle) is the shared mission schema's
 (``companion.mission.schema``).
@@ -18,7 +19,7 @@ def check_mission(m: MissionIn, settings: Settings) -> None:
     if m.altitude_m > ceiling:
         raise InvalidField(f"altitude_m {m.altitude_m:g} m is above the fence ceiling "
                            f"{ceiling:g} m", field="altitude_m")
-    first = m.vehicles[0].waypoints[0]
+    first = m.vehicles[0].waypoints[0] if m.vehicles[0].waypoints else m.sensors[0]
     extent = settings.max_mission_extent_m
 
     def far(lat: float, lon: float) -> bool:
@@ -27,6 +28,10 @@ def check_mission(m: MissionIn, settings: Settings) -> None:
             * math.cos(math.radians(first.lat))
         return math.hypot(north, east) > extent
 
+    for i, s in enumerate(m.sensors):
+        if far(s.lat, s.lon):
+            raise InvalidField(f"sensor {s.label(i)!r} more than {extent:g} m from the first "
+                               "waypoint", field=f"sensors[{i}]")
     for i, o in enumerate(m.obstacles):
         pts = [o] if o.kind == "circle" else o.vertices
         if any(far(p.lat, p.lon) for p in pts):

@@ -2,6 +2,7 @@
 import { api, download } from './api.js';
 import { initAuth } from './auth.js';
 import { clearErrors, showError, showInfo } from './errors.js';
+import { clearAssignments, showAssignments, watchFarm } from './collect.js';
 import { initMap, showPath, replayTrack, vehicleColour } from './map.js';
 import { editor, initEditor, missionBody, loadMission, mergeParsed, clearMission } from './mission.js';
 import { addSample, initPlots, profilePlot, startPlotLoop } from './plots.js';
@@ -29,6 +30,7 @@ async function boot() {
     connectTelemetry();
     refreshLists();
     watchLinks();
+    watchFarm();
   });
   bindActions();
 }
@@ -116,6 +118,7 @@ async function runPreview(body) {
   plan.v_max_m_s = body.limits.v_max_m_s;
   Object.assign(shown, { plan, key: JSON.stringify(body), missionId: null, measured: null });
   showPath(plan.vehicles, body.limits.v_max_m_s);
+  if (body.kind === 'collect') showAssignments(plan, body.sensors); else clearAssignments();
   renderStats(plan);
   return plan;
 }
@@ -142,7 +145,7 @@ function bindActions() {
       if (shown.key === JSON.stringify(body)) shown.missionId = m.id;
     } catch (err) { showError('Fly failed', err); }
   }));
-  $('btn-clear').addEventListener('click', () => { clearMission(); $('plan-stats').hidden = true; shown.plan = shown.key = null; });
+  $('btn-clear').addEventListener('click', () => { clearMission(); clearAssignments(); $('plan-stats').hidden = true; shown.plan = shown.key = null; });
   for (const [id, action, label] of [['btn-pause', 'pause', 'Pause'], ['btn-resume', 'resume', 'Resume'],
     ['btn-abort', 'abort', 'Abort'], ['btn-home', 'return-home', 'Return home']]) {
     $(id).addEventListener('click', (e) => busy(e.target, async () => {

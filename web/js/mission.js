@@ -59,7 +59,8 @@ function onMapClick(ll) {
   if (state.tool === 'waypoint') {
     state.waypoints.push({ ...p, alt_m: defaultAlt() });
   } else if (state.tool === 'sensor') {
-    state.sensors.push({ name: `S${state.sensors.length + 1}`, ...p, range_m: num('sensor-range') || 50 });
+    state.sensors.push({ name: `S${state.sensors.length + 1}`, ...p, range_m: num('sensor-range') || 50,
+      data_kb: num('sensor-data') || 200, link_rate_kb_s: num('sensor-rate') || 20 });
   } else if (state.tool === 'rect' || state.tool === 'circle') {
     if (!state.pending) { state.pending = p; return; }
     const a = state.pending; state.pending = null;
@@ -132,7 +133,7 @@ function redraw() {
   state.sensors.forEach((s) => {
     L.circle([s.lat, s.lon], { radius: s.range_m, color: '#16a34a', weight: 1, dashArray: '4 4', fillColor: '#22c55e', fillOpacity: 0.12, interactive: false, className: 'sensor-range' }).addTo(featureLayer);
     L.circleMarker([s.lat, s.lon], { radius: 5, color: '#fff', weight: 2, fillColor: '#16a34a', fillOpacity: 1 })
-      .bindTooltip(`${s.name} · ${s.range_m} m radio`).addTo(featureLayer);
+      .bindTooltip(`${s.name} · ${s.range_m} m radio${s.data_kb ? ` · ${s.data_kb} kB at ${s.link_rate_kb_s} kB/s` : ''}`).addTo(featureLayer);
   });
   renderTable();
   renderFeatures();
@@ -157,7 +158,7 @@ function renderTable() {
 
 function renderFeatures() {
   const items = state.obstacles.map((o, i) => `<li><span><i class="sw sw-obst"></i>obstacle ${i + 1}: ${o.kind === 'circle' ? `circle r ${o.radius_m} m` : 'rectangle'}</span><button class="icon-btn" data-del="o:${i}" title="delete">✕</button></li>`)
-    .concat(state.sensors.map((s, i) => `<li><span><i class="sw sw-sensor"></i>${s.name}: radio ${s.range_m} m</span><button class="icon-btn" data-del="s:${i}" title="delete">✕</button></li>`));
+    .concat(state.sensors.map((s, i) => `<li><span><i class="sw sw-sensor"></i>${s.name}: radio ${s.range_m} m${s.data_kb ? `, ${s.data_kb} kB` : ''}</span><button class="icon-btn" data-del="s:${i}" title="delete">✕</button></li>`));
   $('feature-list').innerHTML = items.join('') || '<li class="muted">Draw with Rectangle, Circle or Sensor.</li>';
 }
 
@@ -188,6 +189,7 @@ const optional = (id) => ($(id).disabled || $(id).value === '' ? undefined : Num
 export function missionBody() {
   const body = {
     name: $('m-name').value || 'mission',
+    kind: $('m-kind').value,
     planner: $('m-planner').value,
     limits: { v_max_m_s: num('m-vmax'), a_max_m_s2: num('m-amax') },
     safety_distance_m: num('m-safety'),
@@ -201,6 +203,12 @@ export function missionBody() {
   const opts = { corridor_m: optional('m-corridor'), waypoint_radius_m: optional('m-wp-radius'),
     time_budget_s: optional('m-budget'), wind_speed_m_s: optional('m-wind'), wind_from_deg: optional('m-wind-dir') };
   if (!$('m-allocation').disabled) opts.allocation = $('m-allocation').value;
+  if (body.kind === 'collect') { // every known vehicle; a drawn first waypoint stands for its home
+    opts.reserve_pct = optional('m-reserve');
+    const drawn = new Map(body.vehicles.map((v) => [v.sysid, v.waypoints]));
+    body.vehicles = [...$('m-vehicle').options].map((o) => Number(o.value))
+      .map((sysid) => ({ sysid, waypoints: (drawn.get(sysid) || []).slice(0, 1) }));
+  }
   for (const [k, v] of Object.entries(opts)) if (v !== undefined) body[k] = Number.isNaN(v) ? 'NaN' : v;
   return body;
 }
@@ -227,6 +235,8 @@ export function loadMission(body, id = null) {
   put('m-wind', body.wind_speed_m_s || '');
   put('m-wind-dir', body.wind_from_deg || '');
   $('m-allocation').value = body.allocation || 'per_segment';
+  $('m-kind').value = body.kind || 'waypoints';
+  put('m-reserve', body.reserve_pct ?? 20);
   plannerOptions();
   state.routes = new Map(body.vehicles.map((v) => [v.sysid, v.waypoints.map((w) => ({ ...w }))]));
   body.vehicles.forEach((v) => ensureVehicleOption(v.sysid));

@@ -1,0 +1,106 @@
+"""A collect mission in flight: who must go home early, which sensor was left incomplete.
+
+Owned by ``companion.executor.MissionRun`` for a mission of kind "collect". One companion
+service drives every member of the formation (docs/companion.md, "Collect missions"), so the
+members share the farm's progress here: every vehicle's latest sensor reports
+(``Autopilot.sensors``, NAMED_VALUE_FLOAT from the SITL, ``ecoswarm_common.sensor_report``)
+folded into one remaining volume per sensor, those of a vehicle that has left the flight
+included.
+
+- ``returning``: a member leaves the flight when its link is lost (its own GCS failsafe takes
+  it home), when it left GUIDED (a battery or fence failsafe of the autopilot), or when its
+  battery is at the operator's reserve (the run sends it RTL). Its sensors are not lost: the
+  run replans the others over everything still incomplete (``companion.mission.collect.
+  replan_collection``) — the handoff.
+- ``incomplete``: a sensor the plan passes whose data are not all in ``LEAVE_GRACE_S`` after
+  the vehicle left its pass point (the reports arrive within the SITL's 0.5 s change period;
+  the grace also covers the time to cross the rest of the disk) asks for a replan, once per
+  sensor and plan.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+
+import numpy as np
+
+from companion.autopilot import Autopilot
+from companion.mission.collect import complete, replan_collection
+from companion.planner import MissionPlan, MissionSpec
+from ecoswarm_common.sensor_report import farm_progress
+
+LEAVE_GRACE_S = 3.0  # trajectory s after leaving a pass point before its sensor is judged
+RESERVE_MARGIN_PCT = 0.0  # go home when the battery shows reserve + this (percent points)
+
+
+class CollectWatch:
+    def __init__(self, spec: MissionSpec, all_autopilots: Mapping[int, Autopilot]) -> None:
+        self.spec = spec
+        self.aps = dict(all_autopilots)  # every member, flying or not
+        self.reserve_pct = 100.0 * spec.reserve_fraction
+        self._judged: set[tuple[int, int]] = set()  # (plan id, sensor index)
+
+    def remaining_kb(self) -> dict[int, float]:
+        """kB each sensor still holds (by farm index): the largest total any member reported;
+        a sensor nobody reported yet holds all its data."""
+        rows = farm_progress({s: ap.sensors for s, ap in self.aps.items()})["sensors"]
+        seen = {r["index"]: r for r in rows}
+        out = {}
+        for i, s in enumerate(self.spec.sensors):
+            r = seen.get(i)
+            got = r["collected_kb"] if r and r["collected_kb"] is not None else 0.0
+            out[i] = max(s.data_kb - got, 0.0)
+        return out
+
+    def all_collected(self) -> bool:
+        return all(complete(self.spec.sensors[i].data_kb, kb)
+                   for i, kb in self.remaining_kb().items())
+
+    def returning(self, flying: Mapping[int, Autopilot]) -> list[tuple[int, str, bool]]:
+        """(sysid, why, send it RTL) of each flying member that must leave the flight."""
+        out = []
+        for s, ap in flying.items():
+            if not ap.connected:
+                out.append((s, "link lost: its failsafe takes it home", False))
+            elif ap.mode != "GUIDED":
+                out.append((s, f"left GUIDED for {ap.mode} "
+                            f"({ap.recent_text(5.0) or 'its failsafe'})", False))
+            else:
+                pct = ap.summary().get("battery_pct")
+                if pct is not None and 0 <= pct <= self.reserve_pct + RESERVE_MARGIN_PCT:
+                    out.append((s, f"battery at {pct}% ≤ the reserve {self.reserve_pct:g}%: "
+                                "RTL", True))
+        return out
+
+    def incomplete(self, plan: MissionPlan, tau_s: float) -> str | None:
+        """Why to replan: the first sensor passed ``LEAVE_GRACE_S`` ago and not complete."""
+        left = None
+        for sysid, visits in plan.info.get("visits", {}).items():
+            for v in visits:
+                key = (id(plan), v.sensor_index)
+                if key in self._judged or tau_s < v.leave_s + LEAVE_GRACE_S:
+                    continue
+                self._judged.add(key)
+                left = self.remaining_kb() if left is None else left
+                kb = left[v.sensor_index]
+                if not complete(self.spec.sensors[v.sensor_index].data_kb, kb):
+                    return (f"sensor {v.sensor!r}: {kb:.1f} kB left after sysid {sysid}'s "
+                            "pass")
+        return None
+
+    def energy_left_wh(self, plan: MissionPlan, flying: Mapping[int, Autopilot]) -> dict:
+        """Each flying member's battery energy now (Wh): its battery × the remaining %."""
+        problem = plan.info["problem"]
+        out = {}
+        for v in problem.vehicles:
+            ap = flying.get(v.sysid)
+            pct = ap.summary().get("battery_pct") if ap is not None else None
+            if pct is not None and 0 <= pct <= 100:
+                out[v.sysid] = v.battery_wh * pct / 100.0
+        return out
+
+    def replan(self, plan: MissionPlan, here: Mapping[int, np.ndarray],
+               flying: Mapping[int, Autopilot]) -> MissionPlan:
+        """The flying members' new plan over what is left (blocking: the replan thread)."""
+        return replan_collection(plan, here, self.remaining_kb(),
+                                 self.energy_left_wh(plan, flying))
