@@ -14,6 +14,8 @@ BENCHES: dict[str, tuple[str, str]] = {
                     "signing, bad links, fuzzing, crash recovery, web security, soak (markdown)"),
     "energy": ("ecoswarm.energy_bench.report",
                "missions x planners x wind flown in the SITL: energy, polyline distance"),
+    "collection": ("companion.planning.collection.bench",
+                   "farm data collection: planner vs nearest-neighbour baseline, flown in SITL"),
 }
 
 

@@ -1,0 +1,62 @@
+"""One consistent energy (Wh) and time (s) price for the router, the SOCP and the baseline.
+
+From the SITL's own power law (``companion.planning.minenergy.power.PowerModel``, the aero model
+every planner prices with), level flight in calm air:
+- cruise at ``speed_m_s`` = the speed of least energy per metre, argmin P(v)/v over
+  [1 m/s, v_max] (the max-range speed; ~14 m/s for the f450), at ``cruise_w``;
+- hover (dwell) at ``hover_w``;
+- every stop (arriving at rest to dwell, leaving from rest) costs the time of the acceleration
+  ramps, v/a for a stop-and-go, priced at hover power (the ramps' mean power is close to it).
+A leg of length d between two stops takes d/v + v/a s and costs cruise_w·d/v + hover_w·v/a.
+The wind is not priced here (the trajectory's estimate in ``trajectory.py`` does price it).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from companion.planning.minenergy.power import PowerModel
+
+WH_PER_J = 1.0 / 3600.0
+
+
+@dataclass(frozen=True, slots=True)
+class CostModel:
+    speed_m_s: float  # cruise (m/s)
+    cruise_w: float  # power at cruise (W)
+    hover_w: float  # power in hover (W)
+    a_max_m_s2: float
+
+    @staticmethod
+    def of(v_max_m_s: float, a_max_m_s2: float, model: PowerModel | None = None) -> CostModel:
+        m = model or PowerModel.of()
+        v = np.linspace(1.0, max(v_max_m_s, 1.0), 200)
+        air = np.column_stack([v, np.zeros_like(v), np.zeros_like(v)])
+        p = m.power_w(air, np.zeros_like(air))
+        k = int(np.argmin(p / v))
+        return CostModel(float(v[k]), float(p[k]), m.hover_power_w(), a_max_m_s2)
+
+    @property
+    def wh_per_m(self) -> float:
+        return self.cruise_w / self.speed_m_s * WH_PER_J
+
+    @property
+    def hover_wh_per_s(self) -> float:
+        return self.hover_w * WH_PER_J
+
+    @property
+    def stop_s(self) -> float:
+        """Extra time (s) of one stop-and-go against cruising through."""
+        return self.speed_m_s / self.a_max_m_s2
+
+    def leg_wh(self, distance_m: float | np.ndarray, dwell_s: float | np.ndarray = 0.0,
+               stops: int = 1) -> float | np.ndarray:
+        """Energy (Wh) of a leg flown at cruise, ``stops`` stop-and-goes, then a dwell."""
+        return (self.wh_per_m * distance_m
+                + self.hover_wh_per_s * (np.asarray(dwell_s) + stops * self.stop_s))
+
+    def leg_s(self, distance_m: float | np.ndarray, dwell_s: float | np.ndarray = 0.0,
+              stops: int = 1) -> float | np.ndarray:
+        return distance_m / self.speed_m_s + np.asarray(dwell_s) + stops * self.stop_s

@@ -1,0 +1,179 @@
+"""Which vehicle takes which sensors, in which order: OR-Tools' vehicle routing.
+
+Nodes: one depot per vehicle (its home: the route starts and ends there) and one node per
+sensor. For vehicle k the arc i → j costs the energy (``cost.CostModel``) of flying from node
+i to sensor j's centre at cruise (around obstacles: ``detour.shortest_path``), one stop, and
+the full upload there at the slowest rate the plan counts on (``slowest_rate_kb_s``); the arc
+home costs the flight and the stop. That is an upper bound of what the pass-point SOCP
+(``passes.py``) then achieves on the same order (the centre, at rest for the whole upload, is
+one of its feasible points), so the capacity is never optimistic:
+- dimension "energy" (units of 0.1 mWh), capacity per vehicle = CAPACITY_FACTOR × (battery −
+  reserve − take-off and landing), the arc cost of the search;
+- dimension "time" (0.1 s), its global span (the makespan) priced at ``makespan_weight`` × the
+  hover energy of the same time, so that the search shortens the longest route too;
+- a sensor out of a vehicle's layer's reach is removed from that vehicle's choices.
+Search: PATH_CHEAPEST_ARC (if it finds no first solution within the capacities, the
+insertion heuristics), then guided local search, always within the time limit. A sensor
+no vehicle can reach and return from raises ``CollectionError`` naming it; no assignment
+within the batteries raises it for the farm.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+from ortools.constraint_solver import pywrapcp, routing_enums_pb2
+
+from companion.planning import flight_phases
+from companion.planning.collection.cost import CostModel
+from companion.planning.collection.detour import corners, path_length_m, shortest_path
+from companion.planning.collection.problem import CollectionError, CollectionProblem
+
+UNITS_PER_WH = 10_000  # energy dimension: 0.1 mWh
+UNITS_PER_S = 10  # time dimension: 0.1 s
+CAPACITY_FACTOR = 0.95  # the router keeps 5 % of the usable energy for what it does not price
+FIRST_SOLUTIONS = ("PATH_CHEAPEST_ARC", "PARALLEL_CHEAPEST_INSERTION", "LOCAL_CHEAPEST_INSERTION")
+
+
+@dataclass(frozen=True, slots=True)
+class Routes:
+    """Per vehicle (problem order) the sensor indices in visiting order; the search's figures."""
+
+    order: tuple[tuple[int, ...], ...]
+    energy_wh: tuple[float, ...]  # the router's (upper-bound) energy per route, no phases
+    time_s: tuple[float, ...]
+    solve_time_s: float
+    status: str
+
+
+def node_points(problem: CollectionProblem) -> np.ndarray:
+    """(k + n, 2): the vehicles' homes then the sensors, mission frame (m)."""
+    return np.vstack([np.array([v.home_m for v in problem.vehicles]), problem.sensor_xy_m()])
+
+
+def distance_matrix_m(problem: CollectionProblem, pts: np.ndarray) -> np.ndarray:
+    """Flight distance (m) between every two nodes, around the obstacles."""
+    d = np.linalg.norm(pts[:, None, :] - pts[None, :, :], axis=-1)
+    if not problem.obstacles:
+        return d
+    c = corners(problem.obstacles, problem.safety_distance_m)
+    for i in range(len(pts)):
+        for j in range(i + 1, len(pts)):
+            path = shortest_path(problem.obstacles, pts[i], pts[j], problem.safety_distance_m, c)
+            if len(path) > 2:
+                d[i, j] = d[j, i] = path_length_m(path)
+    return d
+
+
+def phases_wh(layer_m: float) -> float:
+    """Take-off to the layer and landing from it (the autopilot's phases), Wh."""
+    return flight_phases.total_wh(flight_phases.takeoff(layer_m) + flight_phases.landing(layer_m))
+
+
+def upload_s(problem: CollectionProblem, k: int) -> np.ndarray:
+    """(n,) full upload time (s) of each sensor for vehicle k at its slowest counted rate; inf
+    where the vehicle's layer is out of the sensor's reach."""
+    out = []
+    for s in problem.sensors:
+        ok = problem.disk_radius_m(s, k) > 0.0
+        out.append(s.data_kb / problem.slowest_rate_kb_s(s, k) if ok else np.inf)
+    return np.array(out)
+
+
+def solve_routes(problem: CollectionProblem, cost: CostModel,
+                 makespan_weight: float = 1.0) -> Routes:
+    t0 = time.perf_counter()
+    k, n = len(problem.vehicles), len(problem.sensors)
+    pts = node_points(problem)
+    dist = distance_matrix_m(problem, pts)
+    energy, seconds, capacity = [], [], []
+    uploads = [upload_s(problem, v) for v in range(k)]
+    for v in range(k):
+        dwell = np.concatenate([np.zeros(k), uploads[v]])
+        e = cost.leg_wh(dist, np.where(np.isfinite(dwell), dwell, 0.0)[None, :])
+        t = cost.leg_s(dist, np.where(np.isfinite(dwell), dwell, 0.0)[None, :])
+        energy.append(np.rint(e * UNITS_PER_WH).astype(np.int64))
+        seconds.append(np.rint(t * UNITS_PER_S).astype(np.int64))
+        veh = problem.vehicles[v]
+        usable = veh.battery_wh - problem.reserve.of(veh.battery_wh) - phases_wh(
+            problem.layer_m(v))
+        capacity.append(int(CAPACITY_FACTOR * max(usable, 0.0) * UNITS_PER_WH))
+    _check_reachable(problem, energy, capacity, uploads)
+
+    manager = pywrapcp.RoutingIndexManager(k + n, k, list(range(k)), list(range(k)))
+    routing = pywrapcp.RoutingModel(manager)
+
+    def callback(matrix: list[list[int]]):
+        return lambda a, b: matrix[manager.IndexToNode(a)][manager.IndexToNode(b)]
+
+    e_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in energy]
+    t_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in seconds]
+    for v in range(k):
+        routing.SetArcCostEvaluatorOfVehicle(e_idx[v], v)
+    routing.AddDimensionWithVehicleTransitAndCapacity(e_idx, 0, capacity, True, "energy")
+    horizon = int(max(int(m.max()) for m in seconds) * (n + 2))
+    routing.AddDimensionWithVehicleTransitAndCapacity(t_idx, 0, [horizon] * k, True, "time")
+    span = makespan_weight * cost.hover_wh_per_s / UNITS_PER_S * UNITS_PER_WH
+    routing.GetDimensionOrDie("time").SetGlobalSpanCostCoefficient(max(int(round(span)), 1))
+    for j in range(n):
+        banned = [v for v in range(k) if not np.isfinite(uploads[v][j])]
+        if banned:
+            routing.VehicleVar(manager.NodeToIndex(k + j)).RemoveValues(banned)
+    limit = min(problem.routing_time_limit_s, 0.3 + 0.02 * n)
+    solution = None
+    for first in FIRST_SOLUTIONS:  # the next only when the previous finds no first solution
+        params = pywrapcp.DefaultRoutingSearchParameters()
+        params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first)
+        params.local_search_metaheuristic = (
+            routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
+        params.time_limit.FromMilliseconds(max(int(limit * 1000), 50))
+        solution = routing.SolveWithParameters(params)
+        if solution is not None:
+            break
+    if solution is None:
+        need = sum(int(energy[0][0, k + j]) + int(energy[0][k + j, 0]) for j in range(n))
+        raise CollectionError(
+            f"no assignment of the {n} sensors fits the vehicles' batteries within "
+            f"{limit:.1f} s of search (usable {sum(capacity) / UNITS_PER_WH:.1f} Wh in all; "
+            f"the sensors one by one from the first home would need {need / UNITS_PER_WH:.1f} "
+            "Wh)", field="vehicles")
+    order, e_wh, t_s = [], [], []
+    ed, td = routing.GetDimensionOrDie("energy"), routing.GetDimensionOrDie("time")
+    for v in range(k):
+        idx, seq = routing.Start(v), []
+        while not routing.IsEnd(idx):
+            node = manager.IndexToNode(idx)
+            if node >= k:
+                seq.append(node - k)
+            idx = solution.Value(routing.NextVar(idx))
+        order.append(tuple(seq))
+        e_wh.append(solution.Value(ed.CumulVar(idx)) / UNITS_PER_WH)
+        t_s.append(solution.Value(td.CumulVar(idx)) / UNITS_PER_S)
+    return Routes(tuple(order), tuple(e_wh), tuple(t_s), time.perf_counter() - t0,
+                  _status(routing.status()))
+
+
+def _status(code: int) -> str:
+    names = {1: "success", 2: "fail", 3: "timeout", 4: "invalid", 5: "infeasible",
+             7: "optimal"}
+    return names.get(int(code), f"status {int(code)}")
+
+
+def _check_reachable(problem: CollectionProblem, energy: list[np.ndarray],
+                     capacity: list[int], uploads: list[np.ndarray]) -> None:
+    """Each sensor alone, out and back from some home that can take it, must fit."""
+    k = len(problem.vehicles)
+    for j, s in enumerate(problem.sensors):
+        needs = [(int(energy[v][v, k + j]) + int(energy[v][k + j, v]), v) for v in range(k)
+                 if np.isfinite(uploads[v][j])]
+        if needs and all(e > capacity[v] for e, v in needs):
+            e, v = min(needs)
+            veh = problem.vehicles[v]
+            raise CollectionError(
+                f"no vehicle can reach it and come back with its reserve: vehicle {veh.sysid} "
+                f"needs {e / UNITS_PER_WH:.1f} Wh for it alone and can spend "
+                f"{capacity[v] / UNITS_PER_WH:.1f} Wh (battery {veh.battery_wh:g} Wh, reserve "
+                f"{problem.reserve.of(veh.battery_wh):.1f} Wh)", sensor=s.name,
+                field=f"sensors[{j}]")
