@@ -74,12 +74,14 @@ def test_passes_one_sensor_out_and_back_by_hand() -> None:
     assert p.dwell_s[0] == pytest.approx(SAFETY * 30.0 + SAFETY_S - credit, abs=0.02)
 
 
-def test_passes_small_upload_needs_only_the_ramps() -> None:
-    """A small upload: the stop's ramps carry it, s = a g² / 2 with 2 g / 1.1 = the need."""
+def test_passes_small_upload_passes_at_the_near_edge_without_dwelling() -> None:
+    """A small upload the disk can give in passing: no dwell (a stop's ramps would cost more
+    than the path), the pass point toward home until the ball that holds the upload,
+    s = (1.05 T + 0.5) v̄ / 2, touches the far side of the disk: x = 100 - 30 + s."""
     p = _one_sensor(1.0)
-    g = (SAFETY * 1.0 + SAFETY_S) * CREDIT_SPEED_FACTOR / 2
-    assert p.dwell_s[0] == 0.0 and p.stop[0]
-    assert p.points_m[0, 0] == pytest.approx(70.0 + COST.a_max_m_s2 * g * g / 2, abs=0.05)
+    s = (SAFETY * 1.0 + SAFETY_S) * CREDIT_SPEED_FACTOR * COST.speed_m_s / 2.0
+    assert p.dwell_s[0] == 0.0 and not p.stop[0]
+    assert p.points_m[0] == pytest.approx([100.0 - 30.0 + s, 0.0], abs=0.05)
 
 
 def test_passes_without_stopping_count_only_the_ball() -> None:

@@ -3,26 +3,36 @@
 For the route home → sensor 1 → … → sensor m → home at one altitude layer, with c_i the
 sensor's centre, R_i its usable disk radius (``CollectionProblem.disk_radius_m``: the layer's
 disk less the tracking margin), T_i its full upload time at the slowest rate the plan counts on
-and v̄ = CREDIT_SPEED_FACTOR × cruise speed:
+and N_i = SAFETY × T_i + SAFETY_S the time it must be in range:
 
-    minimise   e_m Σ_{i=0..m} |p_{i+1} − p_i|  +  e_h Σ_i w_i           (p_0 = p_{m+1} = home)
-    subject to |p_i − c_i| + s_i ≤ R_i,   s_i ≥ 0                         (a ball in the disk)
-               w_i ≥ SAFETY × T_i + SAFETY_S − 2 s_i / v̄,   w_i ≥ 0        (data in)
+    minimise   (e_m + λ/v) Σ_{i=0..m} |p_{i+1} − p_i|  +  (e_h + λ) Σ_i w_i    (p_0 = p_{m+1} = home)
+    subject to |p_i − c_i| + s_i ≤ R_i,  s_i ≥ 0,  w_i ≥ 0                      (a ball in the disk)
+               w_i + credit_i(s_i) ≥ N_i                                       (data in)
+               w_i = 0 where the sensor is forced to pass
                n_ij · (p_i − q_ij) ≥ clearance  for each obstacle j near c_i
 
 p_i the pass point (m), w_i the dwell (s), s_i the radius of a ball around p_i that lies in
 the disk; e_m, e_h the cruise energy per metre and the hover energy per second
-(``cost.CostModel``). The conservative approximation that makes it convex: the only in-disk
-time counted while flying is 2 s_i / v̄ — a path of arc length s_i stays within s_i of p_i, so
-at a speed ≤ v̄ the vehicle is inside the ball (hence the disk) for at least s_i / v̄ before
-reaching p_i and as long after, whatever the shape of the legs; the rest of the chord through
-the disk is a bonus the plan does not count on. A dwell of 0 is a pass without stopping. The
+(``cost.CostModel``), v the cruise speed; λ = ``time_weight`` × e_h prices the route's time.
+
+The conservative approximation that makes it convex: the only in-range time counted is the
+time the REFERENCE spends within s_i of p_i (so inside the disk), slowed by
+``CREDIT_SPEED_FACTOR`` for a vehicle that may run ahead of it:
+- passing without stopping, credit = 2 s_i / v̄ (v̄ = 1.1 v): a path of arc length s_i stays
+  within s_i of p_i, and the reference never goes faster than v, whatever the legs' shape;
+- stopping at p_i (a dwell, or a U-turn), credit = 2 g(s_i) / 1.1 with g(s) = min(√(2s/a),
+  v/a + (s − v²/2a)/v) the time the braking (and the starting) ramp at a_max spends within s
+  (concave, C¹; a shorter leg only arrives slower).
+Everything else of the chord through the disk is a bonus the plan does not count on (``fly``
+skips what is left of a dwell once the sensor is complete). Which sensors stop is
+combinatorial; ``solve_passes`` tries three choices (below) on one compiled problem (cvxpy
+parameters) and keeps the cheapest, the stops' ramps (hover power over v/a each) added. The
 obstacle rows keep p_i on the sensor's side of the tangent line of each inflated obstacle
-(n_ij from the obstacle's point nearest c_i towards c_i; convex, conservative); the legs
-themselves are routed around obstacles afterwards (``trajectory.py``), which the leg lengths
-here do not see. The stops' acceleration ramps are not in the objective (they would make it
-non-convex), nor the wind. Solved by Clarabel within the time limit; if it does not return a
-solution the route keeps the centres with the full upload (always feasible, ``status`` says).
+(n_ij from the obstacle's point nearest c_i towards c_i; convex, conservative); the legs are
+routed around obstacles afterwards (``plan.route_vertices``), which the leg lengths here do not
+see. Wind is not in it (the trajectory's energy estimate prices it). Solved by Clarabel within
+the time limit; if no choice gives a solution the route keeps the centres with the full upload
+(always feasible; ``status`` says so).
 """
 
 from __future__ import annotations
@@ -103,44 +113,69 @@ def _halfplanes(centres: np.ndarray, radii: np.ndarray, obstacles: tuple[Circle 
     return rows
 
 
-def _socp(home, centres_m, radii_m, upload_s, cost, rows, stop, time_limit_s):
-    m = len(centres_m)
-    p, s, w = cp.Variable((m, 2)), cp.Variable(m, nonneg=True), cp.Variable(m, nonneg=True)
-    chain = cp.vstack([home[None, :], p, home[None, :]])
-    length = cp.sum(cp.norm(chain[1:] - chain[:-1], 2, axis=1))
-    need = SAFETY * upload_s + SAFETY_S
-    cons = [cp.norm(p - centres_m, 2, axis=1) + s <= radii_m]
-    go = np.flatnonzero(~stop)
-    halt = np.flatnonzero(stop)
-    if go.size:
-        cons.append(w[go] >= need[go] - pass_credit_s(s[go], cost.speed_m_s))
-    if halt.size:
-        cons.append(w[halt] + stop_credit_s(s[halt], cost.speed_m_s, cost.a_max_m_s2, True)
-                    >= need[halt])
-    cons += [n @ p[i] >= b for i, n, b in rows]
-    # a stop costs its ramps (hover power over v/a): a constant here, kept for the objective
-    stops_wh = float(np.sum(stop)) * cost.hover_wh_per_s * cost.stop_s
-    problem = cp.Problem(cp.Minimize(cost.wh_per_m * length + cost.hover_wh_per_s * cp.sum(w)
-                                     + stops_wh), cons)
-    try:
-        problem.solve(solver=cp.CLARABEL, time_limit=time_limit_s)
-        status = str(problem.status)
-    except cp.error.SolverError as exc:
-        status = f"solver error: {exc}"
-    ok = p.value is not None and status in ("optimal", "optimal_inaccurate")
-    return (np.asarray(p.value, float) if ok else None), (
-        np.asarray(s.value, float).clip(0.0) if ok else None), (
-        float(problem.value) if ok else math.nan), status
+class _RouteSOCP:
+    """The route's SOCP compiled once (cvxpy parameters for which sensors stop and which must
+    pass without dwelling), solved for each choice without recompiling."""
+
+    def __init__(self, home, centres_m, radii_m, upload_s, cost, rows, time_limit_s,
+                 time_weight=0.0):
+        m = len(centres_m)
+        self.cost, self.time_limit_s, self.time_weight = cost, time_limit_s, time_weight
+        self.p = p = cp.Variable((m, 2))
+        self.s = s = cp.Variable(m, nonneg=True)
+        w = cp.Variable(m, nonneg=True)
+        self.stop = cp.Parameter(m, nonneg=True)
+        self.go = cp.Parameter(m, nonneg=True)
+        self.force = cp.Parameter(m, nonneg=True)
+        chain = cp.vstack([home[None, :], p, home[None, :]])
+        length = cp.sum(cp.norm(chain[1:] - chain[:-1], 2, axis=1))
+        need = SAFETY * upload_s + SAFETY_S
+        cons = [cp.norm(p - centres_m, 2, axis=1) + s <= radii_m,
+                w + cp.multiply(self.go, pass_credit_s(s, cost.speed_m_s))
+                + cp.multiply(self.stop, stop_credit_s(s, cost.speed_m_s, cost.a_max_m_s2,
+                                                       True)) >= need,
+                cp.multiply(self.force, w) <= 0.0]
+        cons += [n @ p[i] >= b for i, n, b in rows]
+        lam = time_weight * cost.hover_wh_per_s  # Wh per second of the route's time
+        self.problem = cp.Problem(cp.Minimize((cost.wh_per_m + lam / cost.speed_m_s) * length
+                                              + (cost.hover_wh_per_s + lam) * cp.sum(w)), cons)
+
+    def solve(self, stop: np.ndarray, force: np.ndarray | None):
+        """(points, ball radii, objective with the stops' ramps, status); None points if it
+        failed."""
+        self.stop.value = stop.astype(float)
+        self.go.value = 1.0 - stop.astype(float)
+        self.force.value = (np.zeros(len(stop)) if force is None else force.astype(float))
+        try:
+            self.problem.solve(solver=cp.CLARABEL, time_limit=self.time_limit_s)
+            status = str(self.problem.status)
+        except cp.error.SolverError as exc:
+            status = f"solver error: {exc}"
+        if self.p.value is None or status not in ("optimal", "optimal_inaccurate"):
+            return None, None, math.nan, status
+        ramps = float(np.sum(stop)) * self.cost.hover_wh_per_s * (
+            1.0 + self.time_weight) * self.cost.stop_s
+        return (np.asarray(self.p.value, float), np.asarray(self.s.value, float).clip(0.0),
+                float(self.problem.value) + ramps, status)
+
+
+def _socp(home, centres_m, radii_m, upload_s, cost, rows, stop, time_limit_s, force=None,
+          time_weight=0.0):
+    """One solve (tests and the figures in docs/collection.md)."""
+    return _RouteSOCP(home, centres_m, radii_m, upload_s, cost, rows, time_limit_s,
+                      time_weight).solve(stop, force)
 
 
 def solve_passes(home_m: np.ndarray, centres_m: np.ndarray, radii_m: np.ndarray,
                  upload_s: np.ndarray, cost: CostModel,
                  obstacles: tuple[Circle | Box, ...] = (), clearance_m: float = 0.0,
-                 time_limit_s: float = 2.0) -> Passes:
-    """The SOCP of the module docstring for one route (sensors in visiting order), twice:
-    first every sensor passed without stopping; then the sensors that still need a dwell are
-    stops (their ramps counted, ``stop_credit_s``) and it is solved again; the cheaper of the
-    two (objective with the stops' ramps) is kept."""
+                 time_limit_s: float = 2.0, time_weight: float = 0.0) -> Passes:
+    """The SOCP of the module docstring for one route (sensors in visiting order), up to three
+    times: first with no stops; then the sensors that still need a dwell are stops (their
+    ramps counted, ``stop_credit_s``); then every sensor whose disk can hold its upload in
+    passing is forced to pass (dwell 0) and the others stop. Which sensors stop is the
+    combinatorial part the convex model cannot choose; of the three the cheapest (objective
+    with the stops' ramps, hover power over v/a each) is kept."""
     t0 = time.perf_counter()
     m = len(centres_m)
     home = np.asarray(home_m, float)[:2]
@@ -148,24 +183,34 @@ def solve_passes(home_m: np.ndarray, centres_m: np.ndarray, radii_m: np.ndarray,
         return Passes(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, bool), 0.0,
                       "empty", 0.0)
     rows = _halfplanes(centres_m, radii_m, obstacles, clearance_m)
+    need = SAFETY * upload_s + SAFETY_S
+    can_pass = pass_credit_s(radii_m, cost.speed_m_s) >= need + 1e-6
     best = None
-    stop = np.zeros(m, bool)
-    for _ in range(2):
-        pts, ball, value, status = _socp(home, centres_m, radii_m, upload_s, cost, rows, stop,
-                                         time_limit_s)
+    # (stops, sensors forced to pass without dwelling) of each solve, the next built from
+    # the last: all free (dwell anywhere); the dwelling ones as stops; every sensor whose disk
+    # can give its data in passing forced to pass, the others stops
+    trials = [(np.zeros(m, bool), None)]
+    socp = _RouteSOCP(home, centres_m, radii_m, upload_s, cost, rows, time_limit_s,
+                      time_weight)
+    status = "not solved"
+    while trials:
+        stop, force = trials.pop(0)
+        pts, ball, value, status = socp.solve(stop, force)
         if pts is None:
-            break
+            continue
         credit = np.minimum(np.clip(radii_m - np.linalg.norm(pts - centres_m, axis=1), 0.0,
                                     None), ball)
         dwell = required_dwell_s(upload_s, credit, cost.speed_m_s, stop, cost.a_max_m_s2)
         dwell = np.where(dwell < MIN_DWELL_S, 0.0, dwell)
         stops = stop | (dwell > 0.0)
-        value = value + float(np.sum(stops & ~stop)) * cost.hover_wh_per_s * cost.stop_s
+        value = value + float(np.sum(stops & ~stop)) * cost.hover_wh_per_s * (
+            1.0 + time_weight) * cost.stop_s
         if best is None or value < best.objective_wh:
             best = Passes(pts, dwell, credit, stops, value, status, 0.0)
-        stop = stops
-        if not stop.any():
-            break
+        if force is None and not stop.any() and stops.any():
+            trials.append((stops, None))
+            if can_pass.any() and not np.array_equal(~can_pass, stops):
+                trials.append((~can_pass, can_pass))
     if best is None:
         full = required_dwell_s(upload_s, np.zeros(m), cost.speed_m_s)
         return Passes(np.asarray(centres_m, float), full, np.zeros(m), np.ones(m, bool),

@@ -29,10 +29,14 @@ from companion.planning.collection.detour import corners, shortest_path
 from companion.planning.collection.passes import Passes, solve_passes
 from companion.planning.collection.problem import CollectionError, CollectionProblem, validate
 from companion.planning.collection.routing import Routes, solve_routes, upload_s
+from companion.planning.collection.routing import phases as layer_phases
 from companion.planning.collection.trajectory import Timeline, timeline
 from companion.planning.energy import TrajectorySamples
 from companion.planning.flight_phases import PhaseEnergy
 from companion.reference import SampledReference
+
+MAKESPAN_WEIGHT = 10.0  # the router's makespan price, × hover energy of the same time
+TIME_WEIGHT = 1.0  # the SOCP's price of each route's time, × hover energy
 
 
 @dataclass(frozen=True, slots=True)
@@ -50,6 +54,7 @@ class Visit:
     arrive_s: float
     leave_s: float
     vertex: int  # index in the route's vertices
+    stop: bool  # comes to rest there (a dwell, or the braking ramps carry the upload)
 
 
 @dataclass(frozen=True, eq=False)
@@ -63,6 +68,8 @@ class VehicleCollectionPlan:
     battery_wh: float
     reserve_wh: float
     status: str  # the SOCP's
+    mean_power_w: float  # over the reference
+    cruise_speed_m_s: float
 
     @property
     def energy_wh(self) -> float:
@@ -144,10 +151,12 @@ def build_vehicle(problem: CollectionProblem, k: int, order: tuple[int, ...], pa
     visits = tuple(Visit(sensors[j].name, j, float(passes.points_m[i, 0]),
                          float(passes.points_m[i, 1]), float(passes.dwell_s[i]),
                          sensors[j].data_kb, float(tl.arrive_s[where[i]]),
-                         float(tl.leave_s[where[i]]), where[i]) for i, j in enumerate(order))
-    phases = tuple(flight_phases.takeoff(layer) + flight_phases.landing(layer))
+                         float(tl.leave_s[where[i]]), where[i], bool(passes.stop[i]))
+                   for i, j in enumerate(order))
+    phases = layer_phases(layer)
     return VehicleCollectionPlan(veh.sysid, layer, visits, tl, est.energy_wh, phases,
-                                 veh.battery_wh, problem.reserve.of(veh.battery_wh), status)
+                                 veh.battery_wh, problem.reserve.of(veh.battery_wh), status,
+                                 est.mean_power_w, cost.speed_m_s)
 
 
 def check_reserves(plan: CollectionPlan) -> None:
@@ -159,7 +168,8 @@ def check_reserves(plan: CollectionPlan) -> None:
                 vehicle=v.sysid, field="reserve")
 
 
-def plan_collection(problem: CollectionProblem, makespan_weight: float = 1.0) -> CollectionPlan:
+def plan_collection(problem: CollectionProblem, makespan_weight: float = MAKESPAN_WEIGHT,
+                    time_weight: float = TIME_WEIGHT) -> CollectionPlan:
     """The plan of the module docstring; raises CollectionError (or another PlanningError)."""
     t0 = time.perf_counter()
     validate(problem)
@@ -176,7 +186,8 @@ def plan_collection(problem: CollectionProblem, makespan_weight: float = 1.0) ->
         radii = np.array([problem.disk_radius_m(problem.sensors[j], k) for j in idx])
         passes = solve_passes(problem.vehicles[k].home_m, xy[idx], radii,
                               upload_s(problem, k)[idx], cost, problem.obstacles,
-                              problem.safety_distance_m, problem.socp_time_limit_s)
+                              problem.safety_distance_m, problem.socp_time_limit_s,
+                              time_weight)
         plans.append(build_vehicle(problem, k, order, passes, cost, passes.status, corner_pts))
     plan = CollectionPlan(problem, tuple(plans), time.perf_counter() - t0, routes)
     check_reserves(plan)

@@ -6,7 +6,8 @@ corner; the vehicles' homes stand ``HOME_SPACING_M`` apart on a line at that cor
 formation on its launch pad). Sensors are uniform in the field; each has a range uniform in
 [20, 80] m, data uniform in ``DATA_KB`` = [50, 250] kB, a link rate uniform in [20, 60]
 kB/s (no falloff).
-The vehicles carry ``BATTERY_WH`` usable, keep a 20 % reserve, cruise at most 15 m/s. The
+The vehicles carry ``BATTERY_WH`` usable, keep a 20 % reserve, cruise at most 15 m/s, fly
+layers from ``ALTITUDE_M`` up, 5 m apart. The
 draw of (sensors, area, vehicles) is rejected and redrawn (same generator, so still seeded)
 until the baseline's rough tour (``_fits``), then its plan, fit every vehicle's battery less
 its reserve: a farm the simple operator could not fly at all would not compare anything.
@@ -28,6 +29,7 @@ ORIGIN_DEG = (44.418163, 26.086555)  # the SITL's default home (thesis table 5.1
 HOME_SPACING_M = 8.0
 BATTERY_WH = 30.0  # of the f450's 3 Ah 3S pack (33 Wh nominal)
 RESERVE_FRACTION = 0.2
+ALTITUDE_M = 5.0  # the lowest layer; 5 m apart (CollectionProblem.separation_m)
 DATA_KB = (50.0, 250.0)
 
 
@@ -50,6 +52,7 @@ def make_problem(draw: FarmDraw, rng: np.random.Generator, **options) -> Collect
                               float(rng.uniform(*DATA_KB)), float(rng.uniform(20.0, 60.0))))
     vehicles = tuple(CollectionVehicle(k + 1, -10.0 - HOME_SPACING_M * k, -10.0, BATTERY_WH)
                      for k in range(draw.vehicles))
+    options.setdefault("altitude_m", ALTITUDE_M)
     return CollectionProblem(Farm(f"random-{draw.seed}", tuple(sensors)), frame, vehicles,
                              Reserve(RESERVE_FRACTION), **options)
 

@@ -9,8 +9,10 @@ home costs the flight and the stop. That is an upper bound of what the pass-poin
 one of its feasible points), so the capacity is never optimistic:
 - dimension "energy" (units of 0.1 mWh), capacity per vehicle = CAPACITY_FACTOR × (battery −
   reserve − take-off and landing), the arc cost of the search;
-- dimension "time" (0.1 s), its global span (the makespan) priced at ``makespan_weight`` × the
-  hover energy of the same time, so that the search shortens the longest route too;
+- the search's arc cost and the dimension "time" (0.1 s) are estimates of what the SOCP makes
+  of an arc (``_estimates``: legs shortened by half the disks' radii, no stop where a disk
+  holds its upload in passing); the time's global span (the makespan) is priced at
+  ``makespan_weight`` × the hover energy of the same time, so the longest route shortens too;
 - a sensor out of a vehicle's layer's reach is removed from that vehicle's choices.
 Search: PATH_CHEAPEST_ARC (if it finds no first solution within the capacities, the
 insertion heuristics), then guided local search, always within the time limit. A sensor
@@ -22,6 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from ortools.constraint_solver import pywrapcp, routing_enums_pb2
@@ -34,6 +37,8 @@ from companion.planning.collection.problem import CollectionError, CollectionPro
 UNITS_PER_WH = 10_000  # energy dimension: 0.1 mWh
 UNITS_PER_S = 10  # time dimension: 0.1 s
 CAPACITY_FACTOR = 0.95  # the router keeps 5 % of the usable energy for what it does not price
+ESTIMATE_CUT = 0.5  # of each disk radius, off the centre-to-centre legs in the estimates
+CORNER_STOPS = 0.5  # a pass without stopping slows for its corner: half a stop, guessed
 FIRST_SOLUTIONS = ("PATH_CHEAPEST_ARC", "PARALLEL_CHEAPEST_INSERTION", "LOCAL_CHEAPEST_INSERTION")
 
 
@@ -67,9 +72,18 @@ def distance_matrix_m(problem: CollectionProblem, pts: np.ndarray) -> np.ndarray
     return d
 
 
+@lru_cache(maxsize=64)
+def phases(layer_m: float) -> tuple[flight_phases.PhaseEnergy, ...]:
+    """The autopilot's take-off to the layer and landing from it (priced once per layer)."""
+    return tuple(flight_phases.takeoff(layer_m) + flight_phases.landing(layer_m))
+
+
 def phases_wh(layer_m: float) -> float:
-    """Take-off to the layer and landing from it (the autopilot's phases), Wh."""
-    return flight_phases.total_wh(flight_phases.takeoff(layer_m) + flight_phases.landing(layer_m))
+    return flight_phases.total_wh(list(phases(layer_m)))
+
+
+def phases_s(layer_m: float) -> float:
+    return sum(p.duration_s for p in phases(layer_m))
 
 
 def upload_s(problem: CollectionProblem, k: int) -> np.ndarray:
@@ -88,14 +102,16 @@ def solve_routes(problem: CollectionProblem, cost: CostModel,
     k, n = len(problem.vehicles), len(problem.sensors)
     pts = node_points(problem)
     dist = distance_matrix_m(problem, pts)
-    energy, seconds, capacity = [], [], []
+    energy, guess, seconds, capacity = [], [], [], []
     uploads = [upload_s(problem, v) for v in range(k)]
     for v in range(k):
         dwell = np.concatenate([np.zeros(k), uploads[v]])
-        e = cost.leg_wh(dist, np.where(np.isfinite(dwell), dwell, 0.0)[None, :])
-        t = cost.leg_s(dist, np.where(np.isfinite(dwell), dwell, 0.0)[None, :])
+        dwell = np.where(np.isfinite(dwell), dwell, 0.0)
+        e = cost.leg_wh(dist, dwell[None, :])
         energy.append(np.rint(e * UNITS_PER_WH).astype(np.int64))
-        seconds.append(np.rint(t * UNITS_PER_S).astype(np.int64))
+        e_est, t_est = _estimates(problem, cost, dist, dwell, v)
+        guess.append(np.rint(e_est * UNITS_PER_WH).astype(np.int64))
+        seconds.append(np.rint(t_est * UNITS_PER_S).astype(np.int64))
         veh = problem.vehicles[v]
         usable = veh.battery_wh - problem.reserve.of(veh.battery_wh) - phases_wh(
             problem.layer_m(v))
@@ -109,9 +125,10 @@ def solve_routes(problem: CollectionProblem, cost: CostModel,
         return lambda a, b: matrix[manager.IndexToNode(a)][manager.IndexToNode(b)]
 
     e_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in energy]
+    g_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in guess]
     t_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in seconds]
     for v in range(k):
-        routing.SetArcCostEvaluatorOfVehicle(e_idx[v], v)
+        routing.SetArcCostEvaluatorOfVehicle(g_idx[v], v)
     routing.AddDimensionWithVehicleTransitAndCapacity(e_idx, 0, capacity, True, "energy")
     horizon = int(max(int(m.max()) for m in seconds) * (n + 2))
     routing.AddDimensionWithVehicleTransitAndCapacity(t_idx, 0, [horizon] * k, True, "time")
@@ -153,6 +170,29 @@ def solve_routes(problem: CollectionProblem, cost: CostModel,
         t_s.append(solution.Value(td.CumulVar(idx)) / UNITS_PER_S)
     return Routes(tuple(order), tuple(e_wh), tuple(t_s), time.perf_counter() - t0,
                   _status(routing.status()))
+
+
+def _estimates(problem: CollectionProblem, cost: CostModel, dist: np.ndarray,
+               dwell: np.ndarray, v: int) -> tuple[np.ndarray, np.ndarray]:
+    """What the SOCP will likely make of each arc for vehicle v (the search's objective; the
+    capacity keeps the upper bound): the legs shortened by half of both disks' radii, no stop
+    and no dwell where the disk holds the upload in passing (``passes.pass_credit_s``), a stop
+    and what the disk does not give otherwise."""
+    from companion.planning.collection.passes import SAFETY, SAFETY_S, pass_credit_s
+
+    k = len(problem.vehicles)
+    radii = np.concatenate([np.zeros(k), [max(problem.disk_radius_m(s, v), 0.0)
+                                          for s in problem.sensors]])
+    legs = np.maximum(dist - ESTIMATE_CUT * (radii[:, None] + radii[None, :]), 0.0)
+    need = np.where(dwell > 0, SAFETY * dwell + SAFETY_S, 0.0)
+    rest = np.maximum(need - pass_credit_s(radii, cost.speed_m_s), 0.0)
+    stops = np.where(rest > 0, 1.0, CORNER_STOPS)
+    stops[:k] = 1.0  # home: from and to rest
+    # leaving home: the take-off and the landing (layer-dependent), in the time only
+    phases = np.zeros((len(dist), 1))
+    phases[v] = phases_s(problem.layer_m(v))
+    return (cost.leg_wh(legs, rest[None, :], stops[None, :]),
+            cost.leg_s(legs, rest[None, :], stops[None, :]) + phases)
 
 
 def _status(code: int) -> str:
