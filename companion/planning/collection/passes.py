@@ -5,7 +5,7 @@ sensor's centre, R_i its usable disk radius (``CollectionProblem.disk_radius_m``
 disk less the tracking margin), T_i its full upload time at the slowest rate the plan counts on
 and N_i = SAFETY × T_i + SAFETY_S the time it must be in range:
 
-    minimise   (e_m + λ/v) Σ_{i=0..m} |p_{i+1} − p_i|  +  (e_h + λ) Σ_i w_i    (p_0 = p_{m+1} = home)
+    minimise   (e_m + λ/v) Σ_{i=0..m} |p_{i+1} − p_i| + (e_h + λ) Σ_i w_i   (p_0 = p_{m+1} = home)
     subject to |p_i − c_i| + s_i ≤ R_i,  s_i ≥ 0,  w_i ≥ 0                      (a ball in the disk)
                w_i + credit_i(s_i) ≥ N_i                                       (data in)
                w_i = 0 where the sensor is forced to pass
