@@ -29,18 +29,21 @@ from dataclasses import dataclass, fields, replace
 
 import numpy as np
 
+from companion.collection import collection_problem, mission_plan
 from companion.geo import MissionFrame
-from companion.planner import MissionPlan, MissionSpec, VehiclePlan, planning_obstacles
+from companion.planner import MissionPlan, MissionSpec, VehiclePlan
 from companion.planning import flight_phases
 from companion.planning.collection.cost import CostModel
 from companion.planning.collection.detour import corners, shortest_path
 from companion.planning.collection.passes import solve_passes
-from companion.planning.collection.plan import CollectionPlan, Visit, plan_collection
-from companion.planning.collection.problem import (
-    CollectionProblem,
-    CollectionVehicle,
-    Reserve,
+from companion.planning.collection.plan import (
+    MAKESPAN_WEIGHT,
+    TIME_WEIGHT,
+    CollectionPlan,
+    Visit,
+    plan_collection,
 )
+from companion.planning.collection.problem import CollectionProblem, CollectionVehicle, Reserve
 from companion.planning.collection.routing import solve_routes, upload_s
 from companion.planning.collection.trajectory import Timeline, timeline
 from companion.planning.energy import TrajectorySamples
@@ -80,56 +83,43 @@ def homes_from_starts(spec: MissionSpec, frame: MissionFrame,
     return out
 
 
-def collection_problem(spec: MissionSpec, frame: MissionFrame, homes: Mapping[int, np.ndarray],
-                       batteries_wh: Mapping[int, float]) -> CollectionProblem:
-    """The planner's problem for ``spec`` (mission frame ``frame``)."""
-    vehicles = []
+def mission_problem(spec: MissionSpec, frame: MissionFrame, homes: Mapping[int, np.ndarray],
+                    batteries_wh: Mapping[int, float]) -> CollectionProblem:
+    """The planner's problem for ``spec`` (mission frame ``frame``, homes in it), built by
+    ``companion.collection.collection_problem``."""
+    battery = {}
     for i, v in enumerate(spec.vehicles):
         wh = v.battery_wh if v.battery_wh is not None else batteries_wh.get(v.sysid)
         if wh is None:
             raise InvalidInput(f"vehicle {v.sysid}: battery energy unknown (set battery_wh)",
                                field=f"vehicles[{i}].battery_wh")
-        h = homes[v.sysid]
-        vehicles.append(CollectionVehicle(v.sysid, float(h[0]), float(h[1]), float(wh)))
-    return CollectionProblem(
-        farm=Farm(spec.name, spec.sensors), frame=frame, vehicles=tuple(vehicles),
-        reserve=Reserve(fraction=spec.reserve_fraction), altitude_m=spec.altitude_m,
+        battery[v.sysid] = float(wh)
+    gps = {v.sysid: frame.to_geo(*homes[v.sysid][:2]) for v in spec.vehicles}
+    return collection_problem(
+        Farm(spec.name, spec.sensors), gps, battery, Reserve(fraction=spec.reserve_fraction),
+        spec.obstacles, frame, altitude_m=spec.altitude_m,
         separation_m=max(spec.planned_separation_m, 1.0), v_max_m_s=spec.v_max_m_s,
-        a_max_m_s2=spec.a_max_m_s2, obstacles=planning_obstacles(spec.obstacles, frame, 2),
-        safety_distance_m=spec.planned_safety_m, wind_speed_m_s=spec.wind_speed_m_s,
-        wind_from_deg=spec.wind_from_deg)
+        a_max_m_s2=spec.a_max_m_s2, safety_distance_m=spec.planned_safety_m,
+        wind_speed_m_s=spec.wind_speed_m_s, wind_from_deg=spec.wind_from_deg)
 
 
 def plan_collect(spec: MissionSpec, frame: MissionFrame, starts: Mapping[int, np.ndarray],
                  batteries_wh: Mapping[int, float]) -> MissionPlan:
     """Plan a collect mission from the vehicles' ``starts`` (mission frame). Raises
     PlanningError (CollectionError names the sensor or vehicle)."""
-    problem = collection_problem(spec, frame, homes_from_starts(spec, frame, starts),
-                                 batteries_wh)
-    return to_mission_plan(plan_collection(problem), spec)
+    problem = mission_problem(spec, frame, homes_from_starts(spec, frame, starts), batteries_wh)
+    return to_mission_plan(plan_collection(problem))
 
 
-def to_mission_plan(cplan: CollectionPlan, spec: MissionSpec,
-                    visits: Mapping[int, tuple[Visit, ...]] | None = None) -> MissionPlan:
-    """The collection plan as the plan every mission is flown as (module docstring)."""
-    out = []
-    for v in cplan.vehicles:
-        tl = v.timeline
-        ref = SampledReference(tl.t_s, tl.position_m, tl.velocity_m_s, tl.acceleration_m_s2,
-                               tuple(float(t) for t in tl.arrive_s[1:]))
-        duration = max(tl.duration_s, 1e-6)
-        out.append(VehiclePlan(v.sysid, ref, tl.vertices_m, tl.length_m, v.energy_wh,
-                               v.path_energy_wh * 3600.0 / duration, v.path_energy_wh,
-                               v.phases, None, None))
-    info = {"status": "optimal" if all(v.status in ("optimal", "empty") for v in
-                                       cplan.vehicles) else "feasible",
-            "solve_time_s": cplan.solve_time_s, "kind": "collect",
-            "visits": dict(visits) if visits is not None else
-            {v.sysid: v.visits for v in cplan.vehicles},
-            "homes": {v.sysid: v.home_m for v in cplan.problem.vehicles},
-            "layers": {v.sysid: v.layer_m for v in cplan.vehicles},
-            "problem": cplan.problem}
-    return MissionPlan(cplan.problem.frame, tuple(out), cplan.min_separation_m, None, info)
+def to_mission_plan(cplan: CollectionPlan) -> MissionPlan:
+    """The collection plan as the plan every mission is flown as
+    (``companion.collection.mission_plan``), with what a replan in flight needs."""
+    plan = mission_plan(cplan)
+    status = "optimal" if all(v.status in ("optimal", "empty") for v in cplan.vehicles) \
+        else "feasible"
+    return replace(plan, info={**plan.info, "status": status,
+                               "homes": {v.sysid: v.home_m for v in cplan.problem.vehicles},
+                               "problem": cplan.problem})
 
 
 # -- in flight ---------------------------------------------------------------------------------
@@ -163,7 +153,7 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
     if left:
         sub = replace(sub, farm=Farm(problem.farm.name, tuple(
             replace(s, data_kb=remaining_kb.get(i, s.data_kb)) for i, s in left)))
-        orders = list(solve_routes(sub, cost).order)
+        orders = list(solve_routes(sub, cost, MAKESPAN_WEIGHT).order)
     corner_pts = corners(sub.obstacles, sub.safety_distance_m) if sub.obstacles else None
     out, visits = [], {}
     for k, v in enumerate(sub.vehicles):
@@ -174,16 +164,18 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
         if idx:
             radii = np.array([sub.disk_radius_m(sub.sensors[j], k) for j in idx])
             passes = solve_passes(v.home_m, xy[idx], radii, upload_s(sub, k)[idx], cost,
-                                  sub.obstacles, sub.safety_distance_m, sub.socp_time_limit_s)
-            points, dwell = passes.points_m, passes.dwell_s
+                                  sub.obstacles, sub.safety_distance_m, sub.socp_time_limit_s,
+                                  TIME_WEIGHT)
+            points, dwell, stops = passes.points_m, passes.dwell_s, passes.stop
         else:
-            points, dwell = np.zeros((0, 2)), np.zeros(0)
+            points, dwell, stops = np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool)
         tl, where = _route(sub, np.asarray(here[v.sysid], float), homes[v.sysid], points,
-                           dwell, layer, cost, corner_pts)
+                           dwell, stops, layer, cost, corner_pts)
         visits[v.sysid] = tuple(
             Visit(sub.sensors[j].name, left[j][0], float(points[n, 0]), float(points[n, 1]),
                   float(dwell[n]), sub.sensors[j].data_kb, float(tl.arrive_s[where[n]]),
-                  float(tl.leave_s[where[n]]), where[n]) for n, j in enumerate(idx))
+                  float(tl.leave_s[where[n]]), where[n], bool(stops[n]))
+            for n, j in enumerate(idx))
         est = TrajectorySamples(tl.t_s, tl.position_m, tl.velocity_m_s,
                                 tl.acceleration_m_s2).fast(wind_m_s=problem.wind_enu_m_s)
         landing = tuple(flight_phases.landing(layer))
@@ -208,7 +200,8 @@ class _Layered(CollectionProblem):
 
 
 def _route(problem: CollectionProblem, start_m: np.ndarray, home_m: np.ndarray,
-           points_m: np.ndarray, dwell_s: np.ndarray, layer_m: float, cost: CostModel,
+           points_m: np.ndarray, dwell_s: np.ndarray, stop: np.ndarray, layer_m: float,
+           cost: CostModel,
            corner_pts: np.ndarray | None) -> tuple[Timeline, list[int]]:
     """start (3-D) → pass points → over home at the layer, around obstacles; the timeline and
     each pass point's vertex index."""
@@ -223,9 +216,9 @@ def _route(problem: CollectionProblem, start_m: np.ndarray, home_m: np.ndarray,
             where.append(len(verts) - 1)
     v3 = np.column_stack([np.array(verts), np.full(len(verts), layer_m)])
     v3[0, 2] = start_m[2]
-    dwell = np.zeros(len(v3))
-    dwell[where] = dwell_s
-    return timeline(v3, dwell, cost.speed_m_s, problem.a_max_m_s2), where
+    dwell, stops = np.zeros(len(v3)), np.zeros(len(v3), bool)
+    dwell[where], stops[where] = dwell_s, stop
+    return timeline(v3, dwell, cost.speed_m_s, problem.a_max_m_s2, stops), where
 
 
 def _min_separation(vehicles: list[VehiclePlan]) -> float | None:

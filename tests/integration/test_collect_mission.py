@@ -300,12 +300,16 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
     sysid = cut["sysid"]
     inst = next(s for s in stack["sitl"] if s.sysid == sysid)
 
-    def collected_one() -> dict | None:
+    def a_third_flown() -> dict | None:  # on its route, some sensors done, most still to do
+        rec = stack["companion"].get(f"/missions/{first['id']}").json()
+        if rec["state"] not in ("flying", "paused") or rec["phase"] != "tracking" or \
+                (rec["progress"] or 0.0) < 0.3:
+            return None
         p = gcs.get("/farm/progress").json()
         mine = {r["index"] for r in p["sensors"] if r["by_sysid_kb"].get(str(sysid), 0) > 0}
         return p if mine else None
 
-    before = wait_for(collected_one, 90.0, f"sysid {sysid} collecting", 0.2)
+    before = wait_for(a_third_flown, 120.0, f"sysid {sysid} a third into its route", 0.2)
     stack["proxies"][sysid - 1].cut()
     # straight to the SITL, sending nothing; only now (connected from the start, once, the
     # companion's first DO_SET_MODE went unacknowledged: not understood, not needed before)
@@ -322,10 +326,16 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
                    record["events"]), record["events"]
         assert record["replans"] >= 1
         farm_now = all_collected(gcs)
-        for r in farm_now["sensors"]:
-            if r["index"] in handed:  # collected by the others (at least what was left)
-                others = sum(kb for s, kb in r["by_sysid_kb"].items() if s != str(sysid))
-                assert others > 0, r
+        # what it left was collected by the others: its own reports stop at the cut (it may
+        # still pick up a sensor it flies over on its way home, which the SITL's shared total
+        # shows and the others then find complete), so most, not every kB, is theirs
+        at_cut = {r["index"]: r["remaining_kb"] for r in before["sensors"]}
+        left_kb = sum(60.0 if at_cut.get(i) is None else at_cut[i] for i in handed)
+        theirs_kb = sum(kb for r in farm_now["sensors"] if r["index"] in handed
+                        for s, kb in r["by_sysid_kb"].items() if s != str(sysid))
+        print(f"handed over {len(handed)} sensors, {left_kb:.0f} kB left at the cut, "
+              f"{theirs_kb:.0f} kB of them collected by the others")
+        assert theirs_kb >= 0.5 * left_kb, (theirs_kb, left_kb)
         others = [s for s in (v["sysid"] for v in first["vehicles"]) if s != sysid]
         landed_home_with_reserve(gcs, others)
         assert record["min_separation_m"] >= SEPARATION_M - FLOWN_TOLERANCE_M, record
@@ -335,6 +345,5 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
         home = enu(LAT0, LON0) + np.array([SPACING_M * (sysid - 1), 0.0])
         off = float(np.linalg.norm(enu(*watch.last_position) - home))
         assert off <= HOME_TOLERANCE_M and math.isfinite(off), off
-        print("handed over", sorted(handed), "by", sysid)
     finally:
         watch.close()

@@ -187,7 +187,8 @@ def test_gcs_forwards_every_field_and_the_companion_plans_the_preview(
 def test_every_mission_option_reaches_the_planner_spec() -> None:
     """Adding a planner option = a MissionIn field and a same-named MissionSpec field."""
     spec_fields = {f.name for f in dataclasses.fields(MissionSpec)}
-    built = {"limits", "sensors", "vehicles", "obstacles", "setpoint_rate_hz", "auto_estimate"}
+    built = {"limits", "sensors", "vehicles", "obstacles", "setpoint_rate_hz", "auto_estimate",
+             "reserve_pct"}  # reserve_pct: MissionSpec.reserve_fraction
     assert set(MissionIn.model_fields) - built <= spec_fields
     spec = MissionIn.model_validate(FORMATION).to_spec()
     for name in spec_option_names():
