@@ -1,12 +1,9 @@
 // Collect missions on the page: each vehicle's route and the sensors assigned to it in the
-// vehicle's own colour (from the plan's visits), and the farm's collection progress bar
-// (GET /farm/progress: the vehicles' NAMED_VALUE_FLOAT reports folded by the GCS).
-import { api } from './api.js';
+// vehicle's own colour, from the plan's visits (the collection's progress bar and each
+// sensor's collected volume are farm.js's).
 import { L, getMap, vehicleColour } from './map.js';
 
-const $ = (id) => document.getElementById(id);
 let layer = null;
-let farmTimer = null;
 
 export function clearAssignments() {
   if (layer) { getMap().removeLayer(layer); layer = null; }
@@ -26,23 +23,4 @@ export function showAssignments(plan, sensors) {
         .bindTooltip(`${x.sensor} → vehicle ${v.sysid} (#${k + 1}) · ${x.dwell_s > 0 ? `dwell ${x.dwell_s.toFixed(1)} s` : 'pass'} · ${x.expected_kb.toFixed(0)} kB`).addTo(layer);
     });
   }
-}
-
-// the collection progress bar, polled every 2 s while the page is open
-export function watchFarm() {
-  clearInterval(farmTimer);
-  const tick = async () => {
-    const box = $('farm-progress');
-    try {
-      const p = await api('GET', '/farm/progress');
-      if (!p.sensors.length) { box.hidden = true; return; }
-      const pct = Math.round(100 * (p.fraction || 0));
-      box.hidden = false;
-      box.innerHTML = `<b>Collection</b> <span data-k="farm-complete">${p.complete}</span> / ${p.sensors.length} sensors
-        · <span data-k="farm-kb">${p.collected_kb.toFixed(0)}</span> / ${p.data_kb.toFixed(0)} kB (${pct} %)
-        <div class="bar"><div data-k="farm-bar" style="width:${pct}%"></div></div>`;
-    } catch { box.hidden = true; }
-  };
-  tick();
-  farmTimer = setInterval(tick, 2000);
 }

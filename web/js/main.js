@@ -3,7 +3,7 @@ import { api, download } from './api.js';
 import { initAuth } from './auth.js';
 import { initFarm } from './farm.js';
 import { clearErrors, showError, showInfo } from './errors.js';
-import { clearAssignments, showAssignments, watchFarm } from './collect.js';
+import { clearAssignments, showAssignments } from './collect.js';
 import { initMap, showPath, replayTrack, vehicleColour } from './map.js';
 import { editor, initEditor, missionBody, loadMission, mergeParsed, clearMission } from './mission.js';
 import { addSample, initPlots, profilePlot, startPlotLoop } from './plots.js';
@@ -32,7 +32,6 @@ async function boot() {
     connectTelemetry();
     refreshLists();
     watchLinks();
-    watchFarm();
   });
   bindActions();
 }
