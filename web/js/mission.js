@@ -245,7 +245,8 @@ export function loadMission(body, id = null) {
   state.obstacles = body.obstacles || [];
   state.sensors = body.sensors || [];
   redraw();
-  const all = body.vehicles.flatMap((v) => v.waypoints.map((w) => [w.lat, w.lon]));
+  const all = body.vehicles.flatMap((v) => v.waypoints.map((w) => [w.lat, w.lon]))
+    .concat(state.sensors.map((s) => [s.lat, s.lon]));
   if (all.length) getMap().fitBounds(L.latLngBounds(all).pad(0.3));
 }
 
