@@ -300,25 +300,33 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
     sysid = cut["sysid"]
     inst = next(s for s in stack["sitl"] if s.sysid == sysid)
 
-    def a_third_flown() -> dict | None:  # on its route, some sensors done, most still to do
+    def a_third_flown() -> tuple[dict, dict] | None:  # on its route, sensors still to do
         rec = stack["companion"].get(f"/missions/{first['id']}").json()
         if rec["state"] not in ("flying", "paused") or rec["phase"] != "tracking" or \
                 (rec["progress"] or 0.0) < 0.3:
             return None
         p = gcs.get("/farm/progress").json()
         mine = {r["index"] for r in p["sensors"] if r["by_sysid_kb"].get(str(sysid), 0) > 0}
-        return p if mine else None
+        return (rec, p) if mine else None
 
-    before = wait_for(a_third_flown, 120.0, f"sysid {sysid} a third into its route", 0.2)
+    rec, before = wait_for(a_third_flown, 120.0, f"sysid {sysid} a third into its route", 0.2)
     stack["proxies"][sysid - 1].cut()
-    # straight to the SITL, sending nothing; only now (connected from the start, once, the
-    # companion's first DO_SET_MODE went unacknowledged: not understood, not needed before)
-    watch = Watch(inst.pymavlink_url)
-    theirs = {v["index"] for v in cut["visits"]}
-    done_by_it = {r["index"] for r in before["sensors"] if r["remaining_kb"] is not None
-                  and r["remaining_kb"] <= 1e-3 and r["by_sysid_kb"].get(str(sysid), 0) > 0}
-    handed = theirs - done_by_it
-    assert handed, (theirs, done_by_it)  # it had sensors left to hand over
+    # its assignment now (the record's figures follow every replan) and what it had left
+    at_cut = {r["index"]: r for r in before["sensors"]}
+    current = next(v for v in rec["vehicles"] if v["sysid"] == sysid)["visits"]
+
+    def left(i: int) -> float:
+        r = at_cut.get(i)
+        return 60.0 if r is None or r["remaining_kb"] is None else r["remaining_kb"]
+
+    def others_kb(row: dict | None) -> float:
+        return 0.0 if row is None else sum(kb for s, kb in row["by_sysid_kb"].items()
+                                           if s != str(sysid))
+
+    handed = {v["index"] for v in current if left(v["index"]) > 1e-3}
+    left_kb = sum(left(i) for i in handed)
+    assert handed and left_kb > 0, (current, at_cut)  # it had sensors left to hand over
+    watch = Watch(inst.pymavlink_url)  # straight to the SITL, sending nothing
     try:
         progress, record = wait_end(stack, mid)
         assert progress["state"] == "done", (progress, record.get("reason"))
@@ -329,12 +337,10 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
         # what it left was collected by the others: its own reports stop at the cut (it may
         # still pick up a sensor it flies over on its way home, which the SITL's shared total
         # shows and the others then find complete), so most, not every kB, is theirs
-        at_cut = {r["index"]: r["remaining_kb"] for r in before["sensors"]}
-        left_kb = sum(60.0 if at_cut.get(i) is None else at_cut[i] for i in handed)
-        theirs_kb = sum(kb for r in farm_now["sensors"] if r["index"] in handed
-                        for s, kb in r["by_sysid_kb"].items() if s != str(sysid))
-        print(f"handed over {len(handed)} sensors, {left_kb:.0f} kB left at the cut, "
-              f"{theirs_kb:.0f} kB of them collected by the others")
+        final = {r["index"]: r for r in farm_now["sensors"]}
+        theirs_kb = sum(others_kb(final.get(i)) - others_kb(at_cut.get(i)) for i in handed)
+        print(f"handed over {len(handed)} sensors with {left_kb:.0f} kB left at the cut; "
+              f"the others collected {theirs_kb:.0f} kB of them after it")
         assert theirs_kb >= 0.5 * left_kb, (theirs_kb, left_kb)
         others = [s for s in (v["sysid"] for v in first["vehicles"]) if s != sysid]
         landed_home_with_reserve(gcs, others)
