@@ -1,7 +1,7 @@
 """Fly a collection plan (or the baseline) in the in-process SITL, in lockstep, and collect.
 
-Every vehicle of the plan is a ``firmware_sitl`` vehicle at the 8 ms step
-(``companion.mission.auto_estimate.AutoVehicle``'s step: < 0.05 % energy change against 4 ms),
+Every vehicle of the plan is a ``firmware_sitl`` vehicle at the 8 ms step (``FlightVehicle``,
+as ``companion.mission.auto_estimate.AutoVehicle``: < 0.05 % energy change against 4 ms),
 ideal sensors, home at its home in the mission frame, battery failsafes and the fence off (it
 flies the plan, not the pack's limits), GCS failsafe off (no link here), the operator's wind
 as the SITL's steady wind. All vehicles are stepped together, one 8 ms step each in turn:
@@ -29,11 +29,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from companion.mission.auto_estimate import AutoVehicle
 from companion.planning.collection.plan import CollectionPlan, VehicleCollectionPlan
 from ecoswarm_common.farm import SensorProgress, collect
 from firmware_sitl.types import FlightMode, GeoPoint, GuidedTarget
-from firmware_sitl.vehicle import DEFAULT_HOME, VehicleConfig
+from firmware_sitl.vehicle import DEFAULT_HOME, Vehicle, VehicleConfig
 
 SETPOINT_HZ = 25.0  # the companion's stream
 CLIMB_SETTLE_S = 3.0
@@ -41,6 +40,13 @@ END_SETTLE_S = 1.0
 HOLD_CAP = 3.0
 RECORD_EVERY = 5
 CAP_EXTRA_S = 300.0
+
+
+class FlightVehicle(Vehicle):
+    """The SITL vehicle at an 8 ms step, as ``companion.mission.auto_estimate.AutoVehicle``
+    (not imported: companion.mission imports the planning library, not the other way)."""
+
+    STEP_S = 0.008
 
 
 class FlightError(RuntimeError):
@@ -103,7 +109,7 @@ class _Pilot:
     def __init__(self, vp: VehicleCollectionPlan, home_m: np.ndarray, geo: tuple[float, float],
                  wind: tuple[float, float]) -> None:
         self.plan, self.home_m = vp, home_m
-        self.v = AutoVehicle(VehicleConfig(sysid=vp.sysid, noise=False,
+        self.v = FlightVehicle(VehicleConfig(sysid=vp.sysid, noise=False,
                                            home=GeoPoint(*geo, DEFAULT_HOME.altitude_amsl_m)))
         for name, value in (("FS_GCS_ENABLE", 0), ("BATT_FS_LOW_ACT", 0),
                             ("BATT_FS_CRT_ACT", 0), ("FENCE_ENABLE", 0),
