@@ -2,8 +2,10 @@
 
 From the SITL's own power law (``companion.planning.minenergy.power.PowerModel``, the aero model
 every planner prices with), level flight in calm air:
-- cruise at ``speed_m_s`` = the speed of least energy per metre, argmin P(v)/v over
-  [1 m/s, v_max] (the max-range speed; ~14 m/s for the f450), at ``cruise_w``;
+- cruise at ``speed_m_s`` = argmin (P(v) + τ P_hover)/v over [1 m/s, v_max]: with τ = 0 the
+  speed of least energy per metre (the max-range speed, 13.2 m/s for the f450; the baseline's
+  choice), with the planner's time weight τ > 0 the price of the flight time too (τ = 1:
+  15 m/s, +2.4 % energy per metre for 12 % less time), at ``cruise_w``;
 - hover (dwell) at ``hover_w``;
 - every stop (arriving at rest to dwell, leaving from rest) costs the time of the acceleration
   ramps, v/a for a stop-and-go, priced at hover power (the ramps' mean power is close to it).
@@ -30,13 +32,15 @@ class CostModel:
     a_max_m_s2: float
 
     @staticmethod
-    def of(v_max_m_s: float, a_max_m_s2: float, model: PowerModel | None = None) -> CostModel:
+    def of(v_max_m_s: float, a_max_m_s2: float, time_weight: float = 0.0,
+           model: PowerModel | None = None) -> CostModel:
         m = model or PowerModel.of()
         v = np.linspace(1.0, max(v_max_m_s, 1.0), 200)
         air = np.column_stack([v, np.zeros_like(v), np.zeros_like(v)])
         p = m.power_w(air, np.zeros_like(air))
-        k = int(np.argmin(p / v))
-        return CostModel(float(v[k]), float(p[k]), m.hover_power_w(), a_max_m_s2)
+        hover = m.hover_power_w()
+        k = int(np.argmin((p + time_weight * hover) / v))
+        return CostModel(float(v[k]), float(p[k]), hover, a_max_m_s2)
 
     @property
     def wh_per_m(self) -> float:

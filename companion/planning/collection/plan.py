@@ -36,7 +36,7 @@ from companion.planning.flight_phases import PhaseEnergy
 from companion.reference import SampledReference
 
 MAKESPAN_WEIGHT = 10.0  # the router's makespan price, × hover energy of the same time
-TIME_WEIGHT = 1.0  # the SOCP's price of each route's time, × hover energy
+TIME_WEIGHT = 1.0  # the price of each route's time (cruise speed, SOCP), × hover energy
 
 
 @dataclass(frozen=True, slots=True)
@@ -173,7 +173,7 @@ def plan_collection(problem: CollectionProblem, makespan_weight: float = MAKESPA
     """The plan of the module docstring; raises CollectionError (or another PlanningError)."""
     t0 = time.perf_counter()
     validate(problem)
-    cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2)
+    cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2, time_weight)
     routes = solve_routes(problem, cost, makespan_weight)
     xy = problem.sensor_xy_m()
     corner_pts = (corners(problem.obstacles, problem.safety_distance_m)
