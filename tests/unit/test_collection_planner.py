@@ -247,3 +247,21 @@ def test_homes_closer_than_the_separation_are_refused() -> None:
     with pytest.raises(CollectionError, match="separation") as err:
         validate(pr)
     assert err.value.vehicle == 2
+
+
+def test_collection_problem_from_gps_and_obstacle_specs() -> None:
+    from companion.collection import collection_problem
+    from companion.planner import ObstacleSpec
+
+    well = _sensor("well", 100.0, 100.0)
+    farm = Farm("f", (_sensor("S1", 50.0, 0.0), well))
+    home = FRAME.to_geo(0.0, 0.0)
+    obstacle = ObstacleSpec("circle", well.lat_deg, well.lon_deg, radius_m=4.0)
+    pr = collection_problem(farm, {1: home}, {1: 30.0}, Reserve(wh=5.0), (obstacle,),
+                            frame=FRAME)
+    assert isinstance(pr.obstacles[0], Circle)
+    assert pr.vehicles[0].home_m == pytest.approx([0.0, 0.0], abs=1e-6)
+    assert pr.reserve.of(30.0) == 5.0
+    with pytest.raises(CollectionError, match="inside an obstacle") as err:
+        plan_collection(pr)
+    assert err.value.sensor == "well"

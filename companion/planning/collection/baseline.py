@@ -4,8 +4,9 @@ One nearest-neighbour tour over every sensor's position, from the first vehicle'
 into k contiguous pieces of equal sensor count (the first pieces one longer), piece j to the
 j-th vehicle (its layer, as the plan's); a sensor that vehicle's layer cannot reach moves to
 the lowest-layer vehicle that reaches it; then each vehicle visits its sensors in
-nearest-neighbour order from its own home. It flies home → over each sensor → home at the
-same cruise speed and acceleration as the plan (``cost.CostModel``), stopping over each sensor
+nearest-neighbour order from its own home. It flies home → over each sensor → home with the
+plan's acceleration, at the speed of least energy per metre (``cost.CostModel`` with no price
+of time: 13.2 m/s for the f450, where the plan's 15 m/s buys time), stopping over each sensor
 and hovering there until its data are in (planned: the full upload at the rate directly
 overhead; flown: ``fly.py`` holds until the sensor is complete), around obstacles by the same
 detours. No battery check: it is the comparison, not a plan.
