@@ -233,6 +233,7 @@ def landed_home_with_reserve(gcs: httpx.Client, sysids: list[int]) -> dict[int, 
         off = float(np.linalg.norm(enu(v["lat"], v["lon"]) - home))
         assert off <= HOME_TOLERANCE_M, (s, off)
         assert v["battery_pct"] is not None and v["battery_pct"] >= RESERVE_PCT, (s, v)
+        print(f"sysid {s}: landed {off:.1f} m from home, battery {v['battery_pct']:.0f} %")
     return vs  # type: ignore[return-value]
 
 
@@ -300,16 +301,18 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
     sysid = cut["sysid"]
     inst = next(s for s in stack["sitl"] if s.sysid == sysid)
 
-    def a_third_flown() -> tuple[dict, dict] | None:  # on its route, sensors still to do
+    def under_way() -> tuple[dict, dict] | None:  # collecting, sensors still on its list
         rec = stack["companion"].get(f"/missions/{first['id']}").json()
-        if rec["state"] not in ("flying", "paused") or rec["phase"] != "tracking" or \
-                (rec["progress"] or 0.0) < 0.3:
+        if rec["state"] not in ("flying", "paused") or rec["phase"] != "tracking":
             return None
         p = gcs.get("/farm/progress").json()
-        mine = {r["index"] for r in p["sensors"] if r["by_sysid_kb"].get(str(sysid), 0) > 0}
-        return (rec, p) if mine else None
+        rows = {r["index"]: r for r in p["sensors"]}
+        mine = [i for i, r in rows.items() if r["by_sysid_kb"].get(str(sysid), 0) > 0]
+        visits = next(v for v in rec["vehicles"] if v["sysid"] == sysid)["visits"]
+        pending = [v for v in visits if (rows.get(v["index"]) or {}).get("remaining_kb")]
+        return (rec, p) if mine and len(pending) >= 3 else None
 
-    rec, before = wait_for(a_third_flown, 120.0, f"sysid {sysid} a third into its route", 0.2)
+    rec, before = wait_for(under_way, 120.0, f"sysid {sysid} under way", 0.2)
     stack["proxies"][sysid - 1].cut()
     # its assignment now (the record's figures follow every replan) and what it had left
     at_cut = {r["index"]: r for r in before["sensors"]}
@@ -351,5 +354,62 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
         home = enu(LAT0, LON0) + np.array([SPACING_M * (sysid - 1), 0.0])
         off = float(np.linalg.norm(enu(*watch.last_position) - home))
         assert off <= HOME_TOLERANCE_M and math.isfinite(off), off
+    finally:
+        watch.close()
+
+
+def set_params(url: str, sysid: int, values: dict[str, float]) -> None:
+    """PARAM_SET each value on one SITL vehicle (its own port), each confirmed by PARAM_VALUE."""
+    conn = connect(url)
+    try:
+        for name, value in values.items():
+            for _ in range(5):
+                conn.mav.param_set_send(sysid, 1, name.encode(), float(value), 9)
+                m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
+                while m is not None and m.param_id != name:
+                    m = conn.recv_match(type="PARAM_VALUE", blocking=True, timeout=2)
+                if m is not None and m.param_value == pytest.approx(value):
+                    break
+            else:
+                raise AssertionError(f"sysid {sysid}: {name} = {value} not confirmed")
+    finally:
+        conn.close()
+
+
+def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) -> None:
+    """The operator's figure is wrong for one vehicle: the mission says 8.9 Wh for each, but
+    the vehicle with the most sensors really carries a 420 mAh pack (set in flight, its own
+    low/critical levels below the reserve): it shows the 20 % reserve before its route ends,
+    the companion sends it home (RTL) and the others collect what it leaves."""
+    gcs = stack["gcs"]
+    body = mission(stack["farm"])
+    for v in body["vehicles"]:
+        v["battery_wh"] = 8.9
+    wait_vehicles(gcs)
+    r = gcs.post("/missions", json=body)
+    assert r.status_code == 201, r.text
+    mid = r.json()["id"]
+    r = gcs.post(f"/missions/{mid}/start", json={"via": "companion"})
+    assert r.status_code == 200, r.text
+    first = wait_for(lambda: stack["companion"].get("/missions").json(), 30.0,
+                     "the companion's mission")[0]
+    small = max(first["vehicles"], key=lambda v: len(v["visits"]))
+    sysid = small["sysid"]
+    inst = next(s for s in stack["sitl"] if s.sysid == sysid)
+    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 420, "BATT_LOW_MAH": 30,
+                                           "BATT_CRT_MAH": 15, "BATT_LOW_VOLT": 0,
+                                           "BATT_CRT_VOLT": 0})
+    watch = Watch(inst.pymavlink_url)
+    try:
+        progress, record = wait_end(stack, mid)
+        assert progress["state"] == "done", (progress, record.get("reason"))
+        gone = [e for e in record["events"] if f"sysid {sysid} leaves the flight" in e]
+        assert gone and "≤ the reserve 20%: RTL" in gone[0], record["events"]
+        assert "RTL" in watch.modes, watch.modes
+        farm_now = all_collected(gcs)
+        print("reserve handoff:", gone[0], "; collected", farm_now["collected_kb"], "kB")
+        others = [v["sysid"] for v in first["vehicles"] if v["sysid"] != sysid]
+        landed_home_with_reserve(gcs, others)
+        assert record["min_separation_m"] >= SEPARATION_M - FLOWN_TOLERANCE_M, record
     finally:
         watch.close()

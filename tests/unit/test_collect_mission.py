@@ -151,3 +151,13 @@ def test_the_gcs_previews_a_collect_mission_and_names_what_it_refuses(gcs: TestC
     r = gcs.post("/api/v1/missions", json=COLLECT)  # saved as the operator wrote it
     assert r.status_code == 201, r.text
     assert r.json()["body"]["kind"] == "collect" and len(r.json()["body"]["sensors"]) == 30
+
+
+def test_a_collect_mission_has_no_waypoint_file_to_export(gcs: TestClient) -> None:
+    body = copy.deepcopy(COLLECT)
+    for v in body["vehicles"]:
+        v["waypoints"] = []
+    r = gcs.post("/api/v1/missions", json=body)
+    assert r.status_code == 201, r.text
+    r = gcs.get(f"/api/v1/missions/{r.json()['id']}/export?format=plan")
+    assert r.status_code == 422 and "no waypoints to export" in r.text, r.text

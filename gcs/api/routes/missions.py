@@ -9,7 +9,7 @@ from fastapi import APIRouter, Path, Query, Response
 from sqlalchemy import select
 
 from gcs.api.deps import HubDep, OperatorUser, SessionDep, SettingsDep, ViewerUser
-from gcs.core.errors import NotFound, PlanFailed
+from gcs.core.errors import InvalidField, NotFound, PlanFailed
 from gcs.db.models import AuditEntry, Mission
 from gcs.missions.kml import export_kml
 from gcs.missions.plan_file import export_plan
@@ -94,6 +94,9 @@ def export_mission(mission_id: MissionId, _: ViewerUser, session: SessionDep, hu
     sid = sysid or body["vehicles"][0]["sysid"]
     st = hub.vehicles.get(sid)
     first = next((v for v in body["vehicles"] if v["sysid"] == sid), body["vehicles"][0])
+    if not first["waypoints"]:  # a collect mission: the companion plans its route
+        raise InvalidField(f"vehicle {sid} has no waypoints to export (a collect mission's "
+                           "route is planned by the companion)", field="vehicles")
     w0 = first["waypoints"][0]
     home = ((st.home["lat"], st.home["lon"], st.home["alt_amsl_m"]) if st and st.home
             else (w0["lat"], w0["lon"], 0.0))
