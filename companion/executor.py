@@ -453,6 +453,9 @@ class MissionRun(threading.Thread):
             warp.ramp_to(now, 0.0, 0.0)
         figures = tuple(plan_figures(plan)) if self.collect is None else tuple(
             v.model_dump() for v in vehicle_figures(plan, auto=False))  # new routes, visits
-        self._update(event=f"replanned: {plan.duration_s:.1f} s to go", phase="tracking",
+        dropped = plan.info.get("uncollected") or []
+        left = f"; left uncollected (the batteries cannot carry them): {', '.join(dropped)}" \
+            if dropped else ""
+        self._update(event=f"replanned: {plan.duration_s:.1f} s to go{left}", phase="tracking",
                      vehicles=figures)
 

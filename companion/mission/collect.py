@@ -43,8 +43,13 @@ from companion.planning.collection.plan import (
     Visit,
     plan_collection,
 )
-from companion.planning.collection.problem import CollectionProblem, CollectionVehicle, Reserve
-from companion.planning.collection.routing import solve_routes, upload_s
+from companion.planning.collection.problem import (
+    CollectionError,
+    CollectionProblem,
+    CollectionVehicle,
+    Reserve,
+)
+from companion.planning.collection.routing import Routes, solve_routes, upload_s
 from companion.planning.collection.trajectory import Timeline, timeline
 from companion.planning.energy import TrajectorySamples
 from companion.planning.errors import InvalidInput
@@ -53,6 +58,7 @@ from ecoswarm_common.farm import Farm
 
 NOMINAL_CELL_V = 3.7  # LiPo nominal cell voltage: BATT_CAPACITY (mAh) × cells × this = Wh
 DONE_FRACTION = 1e-6  # a sensor with less than this fraction of its data left is complete
+SHED_TRIES = 6  # a replan that cannot carry every sensor leaves out a quarter, this often
 
 
 def battery_wh(capacity_mah: float | None = None, airframe: str = "f450") -> float:
@@ -128,7 +134,8 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
                       energy_left_wh: Mapping[int, float]) -> MissionPlan:
     """A new plan for the vehicles in ``here`` (mission frame, m) over the sensors' remaining
     data (kB by sensor index), each with ``energy_left_wh`` in its battery (module docstring).
-    Raises CollectionError when the batteries cannot take what is left."""
+    What the batteries cannot carry is left out (``_fit``), named in ``info["uncollected"]``;
+    CollectionError only when not even one sensor fits."""
     problem: CollectionProblem = plan.info["problem"]
     homes: dict[int, np.ndarray] = plan.info["homes"]
     left = [(i, s) for i, s in enumerate(problem.sensors)
@@ -150,10 +157,10 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
     sub = replace(sub, vehicles=tuple(vehicles), reserve=Reserve(wh=common))
     orders: list[tuple[int, ...]] = [() for _ in vehicles]
     cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2)
+    uncollected: list[str] = []
     if left:
-        sub = replace(sub, farm=Farm(problem.farm.name, tuple(
-            replace(s, data_kb=remaining_kb.get(i, s.data_kb)) for i, s in left)))
-        orders = list(solve_routes(sub, cost, MAKESPAN_WEIGHT).order)
+        sub, left, uncollected, routes = _fit(sub, left, remaining_kb, cost)
+        orders = list(routes.order)
     corner_pts = corners(sub.obstacles, sub.safety_distance_m) if sub.obstacles else None
     out, visits = [], {}
     for k, v in enumerate(sub.vehicles):
@@ -185,8 +192,46 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
         out.append(VehiclePlan(v.sysid, ref, tl.vertices_m, tl.length_m,
                                est.energy_wh + flight_phases.total_wh(list(landing)),
                                est.energy_wh * 3600.0 / duration, est.energy_wh, landing))
-    info = {**plan.info, "visits": visits}
+    info = {**plan.info, "visits": visits, "uncollected": uncollected}
     return MissionPlan(plan.frame, tuple(out), _min_separation(out), None, info)
+
+
+def _fit(sub: CollectionProblem, left: list, remaining_kb: Mapping[int, float],
+         cost: CostModel) -> tuple[CollectionProblem, list, list[str], Routes]:
+    """Route the sensors ``left`` ((farm index, Sensor)) over ``sub``'s vehicles; when the
+    batteries cannot carry them all, the ones farthest from every vehicle are left out, a
+    quarter at a time (at most ``SHED_TRIES`` times): the others still collect what they can
+    and the plan says what is left (``uncollected``, sensor names)."""
+    starts = np.array([v.home_m for v in sub.vehicles])
+    xy = {i: np.array(sub.frame.to_local(s.lat_deg, s.lon_deg)) for i, s in left}
+    near_first = sorted(left, key=lambda e: float(np.min(np.linalg.norm(
+        starts - xy[e[0]], axis=1))))
+    keep = len(near_first)
+    for attempt in range(SHED_TRIES + 1):
+        kept = near_first[:keep]
+        trial = replace(sub, farm=Farm(sub.farm.name, tuple(
+            replace(s, data_kb=remaining_kb.get(i, s.data_kb)) for i, s in kept)))
+        try:
+            routes = solve_routes(trial, cost, MAKESPAN_WEIGHT)
+        except CollectionError:
+            if attempt == SHED_TRIES or keep <= 1:
+                raise
+            keep = max(1, (3 * keep) // 4)
+            continue
+        kept_idx = {i for i, _ in kept}
+        ordered = [e for e in left if e[0] in kept_idx]  # the farm's order, as routed
+        trial = replace(trial, farm=Farm(sub.farm.name, tuple(
+            replace(s, data_kb=remaining_kb.get(i, s.data_kb)) for i, s in ordered)))
+        routes = _reindex(routes, kept, ordered)
+        return trial, ordered, [s.name for i, s in left if i not in kept_idx], routes
+    raise AssertionError("unreachable")
+
+
+def _reindex(routes: Routes, routed: list, ordered: list) -> Routes:
+    """The routes' sensor indices (into ``routed``) as indices into ``ordered``."""
+    where = {e[0]: n for n, e in enumerate(ordered)}
+    order = tuple(tuple(where[routed[j][0]] for j in o) for o in routes.order)
+    return replace(routes, order=order)
 
 
 @dataclass(frozen=True)

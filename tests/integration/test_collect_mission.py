@@ -301,7 +301,9 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
     sysid = cut["sysid"]
     inst = next(s for s in stack["sitl"] if s.sysid == sysid)
 
-    def under_way() -> tuple[dict, dict] | None:  # collecting, sensors still on its list
+    # cut late enough that the other two can carry what it leaves (the packs are sized so that
+    # two cannot carry the whole field): collecting, two to four sensors still on its list
+    def under_way() -> tuple[dict, dict] | None:
         rec = stack["companion"].get(f"/missions/{first['id']}").json()
         if rec["state"] not in ("flying", "paused") or rec["phase"] != "tracking":
             return None
@@ -310,7 +312,7 @@ def test_a_vehicle_that_loses_its_link_hands_its_sensors_over(stack: dict) -> No
         mine = [i for i, r in rows.items() if r["by_sysid_kb"].get(str(sysid), 0) > 0]
         visits = next(v for v in rec["vehicles"] if v["sysid"] == sysid)["visits"]
         pending = [v for v in visits if (rows.get(v["index"]) or {}).get("remaining_kb")]
-        return (rec, p) if mine and len(pending) >= 3 else None
+        return (rec, p) if mine and 2 <= len(pending) <= 4 else None
 
     rec, before = wait_for(under_way, 120.0, f"sysid {sysid} under way", 0.2)
     stack["proxies"][sysid - 1].cut()

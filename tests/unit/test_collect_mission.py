@@ -161,3 +161,16 @@ def test_a_collect_mission_has_no_waypoint_file_to_export(gcs: TestClient) -> No
     assert r.status_code == 201, r.text
     r = gcs.get(f"/api/v1/missions/{r.json()['id']}/export?format=plan")
     assert r.status_code == 422 and "no waypoints to export" in r.text, r.text
+
+
+def test_what_the_batteries_cannot_carry_is_left_out_and_named() -> None:
+    _, plan = _plan()
+    gone = plan.vehicles[0].sysid
+    here = {v.sysid: np.asarray(v.reference.sample(2.0).position_m) for v in plan.vehicles
+            if v.sysid != gone}
+    remaining = {i: 60.0 for i in range(30)}  # nothing collected yet, one vehicle less
+    new = replan_collection(plan, here, remaining, {s: 6.0 for s in here})
+    left_out = set(new.info["uncollected"])
+    got = {v.sensor for vs in new.info["visits"].values() for v in vs}
+    assert left_out and got and not left_out & got
+    assert left_out | got == {f"S{i + 1}" for i in range(30)}
