@@ -194,7 +194,7 @@ class MissionIn(Strict):
         if self.kind == "waypoints":
             for i, v in enumerate(self.vehicles):
                 if not v.waypoints:
-                    raise ValueError(f"vehicles[{i}].waypoints: a waypoint mission needs ≥ 1 "
+                    raise ValueError(f"vehicles.{i}.waypoints: a waypoint mission needs ≥ 1 "
                                      f"waypoint for sysid {v.sysid}")
             return self
         if not self.sensors:

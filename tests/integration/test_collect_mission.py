@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import json
 import math
+import re
 import subprocess
 import sys
 import threading
@@ -380,7 +381,7 @@ def set_params(url: str, sysid: int, values: dict[str, float]) -> None:
 
 def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) -> None:
     """The operator's figure is wrong for one vehicle: the mission says 8.9 Wh for each, but
-    the vehicle with the most sensors really carries a 360 mAh pack (set in flight, its own
+    the vehicle with the most sensors really carries a 300 mAh pack (set in flight, its own
     low/critical levels below the reserve): it shows the 20 % reserve before its route ends,
     the companion sends it home (RTL) and the others collect what it leaves."""
     gcs = stack["gcs"]
@@ -398,7 +399,7 @@ def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) ->
     small = max(first["vehicles"], key=lambda v: len(v["visits"]))
     sysid = small["sysid"]
     inst = next(s for s in stack["sitl"] if s.sysid == sysid)
-    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 360, "BATT_LOW_MAH": 30,
+    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 300, "BATT_LOW_MAH": 30,
                                            "BATT_CRT_MAH": 15, "BATT_LOW_VOLT": 0,
                                            "BATT_CRT_VOLT": 0})
     watch = Watch(inst.pymavlink_url)
@@ -411,6 +412,10 @@ def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) ->
         farm_now = all_collected(gcs)
         after = record["events"][record["events"].index(gone[0]):]
         print("reserve handoff:", after, "; collected", farm_now["collected_kb"], "kB")
+        # it left work behind: the others' plan after it left is more than a return home
+        to_go = [float(re.match(r"replanned: ([0-9.]+) s to go", e).group(1))  # type: ignore
+                 for e in after if e.startswith("replanned:")]
+        assert to_go and to_go[0] >= 5.0, after
         others = [v["sysid"] for v in first["vehicles"] if v["sysid"] != sysid]
         landed_home_with_reserve(gcs, others)
         assert record["min_separation_m"] >= SEPARATION_M - FLOWN_TOLERANCE_M, record

@@ -55,7 +55,7 @@ def test_a_waypoint_mission_is_unchanged_and_still_needs_its_waypoints() -> None
     wp = {"vehicles": [{"sysid": 1, "waypoints": [_at(0, 0)]}]}
     m = MissionIn.model_validate(wp)
     assert m.kind == "waypoints" and m.to_spec().sensors == ()
-    with pytest.raises(ValidationError, match=r"vehicles\[0\].waypoints: a waypoint mission"):
+    with pytest.raises(ValidationError, match=r"vehicles.0.waypoints: a waypoint mission"):
         MissionIn.model_validate({"vehicles": [{"sysid": 1}]})
 
 
