@@ -40,3 +40,22 @@ def test_small_farm_flown_in_the_sitl_collects_everything_on_less_energy() -> No
     mp = mission_plan(plan)
     assert {v.sysid for v in mp.vehicles} == {v.sysid for v in plan.vehicles}
     assert mp.duration_s == pytest.approx(max(v.timeline.duration_s for v in plan.vehicles))
+
+
+def test_bench_collection_quick_one_farm(tmp_path, capsys) -> None:
+    import json
+    import math
+
+    from companion.planning.collection.bench import main
+
+    out = tmp_path / "collection.json"
+    assert main(["--quick", "--farms", "1", "--seed", "3", "--json", str(out)]) == 0
+    printed = capsys.readouterr().out
+    assert "median energy ratio" in printed
+    report = json.loads(out.read_text())
+    (row,) = report["rows"]
+    assert row["plan_collected"] and row["base_collected"]
+    for key in ("plan_energy_wh", "base_energy_wh", "plan_makespan_s", "base_makespan_s",
+                "solve_s", "energy_ratio", "makespan_ratio"):
+        assert math.isfinite(row[key]) and row[key] > 0, (key, row[key])
+    assert row["min_reserve_left_wh"] >= row["reserve_wh"]
