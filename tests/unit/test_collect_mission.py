@@ -174,3 +174,17 @@ def test_what_the_batteries_cannot_carry_is_left_out_and_named() -> None:
     got = {v.sensor for vs in new.info["visits"].values() for v in vs}
     assert left_out and got and not left_out & got
     assert left_out | got == {f"S{i + 1}" for i in range(30)}
+
+
+def test_a_sensor_left_incomplete_after_its_pass_asks_for_one_replan() -> None:
+    spec, plan = _plan()
+    sysid, visits = next(iter(plan.info["visits"].items()))
+    v = visits[0]
+    reports = SensorReports()
+    reports.fold(report_name("D", v.sensor_index), 60.0)
+    reports.fold(report_name("C", v.sensor_index), 45.0)  # 15 kB short
+    watch = CollectWatch(spec, {sysid: SimpleNamespace(sensors=reports)})  # type: ignore[dict-item]
+    assert watch.incomplete(plan, v.leave_s) is None  # still crossing its disk: not judged
+    why = watch.incomplete(plan, v.leave_s + 3.5)
+    assert why == f"sensor {v.sensor!r}: 15.0 kB left after sysid {sysid}'s pass"
+    assert watch.incomplete(plan, v.leave_s + 3.5) is None  # once per sensor and plan
