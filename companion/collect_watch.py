@@ -20,7 +20,9 @@ included.
 
 from __future__ import annotations
 
+import multiprocessing as mp
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
@@ -39,6 +41,9 @@ class CollectWatch:
         self.aps = dict(all_autopilots)  # every member, flying or not
         self.reserve_pct = 100.0 * spec.reserve_fraction
         self._judged: set[tuple[int, int]] = set()  # (plan id, sensor index)
+        # spawned (not forked: this process has threads), its imports paid now, in take-off
+        self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
+        self._pool.submit(_warm)
 
     def remaining_kb(self) -> dict[int, float]:
         """kB each sensor still holds (by farm index): the largest total any member reported;
@@ -101,6 +106,16 @@ class CollectWatch:
 
     def replan(self, plan: MissionPlan, here: Mapping[int, np.ndarray],
                flying: Mapping[int, Autopilot]) -> MissionPlan:
-        """The flying members' new plan over what is left (blocking: the replan thread)."""
-        return replan_collection(plan, here, self.remaining_kb(),
-                                 self.energy_left_wh(plan, flying))
+        """The flying members' new plan over what is left (blocking: the replan thread). The
+        planner runs in a process of its own: OR-Tools and cvxpy hold the GIL for seconds,
+        which starved the setpoint loop past the autopilots' GUIDED timeout (seen: both
+        remaining vehicles in LOITER during a handoff replan)."""
+        return self._pool.submit(replan_collection, plan, dict(here), self.remaining_kb(),
+                                 self.energy_left_wh(plan, flying)).result()
+
+    def shutdown(self) -> None:
+        self._pool.shutdown(wait=False, cancel_futures=True)
+
+
+def _warm() -> None:
+    import companion.mission.collect  # noqa: F401  the solvers' imports, before they are needed

@@ -154,6 +154,8 @@ class MissionRun(threading.Thread):
                 if self.monitors[s].on_sample in ap.position_listeners:
                     ap.position_listeners.remove(self.monitors[s].on_sample)
             self.replanner.shutdown()
+            if self.collect is not None:
+                self.collect.shutdown()
 
     def _preflight(self) -> None:
         for sysid, ap in self.aps.items():

@@ -25,7 +25,6 @@ from __future__ import annotations
 
 import json
 import math
-import re
 import subprocess
 import sys
 import threading
@@ -381,7 +380,7 @@ def set_params(url: str, sysid: int, values: dict[str, float]) -> None:
 
 def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) -> None:
     """The operator's figure is wrong for one vehicle: the mission says 8.9 Wh for each, but
-    the vehicle with the most sensors really carries a 300 mAh pack (set in flight, its own
+    the vehicle with the most sensors really carries a 240 mAh pack (set in flight, its own
     low/critical levels below the reserve): it shows the 20 % reserve before its route ends,
     the companion sends it home (RTL) and the others collect what it leaves."""
     gcs = stack["gcs"]
@@ -399,11 +398,27 @@ def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) ->
     small = max(first["vehicles"], key=lambda v: len(v["visits"]))
     sysid = small["sysid"]
     inst = next(s for s in stack["sitl"] if s.sysid == sysid)
-    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 300, "BATT_LOW_MAH": 30,
+    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 240, "BATT_LOW_MAH": 30,
                                            "BATT_CRT_MAH": 15, "BATT_LOW_VOLT": 0,
                                            "BATT_CRT_VOLT": 0})
     watch = Watch(inst.pymavlink_url)
+
+    def leaving() -> tuple[dict, dict] | None:  # its assignment and the farm as it leaves
+        rec = stack["companion"].get(f"/missions/{first['id']}").json()
+        if rec["state"] not in ("flying", "paused"):
+            raise AssertionError(f"mission ended before sysid {sysid} left: {rec['events']}")
+        if not any(f"sysid {sysid} leaves the flight" in e for e in rec["events"]):
+            return None
+        return rec, gcs.get("/farm/progress").json()
+
     try:
+        rec, at_leave = wait_for(leaving, FLIGHT_WALL_S, f"sysid {sysid} at its reserve", 0.2)
+        rows = {r["index"]: r for r in at_leave["sensors"]}
+        visits = next(v for v in rec["vehicles"] if v["sysid"] == sysid)["visits"]
+        handed = {v["index"] for v in visits if (rows.get(v["index"]) or {}).get(
+            "remaining_kb", 60.0) > 1e-3}
+        print("at its reserve:", [(v["index"], (rows.get(v["index"]) or {}).get("remaining_kb"))
+                                  for v in visits], rec["events"][-3:])
         progress, record = wait_end(stack, mid)
         assert progress["state"] == "done", (progress, record.get("reason"))
         gone = [e for e in record["events"] if f"sysid {sysid} leaves the flight" in e]
@@ -412,10 +427,14 @@ def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) ->
         farm_now = all_collected(gcs)
         after = record["events"][record["events"].index(gone[0]):]
         print("reserve handoff:", after, "; collected", farm_now["collected_kb"], "kB")
-        # it left work behind: the others' plan after it left is more than a return home
-        to_go = [float(re.match(r"replanned: ([0-9.]+) s to go", e).group(1))  # type: ignore
-                 for e in after if e.startswith("replanned:")]
-        assert to_go and to_go[0] >= 5.0, after
+        # it left sensors behind, and the others collected them after it left
+        final = {r["index"]: r for r in farm_now["sensors"]}
+        theirs = sum(kb for i in handed for s, kb in final[i]["by_sysid_kb"].items()
+                     if s != str(sysid)) - sum(kb for i in handed for s, kb in (
+                         rows.get(i) or {"by_sysid_kb": {}})["by_sysid_kb"].items()
+                         if s != str(sysid))
+        print(f"it left {len(handed)} sensors; the others collected {theirs:.0f} kB of them")
+        assert handed and theirs > 0, (handed, after)
         others = [v["sysid"] for v in first["vehicles"] if v["sysid"] != sysid]
         landed_home_with_reserve(gcs, others)
         assert record["min_separation_m"] >= SEPARATION_M - FLOWN_TOLERANCE_M, record

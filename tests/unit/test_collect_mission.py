@@ -188,3 +188,17 @@ def test_a_sensor_left_incomplete_after_its_pass_asks_for_one_replan() -> None:
     why = watch.incomplete(plan, v.leave_s + 3.5)
     assert why == f"sensor {v.sensor!r}: 15.0 kB left after sysid {sysid}'s pass"
     assert watch.incomplete(plan, v.leave_s + 3.5) is None  # once per sensor and plan
+
+
+def test_the_watch_replans_in_a_process_of_its_own() -> None:
+    spec, plan = _plan()
+    watch = CollectWatch(spec, {})  # no reports: every sensor still holds all its data
+    try:
+        here = {v.sysid: np.asarray(v.reference.sample(1.0).position_m)
+                for v in plan.vehicles}
+        new = watch.replan(plan, here, {})
+    finally:
+        watch.shutdown()
+    got = {v.sensor_index for vs in new.info["visits"].values() for v in vs}
+    assert got | {spec.sensors.index(s) for s in spec.sensors
+                  if s.name in new.info["uncollected"]} == set(range(30))
