@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import statistics
 import sys
 from concurrent.futures import ProcessPoolExecutor
@@ -43,6 +44,7 @@ class FarmRow:
     min_reserve_left_wh: float
     reserve_wh: float
     wall_s: float
+    failure: str = ""  # the planner's error when it refused the farm
 
     @property
     def energy_ratio(self) -> float:
@@ -58,11 +60,19 @@ def run_farm(seed: int, quick: bool = False) -> FarmRow:
     from companion.planning.collection.fly import fly_plan
     from companion.planning.collection.plan import plan_collection
     from companion.planning.collection.random_farms import random_problem
+    from companion.planning.errors import PlanningError
 
     draw, problem = random_problem(seed, **(QUICK if quick else {}))
-    plan = plan_collection(problem)
     base = plan_baseline(problem)
-    fp, fb = fly_plan(plan), fly_plan(base)
+    fb = fly_plan(base)
+    try:
+        plan = plan_collection(problem)
+    except PlanningError as exc:  # a farm the planner refuses counts, as a failure
+        nan = float("nan")
+        return FarmRow(seed, draw.sensors, draw.area_km2, draw.vehicles, nan, False,
+                       fb.all_collected, nan, fb.energy_wh, nan, fb.makespan_s, nan, None,
+                       nan, nan, fb.wall_s, f"{exc.cause}: {exc.message}")
+    fp = fly_plan(plan)
     return FarmRow(seed, draw.sensors, draw.area_km2, draw.vehicles, plan.solve_time_s,
                    fp.all_collected, fb.all_collected, fp.energy_wh, fb.energy_wh,
                    fp.makespan_s, fb.makespan_s, plan.energy_wh, fp.min_separation_m,
@@ -83,6 +93,9 @@ def solve_time_100x5(seeds: range = range(3)) -> list[float]:
 
 
 def _row_text(r: FarmRow) -> str:
+    if r.failure:
+        return (f"{r.seed:4d} {r.sensors:4d} {r.area_km2:5.2f} {r.vehicles:2d}  NOT PLANNED "
+                f"(baseline {r.base_energy_wh:.1f} Wh, {r.base_makespan_s:.0f} s): {r.failure}")
     sep = "-" if r.min_separation_m is None else f"{r.min_separation_m:5.1f}"
     return (f"{r.seed:4d} {r.sensors:4d} {r.area_km2:5.2f} {r.vehicles:2d}  "
             f"{'yes' if r.plan_collected else 'NO ':>3}/{'yes' if r.base_collected else 'NO '}  "
@@ -115,8 +128,9 @@ def main(argv: list[str]) -> int:
         for s in seeds:
             rows.append(run_farm(s, args.quick))
             print(_row_text(rows[-1]), flush=True)
-    e = statistics.median(r.energy_ratio for r in rows)
-    t = statistics.median(r.makespan_ratio for r in rows)
+    # a farm the planner refused counts against it: ratio +inf (the median sorts it last)
+    e = statistics.median(r.energy_ratio if not r.failure else math.inf for r in rows)
+    t = statistics.median(r.makespan_ratio if not r.failure else math.inf for r in rows)
     collected = sum(r.plan_collected for r in rows)
     print(f"\nmedian energy ratio {e:.3f}, makespan ratio {t:.3f} (goal ≤ {GOAL_RATIO}); "
           f"all data collected on {collected}/{len(rows)} farms (baseline "
