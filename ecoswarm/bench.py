@@ -16,6 +16,8 @@ BENCHES: dict[str, tuple[str, str]] = {
                "missions x planners x wind flown in the SITL: energy, polyline distance"),
     "campaign": ("ecoswarm.campaign.bench",
                  "campaign tasks/min on 1 and 2 Dask workers, overhead per task, fly cost"),
+    "collection": ("companion.planning.collection.bench",
+                   "farm data collection: planner vs nearest-neighbour baseline, flown in SITL"),
 }
 
 

@@ -24,7 +24,15 @@ import numpy as np
 
 from companion.geo import MissionFrame
 from companion.mission.auto_estimate import AutoEstimate, auto_estimate
-from companion.mission.schema import MissionIn, PathPoint, PhaseOut, PlanOut, VehiclePlanOut
+from companion.mission.collect import battery_wh, plan_collect
+from companion.mission.schema import (
+    MissionIn,
+    PathPoint,
+    PhaseOut,
+    PlanOut,
+    VehiclePlanOut,
+    VisitOut,
+)
 from companion.planner import MissionPlan, MissionSpec, mission_frame, plan_mission
 
 AUTO_BUDGET_S = 12.0  # wall time for all vehicles' AUTO estimates of one plan (preview: 30 s)
@@ -54,7 +62,8 @@ def starts_from_fixes(spec: MissionSpec, frame: MissionFrame,
         if fix is None:
             continue
         x, y = frame.to_local(fix.lat_deg, fix.lon_deg)
-        z = fix.alt_rel_m if fix.flying and fix.alt_rel_m is not None else v.waypoints[0].alt_m
+        first = v.waypoints[0].alt_m if v.waypoints else spec.altitude_m
+        z = fix.alt_rel_m if fix.flying and fix.alt_rel_m is not None else first
         out[v.sysid] = np.array([x, y, z])
     return out
 
@@ -63,6 +72,10 @@ def plan_spec(spec: MissionSpec, frame: MissionFrame | None = None,
               starts: Mapping[int, np.ndarray] | None = None) -> TimedPlan:
     """Blocking (seconds for OPT*): call it in a worker thread. Raises PlanningError."""
     t0 = time.perf_counter()
+    if spec.kind == "collect":  # batteries: the mission's, else the airframe's
+        plan = plan_collect(spec, frame or mission_frame(spec), dict(starts or {}),
+                            {v.sysid: battery_wh() for v in spec.vehicles})
+        return TimedPlan(plan, time.perf_counter() - t0)
     plan = plan_mission(spec, frame or mission_frame(spec), dict(starts) if starts else None)
     return TimedPlan(plan, time.perf_counter() - t0)
 
@@ -70,6 +83,8 @@ def plan_spec(spec: MissionSpec, frame: MissionFrame | None = None,
 def auto_figures(spec: MissionSpec, plan: MissionPlan,
                  budget_s: float = AUTO_BUDGET_S) -> dict[int, AutoEstimate | None]:
     """Each vehicle's AUTO estimate from where its plan starts (None: not to be had)."""
+    if spec.kind == "collect":  # no waypoint list to fly as AUTO
+        return {}
     deadline = time.perf_counter() + budget_s
     return {v.sysid: auto_estimate(spec, v.sysid, plan.frame, v.waypoints_m[0], deadline)
             for v in plan.vehicles}
@@ -89,7 +104,19 @@ def vehicle_figures(plan: MissionPlan, with_path: bool = True, spec: MissionSpec
             cruise_speed_m_s=v.cruise_speed_m_s, mean_power_w=v.mean_power_w,
             auto_energy_wh=None if a is None else a.energy_wh,
             auto_duration_s=None if a is None else a.duration_s,
-            path=[PathPoint(**p) for p in plan.path(v.sysid)] if with_path else []))
+            path=[PathPoint(**p) for p in plan.path(v.sysid)] if with_path else [],
+            visits=visit_figures(plan, v.sysid)))
+    return out
+
+
+def visit_figures(plan: MissionPlan, sysid: int) -> list[VisitOut]:
+    """A collect plan's visits of one vehicle (none for a waypoint plan)."""
+    out = []
+    for vis in plan.info.get("visits", {}).get(sysid, ()):
+        lat, lon = plan.frame.to_geo(vis.pass_east_m, vis.pass_north_m)
+        out.append(VisitOut(sensor=vis.sensor, index=vis.sensor_index, lat=lat, lon=lon,
+                            dwell_s=vis.dwell_s, expected_kb=vis.expected_kb,
+                            arrive_s=vis.arrive_s, leave_s=vis.leave_s))
     return out
 
 
