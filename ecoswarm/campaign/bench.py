@@ -8,8 +8,10 @@ planners), so cluster start-up is not counted:
 - throughput: ``--tasks`` plan tasks (MINACC and MINJERK on random polygons, no obstacles),
   tasks/min with 1 worker and with 2; goal: 2 workers ≥ 1.8× one (the machine's other load
   counts against it: this box is shared);
-- overhead: ``--noop`` trivial tasks (``runners.noop_task``, same path) on one worker, wall per
-  task, minus the same tasks run in-process; goal ≤ 5 ms;
+- overhead: trivial tasks (``runners.noop_task``, same path) on one worker: the wall time per
+  extra task (runs of ``--noop`` and 5 × ``--noop`` tasks, the slope: the client's connection
+  and the directory's set-up are paid once per campaign, not per task), minus the same slope
+  in-process; goal ≤ 5 ms; the fixed cost per campaign is printed beside it;
 - fly: one ``fly`` task in-process (``ecoswarm.campaign.fly``), simulated over wall seconds;
   "not available" while that runner is not installed.
 """
@@ -22,7 +24,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from ecoswarm.campaign.execute import run_campaign
+from ecoswarm.campaign.execute import local_cluster, run_campaign
 from ecoswarm.campaign.runners import noop_task, run_task
 from ecoswarm.campaign.spec import CampaignSpec, expand, validate_spec
 
@@ -37,10 +39,7 @@ def plan_spec(name: str, repetitions: int) -> CampaignSpec:
 
 
 def _throughput(workers: int, tasks: int, root: Path) -> float:
-    from distributed import LocalCluster
-
-    with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                      dashboard_address=":0") as cluster:
+    with local_cluster(workers) as cluster:
         run_campaign(plan_spec(f"warm{workers}", workers), root, scheduler=cluster.
                      scheduler_address, progress=None)
         spec = plan_spec(f"bench{workers}", max(1, tasks // 2))
@@ -50,25 +49,28 @@ def _throughput(workers: int, tasks: int, root: Path) -> float:
     return run.ran / wall * 60.0
 
 
-def _overhead_ms(n: int, root: Path) -> tuple[float, float]:
-    from distributed import LocalCluster
-
-    spec = validate_spec({"name": "noop", "kind": "plan", "repetitions": n,
-                          "planner": "minacc"})
+def _noop_wall_s(n: int, root: Path, scheduler: str | None) -> float:
+    spec = validate_spec({"name": f"noop{n}{'d' if scheduler else 'l'}", "kind": "plan",
+                          "repetitions": n, "planner": "minacc"})
     t0 = time.perf_counter()
-    run_campaign(spec, root / "inproc", workers=0, runner=noop_task, progress=None)
-    local = (time.perf_counter() - t0) / n
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=True,
-                      dashboard_address=":0") as cluster:
-        warm = validate_spec({"name": "noopwarm", "kind": "plan", "repetitions": 5,
-                              "planner": "minacc"})
-        run_campaign(warm, root, scheduler=cluster.scheduler_address, runner=noop_task,
-                     progress=None)
-        t0 = time.perf_counter()
-        run_campaign(spec, root / "dask", scheduler=cluster.scheduler_address,
-                     runner=noop_task, progress=None)
-        dask = (time.perf_counter() - t0) / n
-    return (dask - local) * 1e3, local * 1e3
+    run_campaign(spec, root, scheduler=scheduler, workers=None if scheduler else 0,
+                 runner=noop_task, progress=None)
+    return time.perf_counter() - t0
+
+
+def _overhead_ms(n: int, root: Path) -> tuple[float, float, float]:
+    """(Dask ms per extra task over in-process, in-process ms per task, Dask fixed s)."""
+    small, large = max(n, 10), 5 * max(n, 10)
+    local = (_noop_wall_s(large, root / "l5", None) - _noop_wall_s(small, root / "l1", None))
+    with local_cluster(1) as cluster:
+        address = cluster.scheduler_address
+        _noop_wall_s(5, root / "warm", address)
+        t_small = _noop_wall_s(small, root / "d1", address)
+        t_large = _noop_wall_s(large, root / "d5", address)
+    per_task = (t_large - t_small) / (large - small)
+    local_per_task = local / (large - small)
+    return ((per_task - local_per_task) * 1e3, local_per_task * 1e3,
+            t_small - small * per_task)
 
 
 def _fly_rate() -> str:
@@ -90,21 +92,23 @@ def main(argv: list[str]) -> int:
     p = argparse.ArgumentParser(prog="ecoswarm bench campaign", description=__doc__.split(
         "\n\n")[0])
     p.add_argument("--tasks", type=int, default=40, help="plan tasks per throughput run")
-    p.add_argument("--noop", type=int, default=400, help="trivial tasks for the overhead")
+    p.add_argument("--noop", type=int, default=200,
+                   help="trivial tasks of the overhead's smaller run (the larger: 5x)")
     args = p.parse_args(argv)
     with tempfile.TemporaryDirectory(prefix="bench-campaign-") as tmp:
         root = Path(tmp)
         one = _throughput(1, args.tasks, root)
         two = _throughput(2, args.tasks, root)
-        overhead, local = _overhead_ms(args.noop, root)
+        overhead, local, fixed = _overhead_ms(args.noop, root)
     ratio = two / one
     print("campaign bench (plan tasks: MINACC/MINJERK, random polygons 60-120 m)")
     print(f"  throughput 1 worker : {one:7.1f} tasks/min")
     print(f"  throughput 2 workers: {two:7.1f} tasks/min  ratio {ratio:.2f} "
           f"(goal >= {GOAL_SPEEDUP}: {'met' if ratio >= GOAL_SPEEDUP else 'NOT met'})")
-    print(f"  scheduler overhead  : {overhead:7.2f} ms/task over in-process "
+    print(f"  scheduler overhead  : {overhead:7.2f} ms per extra task over in-process "
           f"({local:.2f} ms/task) (goal <= {GOAL_OVERHEAD_MS} ms: "
-          f"{'met' if overhead <= GOAL_OVERHEAD_MS else 'NOT met'})")
+          f"{'met' if overhead <= GOAL_OVERHEAD_MS else 'NOT met'}); "
+          f"{fixed:.2f} s once per campaign")
     print(f"  fly task            : {_fly_rate()}")
     print(f"  load average (1 min) during the bench: {os.getloadavg()[0]:.1f} on "
           f"{os.cpu_count()} CPUs (other processes' load counts against every figure)")
