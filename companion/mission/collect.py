@@ -34,7 +34,7 @@ from companion.geo import MissionFrame
 from companion.planner import MissionPlan, MissionSpec, VehiclePlan
 from companion.planning import flight_phases
 from companion.planning.collection.cost import CostModel
-from companion.planning.collection.detour import corners, shortest_path
+from companion.planning.collection.detour import corners
 from companion.planning.collection.passes import solve_passes
 from companion.planning.collection.plan import (
     MAKESPAN_WEIGHT,
@@ -42,6 +42,7 @@ from companion.planning.collection.plan import (
     CollectionPlan,
     Visit,
     plan_collection,
+    route_vertices,
 )
 from companion.planning.collection.problem import (
     CollectionError,
@@ -250,16 +251,8 @@ def _route(problem: CollectionProblem, start_m: np.ndarray, home_m: np.ndarray,
            corner_pts: np.ndarray | None) -> tuple[Timeline, list[int]]:
     """start (3-D) → pass points → over home at the layer, around obstacles; the timeline and
     each pass point's vertex index."""
-    stops = [start_m[:2]] + list(points_m) + [np.asarray(home_m, float)[:2]]
-    verts, where = [stops[0]], []
-    for i in range(1, len(stops)):
-        path = (shortest_path(problem.obstacles, stops[i - 1], stops[i],
-                              problem.safety_distance_m, corner_pts)
-                if problem.obstacles else np.array([stops[i - 1], stops[i]]))
-        verts += list(path[1:])
-        if i < len(stops) - 1:
-            where.append(len(verts) - 1)
-    v3 = np.column_stack([np.array(verts), np.full(len(verts), layer_m)])
+    verts, where = route_vertices(problem, home_m, points_m, corner_pts, start=start_m)
+    v3 = np.column_stack([verts, np.full(len(verts), layer_m)])
     v3[0, 2] = start_m[2]
     dwell, stops = np.zeros(len(v3)), np.zeros(len(v3), bool)
     dwell[where], stops[where] = dwell_s, stop

@@ -120,9 +120,12 @@ class CollectionPlan:
 
 
 def route_vertices(problem: CollectionProblem, home: np.ndarray, passes: np.ndarray,
-                   corner_pts: np.ndarray | None) -> tuple[np.ndarray, list[int]]:
-    """(K, 2) vertices home → passes → home with detours; the vertex index of each pass."""
-    stops = [np.asarray(home, float)] + list(passes) + [np.asarray(home, float)]
+                   corner_pts: np.ndarray | None,
+                   start: np.ndarray | None = None) -> tuple[np.ndarray, list[int]]:
+    """(K, 2) vertices start (default: home) → passes → home with detours around the
+    obstacles; the vertex index of each pass."""
+    first = np.asarray(home if start is None else start, float)[:2]
+    stops = [first] + list(passes) + [np.asarray(home, float)[:2]]
     out, where = [stops[0]], []
     for i in range(1, len(stops)):
         path = (shortest_path(problem.obstacles, stops[i - 1], stops[i],
