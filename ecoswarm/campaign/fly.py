@@ -45,15 +45,13 @@ from ecoswarm.campaign.lockstep import (
     fly_auto_mission,
     fly_plan,
 )
-from ecoswarm.campaign.task import Task
+from ecoswarm.campaign.task import Task, empty_row, worker_name
 
 AUTO = "auto"  # the planner name of ArduCopter-style AUTO (no companion plan)
 FLY_OPTIONS = ("turbulence_m_s", "sensor_noise", "speedup")  # read here, not by the planner
 
 
 def _empty_row(task: Task) -> dict[str, Any]:
-    from ecoswarm.campaign.runners import empty_row, worker_name
-
     return empty_row(task, worker_name())
 
 

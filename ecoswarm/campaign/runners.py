@@ -18,9 +18,7 @@ status ``failed`` (or ``timeout`` for a solver time limit) and ``failure``
 
 from __future__ import annotations
 
-import json
 import math
-import sys
 import time
 from collections.abc import Callable
 from dataclasses import fields
@@ -33,7 +31,7 @@ from companion.planning.errors import SolverTimeout
 from companion.planning.scenario import Options
 from ecoswarm.campaign.scenarios import generate
 from ecoswarm.campaign.spec import OPTIONS_TO_PLANNING
-from ecoswarm.campaign.task import RESULT_COLUMNS, Task
+from ecoswarm.campaign.task import RESULT_COLUMNS, Task, empty_row, worker_name
 
 DEFAULT_IRRT_SAMPLES = 100  # IRRT* iterations when a task sets no IRRT* budget
 MISSION_FIELDS = {f.name for f in fields(MissionSpec)}
@@ -55,16 +53,6 @@ def mission_of(task: Task) -> MissionSpec:
     extra = {k: v for k, v in opts.items() if k in MISSION_FIELDS}
     return generate(task.scenario, task.seed, task.planner, planning_options=Options(**planning),
                     **extra)
-
-
-def empty_row(task: Task, worker: str = "local") -> dict[str, Any]:
-    row: dict[str, Any] = dict.fromkeys(RESULT_COLUMNS)
-    row.update(key=task.key, spec_hash=task.spec_hash, kind=task.kind, planner=task.planner,
-               seed=int(task.seed), repetition=int(task.repetition),
-               scenario=json.dumps(task.scenario, sort_keys=True),
-               options=json.dumps(task.options, sort_keys=True), status="ok", failure="",
-               worker=worker)
-    return row
 
 
 def plan_figures(task: Task, spec: MissionSpec) -> dict[str, Any]:
@@ -97,18 +85,6 @@ def _fly_runner(kind: str) -> Callable[[Task, MissionSpec], dict]:
     if fn is None:
         raise RunnerMissing(f"ecoswarm.campaign.fly has no {name}")
     return fn
-
-
-def worker_name() -> str:
-    """The Dask worker running this (its address), or "local"."""
-    if "distributed" not in sys.modules:  # not on a worker (and importing it costs seconds)
-        return "local"
-    from distributed import get_worker
-
-    try:
-        return str(get_worker().address)
-    except ValueError:
-        return "local"
 
 
 def run_task(task: Task) -> dict[str, Any]:

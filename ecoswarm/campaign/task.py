@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any, Literal
@@ -84,3 +85,26 @@ RESULT_COLUMNS: dict[str, tuple[str, str]] = {
     "worker": ("string", "the Dask worker (or 'local')"),
 }
 WALL_COLUMNS = ("solve_time_s", "wall_time_s", "worker")  # differ between runs of one task
+
+
+def empty_row(task: Task, worker: str = "local") -> dict[str, Any]:
+    """A row of ``task`` with its inputs filled in, every figure None, status ok."""
+    row: dict[str, Any] = dict.fromkeys(RESULT_COLUMNS)
+    row.update(key=task.key, spec_hash=task.spec_hash, kind=task.kind, planner=task.planner,
+               seed=int(task.seed), repetition=int(task.repetition),
+               scenario=json.dumps(task.scenario, sort_keys=True),
+               options=json.dumps(task.options, sort_keys=True), status="ok", failure="",
+               worker=worker)
+    return row
+
+
+def worker_name() -> str:
+    """The Dask worker running this (its address), or "local"."""
+    if "distributed" not in sys.modules:  # not on a worker (and importing it costs seconds)
+        return "local"
+    from distributed import get_worker
+
+    try:
+        return str(get_worker().address)
+    except ValueError:
+        return "local"

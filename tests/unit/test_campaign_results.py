@@ -19,9 +19,9 @@ from ecoswarm.campaign.results import (
     read_rows,
     write_batch,
 )
-from ecoswarm.campaign.runners import empty_row, run_task
+from ecoswarm.campaign.runners import run_task
 from ecoswarm.campaign.spec import expand, validate_spec
-from ecoswarm.campaign.task import RESULT_COLUMNS, WALL_COLUMNS
+from ecoswarm.campaign.task import RESULT_COLUMNS, WALL_COLUMNS, empty_row
 
 SPEC = {"name": "unit", "kind": "plan", "repetitions": 2, "seed": 2, "time_limit_s": 30,
         "scenario": {"mission": "line", "length_m": [5.0, 6.0], "obstacle_density": 0.05,
