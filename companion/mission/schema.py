@@ -19,7 +19,8 @@ from __future__ import annotations
 from dataclasses import fields
 from typing import Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic_core import InitErrorDetails, PydanticCustomError
 
 from companion.planner import (
     MISSION_KINDS,
@@ -146,6 +147,13 @@ class SensorIn(Strict):
                       self.link_rate_kb_s, self.falloff, self.edge_rate_fraction)
 
 
+def _field_error(loc: tuple, message: str, value: object) -> ValidationError:
+    """A validation error located at ``loc`` (raised from a model validator, whose own errors
+    would only name the body): the 422's ``loc`` names the field."""
+    return ValidationError.from_exception_data("MissionIn", [InitErrorDetails(
+        type=PydanticCustomError("value_error", message), loc=loc, input=value)])
+
+
 class MissionIn(Strict):
     """A mission: vehicles with GPS waypoints, obstacles, planner, limits, finish action."""
 
@@ -201,8 +209,8 @@ class MissionIn(Strict):
         if self.kind == "waypoints":
             for i, v in enumerate(self.vehicles):
                 if not v.waypoints:
-                    raise ValueError(f"vehicles.{i}.waypoints: a waypoint mission needs ≥ 1 "
-                                     f"waypoint for sysid {v.sysid}")
+                    raise _field_error(("vehicles", i, "waypoints"), "a waypoint mission needs "
+                                       f"≥ 1 waypoint for sysid {v.sysid}", v.waypoints)
             return self
         if not self.sensors:
             raise ValueError("sensors: a collect mission needs ≥ 1 sensor")

@@ -55,8 +55,9 @@ def test_a_waypoint_mission_is_unchanged_and_still_needs_its_waypoints() -> None
     wp = {"vehicles": [{"sysid": 1, "waypoints": [_at(0, 0)]}]}
     m = MissionIn.model_validate(wp)
     assert m.kind == "waypoints" and m.to_spec().sensors == ()
-    with pytest.raises(ValidationError, match=r"vehicles.0.waypoints: a waypoint mission"):
+    with pytest.raises(ValidationError, match=r"a waypoint mission needs") as err:
         MissionIn.model_validate({"vehicles": [{"sysid": 1}]})
+    assert err.value.errors()[0]["loc"] == ("vehicles", 0, "waypoints")
 
 
 @pytest.mark.parametrize(("change", "match"), [
