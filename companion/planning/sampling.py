@@ -156,7 +156,7 @@ def _segment_tests(obstacles: tuple[Obstacle, ...], d: float):
             tests.append(circle)
         elif isinstance(obs, Box) and obs.dim == 2:
             tests.append(_box2_segment_test(obs, d))
-        elif isinstance(obs, Box):
+        elif isinstance(obs, Box):  # 3D (2D boxes take the unrolled test above)
             lo = [a - d for a in obs.min_m]
             hi = [b + d for b in obs.max_m]
 
@@ -174,8 +174,6 @@ def _segment_tests(obstacles: tuple[Obstacle, ...], d: float):
                     t0, t1 = max(t0, u), min(t1, w)
                     if t0 > t1:
                         return False
-                if len(p) == 2:
-                    return box2_distance(obs.min_m, obs.max_m, p, q) < d
                 return segment_hits_inflated(obs, np.asarray(p), np.asarray(q), d)
             tests.append(box)
         else:
