@@ -13,7 +13,14 @@ from companion.planning.collection.baseline import plan_baseline, split
 from companion.planning.collection.cost import CostModel
 from companion.planning.collection.detour import shortest_path
 from companion.planning.collection.fly import collect_step
-from companion.planning.collection.passes import CREDIT_SPEED_FACTOR, SAFETY, SAFETY_S, solve_passes
+from companion.planning.collection.passes import (
+    CREDIT_SPEED_FACTOR,
+    SAFETY,
+    SAFETY_S,
+    pass_candidates,
+    slow_credit_s,
+    solve_passes,
+)
 from companion.planning.collection.plan import plan_collection
 from companion.planning.collection.problem import (
     CollectionError,
@@ -153,6 +160,37 @@ def test_timeline_crosses_a_shallow_corner_without_stopping() -> None:
     assert np.linalg.norm(tl.velocity_m_s[k]) > 6.0
 
 
+def test_timeline_holds_a_capped_stretch_to_its_speed() -> None:
+    """A 300 m straight line with a 40 m half-length cap of 8 m/s at its middle vertex: every
+    sample within 40 m of it flies at ≤ 8 m/s, the rest reaches the cruise, and the stretch
+    takes at least 80 m / 8 m/s."""
+    verts = np.array([[0.0, 0.0, 5.0], [150.0, 0.0, 5.0], [300.0, 0.0, 5.0]])
+    tl = timeline(verts, np.zeros(3), 15.0, 3.0, caps=((1, 40.0, 8.0),))
+    speed = np.linalg.norm(tl.velocity_m_s, axis=1)
+    near = np.abs(tl.position_m[:, 0] - 150.0) <= 40.0
+    assert speed[near].max() <= 8.0 + 1e-6
+    assert speed.max() == pytest.approx(15.0)
+    assert np.ptp(tl.t_s[near]) >= 80.0 / 8.0 - 0.05
+    assert tl.arrive_s[1] == pytest.approx(tl.leave_s[1])  # passed, not stopped
+    assert tl.arrive_s[2] == pytest.approx(tl.duration_s)
+
+
+def test_passes_a_slow_pass_replaces_a_stop_where_it_is_cheaper() -> None:
+    """Sensor A on the straight way out to B: its upload (6 s) a 45 m disk cannot give at
+    15 m/s but can at the collection speed. One candidate passes A slowly (no stop, no
+    dwell), its credited time covers the upload, and its SOCP price is below stopping at A."""
+    cost = CostModel.of(15.0, 3.0, 1.0)
+    centres, radii = np.array([[300.0, 0.0], [600.0, 0.0]]), np.array([45.0, 45.0])
+    found = pass_candidates(np.zeros(2), centres, radii, np.array([6.0, 0.1]), cost,
+                            time_weight=1.0)
+    slow = [p for p in found if p.slow_mask[0] and not p.stop[0]]
+    stop = [p for p in found if p.stop[0] and not p.slow_mask[0]]
+    assert slow and stop
+    assert slow_credit_s(slow[0].credit_m, cost)[0] >= SAFETY * 6.0 + SAFETY_S - 1e-3
+    assert slow[0].dwell_s[0] == 0.0
+    assert min(p.objective_wh for p in slow) < min(p.objective_wh for p in stop)
+
+
 def test_detour_goes_around_a_circle_with_its_clearance() -> None:
     obs = (Circle((50.0, 0.0), 10.0),)
     path = shortest_path(obs, np.array([0.0, 0.0]), np.array([100.0, 0.0]), 5.0)
@@ -265,3 +303,16 @@ def test_collection_problem_from_gps_and_obstacle_specs() -> None:
     with pytest.raises(CollectionError, match="inside an obstacle") as err:
         plan_collection(pr)
     assert err.value.sensor == "well"
+
+
+def test_a_farm_the_upper_bound_refuses_is_planned_on_the_estimates() -> None:
+    """Seed 2 of the benchmark (38 sensors over 2.8 km², 5 vehicles): the centre-to-centre
+    upper bound fits no assignment in the batteries; the estimate tier does, and the priced
+    plan still leaves every reserve (``check_reserves`` would raise otherwise)."""
+    from companion.planning.collection.random_farms import random_problem
+
+    _, pr = random_problem(2)
+    plan = plan_collection(pr)
+    assert plan.routing.capacity == "estimate"
+    assert sorted(j for order in plan.routing.order for j in order) == list(range(38))
+    assert all(v.reserve_left_wh >= v.reserve_wh for v in plan.vehicles)

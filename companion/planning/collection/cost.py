@@ -8,7 +8,11 @@ every planner prices with), level flight in calm air:
   15 m/s, +2.4 % energy per metre for 12 % less time), at ``cruise_w``;
 - hover (dwell) at ``hover_w``;
 - every stop (arriving at rest to dwell, leaving from rest) costs the time of the acceleration
-  ramps, v/a for a stop-and-go, priced at hover power (the ramps' mean power is close to it).
+  ramps, v/a for a stop-and-go, priced at hover power (the ramps' mean power is close to it);
+- collecting in a slow pass at ``collect_speed_m_s`` = argmin P(v), the speed of least power
+  (8 m/s and 161.5 W for the f450, 17 % under hover): the time a sensor's upload needs in its
+  disk costs least there, and a metre of disk gives 1.9× the in-range time of a metre at 15 m/s;
+  the two ramps between cruise and it cost (v − u)²/(a v) s more than cruising through.
 A leg of length d between two stops takes d/v + v/a s and costs cruise_w·d/v + hover_w·v/a.
 The wind is not priced here (the trajectory's estimate in ``trajectory.py`` does price it).
 """
@@ -30,6 +34,8 @@ class CostModel:
     cruise_w: float  # power at cruise (W)
     hover_w: float  # power in hover (W)
     a_max_m_s2: float
+    collect_speed_m_s: float = 0.0  # slow passes (m/s): the speed of least power
+    collect_w: float = 0.0  # power there (W)
 
     @staticmethod
     def of(v_max_m_s: float, a_max_m_s2: float, time_weight: float = 0.0,
@@ -40,7 +46,8 @@ class CostModel:
         p = m.power_w(air, np.zeros_like(air))
         hover = m.hover_power_w()
         k = int(np.argmin((p + time_weight * hover) / v))
-        return CostModel(float(v[k]), float(p[k]), hover, a_max_m_s2)
+        c = int(np.argmin(p))
+        return CostModel(float(v[k]), float(p[k]), hover, a_max_m_s2, float(v[c]), float(p[c]))
 
     @property
     def wh_per_m(self) -> float:
@@ -54,6 +61,16 @@ class CostModel:
     def stop_s(self) -> float:
         """Extra time (s) of one stop-and-go against cruising through."""
         return self.speed_m_s / self.a_max_m_s2
+
+    @property
+    def collect_wh_per_m(self) -> float:
+        return self.collect_w / self.collect_speed_m_s * WH_PER_J
+
+    @property
+    def slow_ramps_s(self) -> float:
+        """Extra time (s) of slowing from cruise to the collection speed and back."""
+        dv = self.speed_m_s - self.collect_speed_m_s
+        return dv * dv / (self.a_max_m_s2 * self.speed_m_s)
 
     def leg_wh(self, distance_m: float | np.ndarray, dwell_s: float | np.ndarray = 0.0,
                stops: int = 1) -> float | np.ndarray:

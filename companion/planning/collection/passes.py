@@ -64,6 +64,11 @@ class Passes:
     objective_wh: float
     status: str
     solve_time_s: float
+    slow: np.ndarray | None = None  # (m,) bool: held to the collection speed within credit_m
+
+    @property
+    def slow_mask(self) -> np.ndarray:
+        return np.zeros(len(self.dwell_s), bool) if self.slow is None else self.slow
 
 
 def pass_credit_s(credit_m: np.ndarray | cp.Expression, speed_m_s: float):
@@ -85,12 +90,24 @@ def stop_credit_s(credit_m, speed_m_s: float, accel_m_s2: float, expr: bool = Fa
     return 2.0 * g / CREDIT_SPEED_FACTOR
 
 
+def slow_credit_s(credit_m: np.ndarray | cp.Expression, cost: CostModel):
+    """In-disk time (s) counted for a slow pass: the reference is held to the collection
+    speed along ``credit_m`` of path on either side of the pass point (``trajectory``'s speed
+    caps), so it stays in the ball at least 2 s / u, divided by the overshoot factor."""
+    return 2.0 * credit_m / (CREDIT_SPEED_FACTOR * cost.collect_speed_m_s)
+
+
 def required_dwell_s(upload_s: np.ndarray, credit_m: np.ndarray, speed_m_s: float,
-                     stop: np.ndarray | None = None, accel_m_s2: float = 1.0) -> np.ndarray:
-    """The dwell the data constraint asks for with balls of radius ``credit_m``."""
+                     stop: np.ndarray | None = None, accel_m_s2: float = 1.0,
+                     slow: np.ndarray | None = None, cost: CostModel | None = None
+                     ) -> np.ndarray:
+    """The dwell the data constraint asks for with balls of radius ``credit_m`` (a slow
+    pass's credit where ``slow``, which needs ``cost``; a stop's where ``stop`` and not slow)."""
     credit = pass_credit_s(credit_m, speed_m_s)
     if stop is not None:
         credit = np.where(stop, stop_credit_s(credit_m, speed_m_s, accel_m_s2), credit)
+    if slow is not None and cost is not None:
+        credit = np.where(slow, slow_credit_s(credit_m, cost), credit)
     return np.maximum(SAFETY * upload_s + SAFETY_S - credit, 0.0)
 
 
@@ -114,8 +131,9 @@ def _halfplanes(centres: np.ndarray, radii: np.ndarray, obstacles: tuple[Circle 
 
 
 class _RouteSOCP:
-    """The route's SOCP compiled once (cvxpy parameters for which sensors stop and which must
-    pass without dwelling), solved for each choice without recompiling."""
+    """The route's SOCP compiled once (cvxpy parameters for how each sensor is passed — at
+    cruise, slow, or stopping — and which must pass without dwelling), solved for each choice
+    without recompiling."""
 
     def __init__(self, home, centres_m, radii_m, upload_s, cost, rows, time_limit_s,
                  time_weight=0.0):
@@ -126,25 +144,45 @@ class _RouteSOCP:
         w = cp.Variable(m, nonneg=True)
         self.stop = cp.Parameter(m, nonneg=True)
         self.go = cp.Parameter(m, nonneg=True)
+        self.slow = cp.Parameter(m, nonneg=True)
         self.force = cp.Parameter(m, nonneg=True)
         chain = cp.vstack([home[None, :], p, home[None, :]])
         length = cp.sum(cp.norm(chain[1:] - chain[:-1], 2, axis=1))
         need = SAFETY * upload_s + SAFETY_S
         cons = [cp.norm(p - centres_m, 2, axis=1) + s <= radii_m,
                 w + cp.multiply(self.go, pass_credit_s(s, cost.speed_m_s))
+                + cp.multiply(self.slow, slow_credit_s(s, cost))
                 + cp.multiply(self.stop, stop_credit_s(s, cost.speed_m_s, cost.a_max_m_s2,
                                                        True)) >= need,
                 cp.multiply(self.force, w) <= 0.0]
         cons += [n @ p[i] >= b for i, n, b in rows]
-        lam = time_weight * cost.hover_wh_per_s  # Wh per second of the route's time
-        self.problem = cp.Problem(cp.Minimize((cost.wh_per_m + lam / cost.speed_m_s) * length
-                                              + (cost.hover_wh_per_s + lam) * cp.sum(w)), cons)
+        lam = self.lam = time_weight * cost.hover_wh_per_s  # Wh per second of route time
+        # a slow pass flies 2 s of the route at the collection speed instead of the cruise
+        zone = 2.0 * ((cost.collect_wh_per_m - cost.wh_per_m)
+                      + lam * (1.0 / cost.collect_speed_m_s - 1.0 / cost.speed_m_s))
+        self.problem = cp.Problem(cp.Minimize(
+            (cost.wh_per_m + lam / cost.speed_m_s) * length
+            + (cost.hover_wh_per_s + lam) * cp.sum(w)
+            + zone * cp.sum(cp.multiply(self.slow, s))), cons)
 
-    def solve(self, stop: np.ndarray, force: np.ndarray | None):
-        """(points, ball radii, objective with the stops' ramps, status); None points if it
-        failed."""
-        self.stop.value = stop.astype(float)
-        self.go.value = 1.0 - stop.astype(float)
+    def ramps_wh(self, stop: np.ndarray, slow: np.ndarray) -> float:
+        """The speed changes' price (Wh, time at hover power and the time weight): a stop from
+        cruise v/a, a slow pass (v − u)²/(a v), a slow pass that also stops u/a more."""
+        c = self.cost
+        per_s = c.hover_wh_per_s + self.lam
+        return per_s * (float(np.sum(stop & ~slow)) * c.stop_s
+                        + float(np.sum(slow)) * c.slow_ramps_s
+                        + float(np.sum(stop & slow)) * c.collect_speed_m_s / c.a_max_m_s2)
+
+    def solve(self, stop: np.ndarray, force: np.ndarray | None,
+              slow: np.ndarray | None = None):
+        """(points, ball radii, objective with the speed changes' ramps, status); None
+        points if it failed. ``slow`` sensors are passed slowly (a stop among them keeps its
+        slow zone: its credit is the slow pass's)."""
+        slow = np.zeros(len(stop), bool) if slow is None else slow
+        self.stop.value = (stop & ~slow).astype(float)
+        self.slow.value = slow.astype(float)
+        self.go.value = (~stop & ~slow).astype(float)
         self.force.value = (np.zeros(len(stop)) if force is None else force.astype(float))
         try:
             self.problem.solve(solver=cp.CLARABEL, time_limit=self.time_limit_s)
@@ -153,10 +191,8 @@ class _RouteSOCP:
             status = f"solver error: {exc}"
         if self.p.value is None or status not in ("optimal", "optimal_inaccurate"):
             return None, None, math.nan, status
-        ramps = float(np.sum(stop)) * self.cost.hover_wh_per_s * (
-            1.0 + self.time_weight) * self.cost.stop_s
         return (np.asarray(self.p.value, float), np.asarray(self.s.value, float).clip(0.0),
-                float(self.problem.value) + ramps, status)
+                float(self.problem.value) + self.ramps_wh(stop, slow), status)
 
 
 def _socp(home, centres_m, radii_m, upload_s, cost, rows, stop, time_limit_s, force=None,
@@ -170,50 +206,72 @@ def solve_passes(home_m: np.ndarray, centres_m: np.ndarray, radii_m: np.ndarray,
                  upload_s: np.ndarray, cost: CostModel,
                  obstacles: tuple[Circle | Box, ...] = (), clearance_m: float = 0.0,
                  time_limit_s: float = 2.0, time_weight: float = 0.0) -> Passes:
-    """The SOCP of the module docstring for one route (sensors in visiting order), up to three
-    times: first with no stops; then the sensors that still need a dwell are stops (their
-    ramps counted, ``stop_credit_s``); then every sensor whose disk can hold its upload in
-    passing is forced to pass (dwell 0) and the others stop. Which sensors stop is the
-    combinatorial part the convex model cannot choose; of the three the cheapest (objective
-    with the stops' ramps, hover power over v/a each) is kept."""
+    """The cheapest of ``pass_candidates`` by the SOCP's objective with the ramps."""
+    found = pass_candidates(home_m, centres_m, radii_m, upload_s, cost, obstacles,
+                            clearance_m, time_limit_s, time_weight)
+    return min(found, key=lambda p: p.objective_wh)
+
+
+def pass_candidates(home_m: np.ndarray, centres_m: np.ndarray, radii_m: np.ndarray,
+                    upload_s: np.ndarray, cost: CostModel,
+                    obstacles: tuple[Circle | Box, ...] = (), clearance_m: float = 0.0,
+                    time_limit_s: float = 2.0, time_weight: float = 0.0,
+                    modes: tuple[Passes, ...] = ()) -> list[Passes]:
+    """The SOCP of the module docstring for one route (sensors in visiting order), for a few
+    choices of how each sensor is passed — the combinatorial part the convex model cannot
+    choose — each solved one a candidate (objective with the speed changes' ramps; the
+    caller prices their trajectories, ``plan.build_vehicle``, and keeps the cheapest):
+    1. all at cruise, dwelling where the data need it; D = the sensors that dwell;
+    2. D stop; 3. every sensor whose disk can give its data at cruise forced to pass, the
+    others stop; 4. D slow; 5. those that cannot pass at cruise slow, the others forced to
+    pass; 6. all slow.
+    A slow sensor that still needs a dwell stops at its pass point (slow zone kept). With
+    ``modes`` only their choices (which stop, which pass slowly) are solved. When no choice
+    solves, the one candidate keeps the centres with the full upload (always
+    feasible; ``status`` says so)."""
     t0 = time.perf_counter()
     m = len(centres_m)
     home = np.asarray(home_m, float)[:2]
     if m == 0:
-        return Passes(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, bool), 0.0,
-                      "empty", 0.0)
+        return [Passes(np.zeros((0, 2)), np.zeros(0), np.zeros(0), np.zeros(0, bool), 0.0,
+                       "empty", 0.0, np.zeros(0, bool))]
     rows = _halfplanes(centres_m, radii_m, obstacles, clearance_m)
     need = SAFETY * upload_s + SAFETY_S
     can_pass = pass_credit_s(radii_m, cost.speed_m_s) >= need + 1e-6
-    best = None
-    # (stops, sensors forced to pass without dwelling) of each solve, the next built from
-    # the last: all free (dwell anywhere); the dwelling ones as stops; every sensor whose disk
-    # can give its data in passing forced to pass, the others stops
-    trials = [(np.zeros(m, bool), None)]
+    none = np.zeros(m, bool)
     socp = _RouteSOCP(home, centres_m, radii_m, upload_s, cost, rows, time_limit_s,
                       time_weight)
-    status = "not solved"
+    per_s = cost.hover_wh_per_s + socp.lam
+    found, status = [], "not solved"
+    # (stop, forced to pass without dwelling, slow)
+    trials = [(p.stop, None, p.slow_mask) for p in modes] or [(none, None, none)]
     while trials:
-        stop, force = trials.pop(0)
-        pts, ball, value, status = socp.solve(stop, force)
+        stop, force, slow = trials.pop(0)
+        pts, ball, value, status = socp.solve(stop, force, slow)
         if pts is None:
             continue
         credit = np.minimum(np.clip(radii_m - np.linalg.norm(pts - centres_m, axis=1), 0.0,
                                     None), ball)
-        dwell = required_dwell_s(upload_s, credit, cost.speed_m_s, stop, cost.a_max_m_s2)
+        dwell = required_dwell_s(upload_s, credit, cost.speed_m_s, stop, cost.a_max_m_s2,
+                                 slow, cost)
         dwell = np.where(dwell < MIN_DWELL_S, 0.0, dwell)
         stops = stop | (dwell > 0.0)
-        value = value + float(np.sum(stops & ~stop)) * cost.hover_wh_per_s * (
-            1.0 + time_weight) * cost.stop_s
-        if best is None or value < best.objective_wh:
-            best = Passes(pts, dwell, credit, stops, value, status, 0.0)
-        if force is None and not stop.any() and stops.any():
-            trials.append((stops, None))
+        new = stops & ~stop  # came to rest without the stop's price: add it
+        value += per_s * (float(np.sum(new & ~slow)) * cost.stop_s + float(np.sum(
+            new & slow)) * cost.collect_speed_m_s / cost.a_max_m_s2)
+        found.append(Passes(pts, dwell, credit, stops, value, status,
+                            time.perf_counter() - t0, slow.copy()))
+        if not modes and force is None and not stop.any() and not slow.any() and stops.any():
+            trials.append((stops, None, none))
             if can_pass.any() and not np.array_equal(~can_pass, stops):
-                trials.append((~can_pass, can_pass))
-    if best is None:
+                trials.append((~can_pass, can_pass, none))
+            trials.append((none, None, stops))
+            if (~can_pass).any():
+                trials.append((none, can_pass, ~can_pass))
+            trials.append((none, None, ~none))
+    if not found:
         full = required_dwell_s(upload_s, np.zeros(m), cost.speed_m_s)
-        return Passes(np.asarray(centres_m, float), full, np.zeros(m), np.ones(m, bool),
-                      math.nan, f"fallback to centres ({status})", time.perf_counter() - t0)
-    return Passes(best.points_m, best.dwell_s, best.credit_m, best.stop, best.objective_wh,
-                  best.status, time.perf_counter() - t0)
+        return [Passes(np.asarray(centres_m, float), full, np.zeros(m), np.ones(m, bool),
+                       math.nan, f"fallback to centres ({status})", time.perf_counter() - t0,
+                       none)]
+    return found

@@ -4,11 +4,14 @@
 1. ``problem.validate`` (typed errors naming the sensor or vehicle);
 2. ``routing.solve_routes``: which vehicle takes which sensors, in which order, within each
    battery less its reserve (energy arc costs, makespan as the global span);
-3. per route ``passes.solve_passes``: where in each disk to pass and how long to dwell;
-4. per route the legs between pass points, around obstacles (``detour.shortest_path``), timed
-   by ``trajectory.timeline`` at the vehicle's layer (module ``problem``: layers keep the
-   separation); priced by the trajectory energy estimate (``companion.planning.energy``, wind
-   included) plus the autopilot's take-off and landing (``flight_phases``);
+3. per route ``passes.pass_candidates``: where in each disk to pass, at which speed (cruise,
+   the slow collection speed, or stopping) and how long to dwell, for a few choices of which
+   sensors pass slowly or stop;
+4. per route and candidate the legs between pass points, around obstacles
+   (``detour.shortest_path``), timed by ``trajectory.timeline`` at the vehicle's layer
+   (module ``problem``: layers keep the separation); priced by the trajectory energy estimate
+   (``companion.planning.energy``, wind included) plus the autopilot's take-off and landing
+   (``flight_phases``); the candidate of least priced energy + time (``time_weight``) kept;
 5. a vehicle whose priced plan leaves less than its reserve raises ``CollectionError``.
 The plan (``CollectionPlan``) is what a companion flies as a waypoint mission: each vehicle's
 reference trajectory (``reference()``: a ``companion.reference.SampledReference`` in the
@@ -26,7 +29,7 @@ import numpy as np
 from companion.planning import flight_phases
 from companion.planning.collection.cost import CostModel
 from companion.planning.collection.detour import corners, shortest_path
-from companion.planning.collection.passes import Passes, solve_passes
+from companion.planning.collection.passes import Passes, pass_candidates
 from companion.planning.collection.problem import CollectionError, CollectionProblem, validate
 from companion.planning.collection.routing import Routes, solve_routes, upload_s
 from companion.planning.collection.routing import phases as layer_phases
@@ -37,6 +40,7 @@ from companion.reference import SampledReference
 
 MAKESPAN_WEIGHT = 10.0  # the router's makespan price, × hover energy of the same time
 TIME_WEIGHT = 1.0  # the price of each route's time (cruise speed, SOCP), × hover energy
+PRICE_EVERY = 10  # the pass candidates are compared on every 10th sample (5 Hz)
 
 
 @dataclass(frozen=True, slots=True)
@@ -137,19 +141,43 @@ def route_vertices(problem: CollectionProblem, home: np.ndarray, passes: np.ndar
     return np.array(out), where
 
 
+def slow_caps(passes: Passes, where: list[int], cost: CostModel
+              ) -> tuple[tuple[int, float, float], ...]:
+    """The timeline's speed caps of a route's slow passes: (vertex, zone half-length m,
+    the collection speed m/s)."""
+    return tuple((where[i], float(passes.credit_m[i]), cost.collect_speed_m_s)
+                 for i in np.flatnonzero(passes.slow_mask))
+
+
+def route_timeline(problem: CollectionProblem, k: int, passes: Passes, cost: CostModel,
+                   corner_pts: np.ndarray | None = None) -> tuple[Timeline, list[int]]:
+    """Vehicle k's reference home → ``passes`` → home at its layer, around the obstacles;
+    each pass point's vertex index."""
+    verts2, where = route_vertices(problem, problem.vehicles[k].home_m, passes.points_m,
+                                   corner_pts)
+    dwell, stop = np.zeros(len(verts2)), np.zeros(len(verts2), bool)
+    dwell[where], stop[where] = passes.dwell_s, passes.stop
+    verts = np.column_stack([verts2, np.full(len(verts2), problem.layer_m(k))])
+    return timeline(verts, dwell, cost.speed_m_s, problem.a_max_m_s2, stop,
+                    slow_caps(passes, where, cost)), where
+
+
+def price(tl: Timeline, wind_enu_m_s: np.ndarray, every: int = 1):
+    """The reference's energy estimate (``companion.planning.energy``, the SITL's aero model),
+    on every ``every``-th sample (the candidates' comparison: 10 is within 0.5 %)."""
+    return TrajectorySamples(tl.t_s[::every], tl.position_m[::every],
+                             tl.velocity_m_s[::every], tl.acceleration_m_s2[::every]
+                             ).fast(wind_m_s=wind_enu_m_s)
+
+
 def build_vehicle(problem: CollectionProblem, k: int, order: tuple[int, ...], passes: Passes,
                   cost: CostModel, status: str, corner_pts: np.ndarray | None = None,
                   ) -> VehicleCollectionPlan:
     """Vehicle k's reference through ``passes`` (pass points and dwells, in ``order``)."""
     veh = problem.vehicles[k]
     layer = problem.layer_m(k)
-    verts2, where = route_vertices(problem, veh.home_m, passes.points_m, corner_pts)
-    dwell, stop = np.zeros(len(verts2)), np.zeros(len(verts2), bool)
-    dwell[where], stop[where] = passes.dwell_s, passes.stop
-    verts = np.column_stack([verts2, np.full(len(verts2), layer)])
-    tl = timeline(verts, dwell, cost.speed_m_s, problem.a_max_m_s2, stop)
-    est = TrajectorySamples(tl.t_s, tl.position_m, tl.velocity_m_s,
-                            tl.acceleration_m_s2).fast(wind_m_s=problem.wind_enu_m_s)
+    tl, where = route_timeline(problem, k, passes, cost, corner_pts)
+    est = price(tl, problem.wind_enu_m_s)
     sensors = problem.sensors
     visits = tuple(Visit(sensors[j].name, j, float(passes.points_m[i, 0]),
                          float(passes.points_m[i, 1]), float(passes.dwell_s[i]),
@@ -160,6 +188,26 @@ def build_vehicle(problem: CollectionProblem, k: int, order: tuple[int, ...], pa
     return VehicleCollectionPlan(veh.sysid, layer, visits, tl, est.energy_wh, phases,
                                  veh.battery_wh, problem.reserve.of(veh.battery_wh), status,
                                  est.mean_power_w, cost.speed_m_s)
+
+
+def plan_route(problem: CollectionProblem, k: int, order: tuple[int, ...], cost: CostModel,
+               time_weight: float, corner_pts: np.ndarray | None = None,
+               ) -> VehicleCollectionPlan:
+    """Vehicle k's route in ``order``: each pass candidate (``passes.pass_candidates``) built
+    and priced as flown, the least energy + route time (at ``time_weight`` × hover) kept."""
+    idx = list(order)
+    radii = np.array([problem.disk_radius_m(problem.sensors[j], k) for j in idx])
+    found = pass_candidates(problem.vehicles[k].home_m, problem.sensor_xy_m()[idx], radii,
+                            upload_s(problem, k)[idx], cost, problem.obstacles,
+                            problem.safety_distance_m, problem.socp_time_limit_s, time_weight)
+    per_s = time_weight * cost.hover_wh_per_s  # the route's time, priced as the SOCP does
+
+    def cost_of(p: Passes) -> float:
+        tl, _ = route_timeline(problem, k, p, cost, corner_pts)
+        return price(tl, problem.wind_enu_m_s, PRICE_EVERY).energy_wh + per_s * tl.duration_s
+
+    best = found[0] if len(found) == 1 else min(found, key=cost_of)
+    return build_vehicle(problem, k, order, best, cost, best.status, corner_pts)
 
 
 def check_reserves(plan: CollectionPlan) -> None:
@@ -178,20 +226,10 @@ def plan_collection(problem: CollectionProblem, makespan_weight: float = MAKESPA
     validate(problem)
     cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2, time_weight)
     routes = solve_routes(problem, cost, makespan_weight)
-    xy = problem.sensor_xy_m()
     corner_pts = (corners(problem.obstacles, problem.safety_distance_m)
                   if problem.obstacles else None)
-    plans = []
-    for k, order in enumerate(routes.order):
-        if not order:
-            continue
-        idx = list(order)
-        radii = np.array([problem.disk_radius_m(problem.sensors[j], k) for j in idx])
-        passes = solve_passes(problem.vehicles[k].home_m, xy[idx], radii,
-                              upload_s(problem, k)[idx], cost, problem.obstacles,
-                              problem.safety_distance_m, problem.socp_time_limit_s,
-                              time_weight)
-        plans.append(build_vehicle(problem, k, order, passes, cost, passes.status, corner_pts))
+    plans = [plan_route(problem, k, order, cost, time_weight, corner_pts)
+             for k, order in enumerate(routes.order) if order]
     plan = CollectionPlan(problem, tuple(plans), time.perf_counter() - t0, routes)
     check_reserves(plan)
     return plan

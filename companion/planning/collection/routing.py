@@ -8,7 +8,10 @@ home costs the flight and the stop. That is an upper bound of what the pass-poin
 (``passes.py``) then achieves on the same order (the centre, at rest for the whole upload, is
 one of its feasible points), so the capacity is never optimistic:
 - dimension "energy" (units of 0.1 mWh), capacity per vehicle = CAPACITY_FACTOR × (battery −
-  reserve − take-off and landing), the arc cost of the search;
+  reserve − take-off and landing), spent at the upper bound; when no assignment fits that
+  (a wide farm whose out-and-back legs fill the batteries) the search is run again spending
+  the estimates below ("estimate" tier, ``Routes.capacity``): the plan's priced reserve
+  check (``plan.check_reserves``) then has the last word;
 - the search's arc cost and the dimension "time" (0.1 s) are estimates of what the SOCP makes
   of an arc (``_estimates``: legs shortened by half the disks' radii, no stop where a disk
   holds its upload in passing); the time's global span (the makespan) is priced at
@@ -16,8 +19,8 @@ one of its feasible points), so the capacity is never optimistic:
 - a sensor out of a vehicle's layer's reach is removed from that vehicle's choices.
 Search: PATH_CHEAPEST_ARC (if it finds no first solution within the capacities, the
 insertion heuristics), then guided local search, always within the time limit. A sensor
-no vehicle can reach and return from raises ``CollectionError`` naming it; no assignment
-within the batteries raises it for the farm.
+no vehicle can reach and return from (at the estimate) raises ``CollectionError`` naming it;
+no assignment within the batteries in either tier raises it for the farm.
 """
 
 from __future__ import annotations
@@ -47,10 +50,11 @@ class Routes:
     """Per vehicle (problem order) the sensor indices in visiting order; the search's figures."""
 
     order: tuple[tuple[int, ...], ...]
-    energy_wh: tuple[float, ...]  # the router's (upper-bound) energy per route, no phases
+    energy_wh: tuple[float, ...]  # the router's energy per route (of its tier), no phases
     time_s: tuple[float, ...]
     solve_time_s: float
     status: str
+    capacity: str = "bound"  # the tier whose energies fitted the batteries: bound or estimate
 
 
 def node_points(problem: CollectionProblem) -> np.ndarray:
@@ -98,35 +102,58 @@ def upload_s(problem: CollectionProblem, k: int) -> np.ndarray:
 
 def solve_routes(problem: CollectionProblem, cost: CostModel,
                  makespan_weight: float = 1.0) -> Routes:
+    """The routes of the module docstring; raises CollectionError."""
     t0 = time.perf_counter()
     k, n = len(problem.vehicles), len(problem.sensors)
-    pts = node_points(problem)
-    dist = distance_matrix_m(problem, pts)
-    energy, guess, seconds, capacity = [], [], [], []
+    dist = distance_matrix_m(problem, node_points(problem))
+    bound, guess, seconds, capacity = [], [], [], []
     uploads = [upload_s(problem, v) for v in range(k)]
     for v in range(k):
         dwell = np.concatenate([np.zeros(k), uploads[v]])
         dwell = np.where(np.isfinite(dwell), dwell, 0.0)
-        e = cost.leg_wh(dist, dwell[None, :])
-        energy.append(np.rint(e * UNITS_PER_WH).astype(np.int64))
+        bound.append(_units(cost.leg_wh(dist, dwell[None, :]), UNITS_PER_WH))
         e_est, t_est = _estimates(problem, cost, dist, dwell, v)
-        guess.append(np.rint(e_est * UNITS_PER_WH).astype(np.int64))
-        seconds.append(np.rint(t_est * UNITS_PER_S).astype(np.int64))
+        guess.append(_units(e_est, UNITS_PER_WH))
+        seconds.append(_units(t_est, UNITS_PER_S))
         veh = problem.vehicles[v]
         usable = veh.battery_wh - problem.reserve.of(veh.battery_wh) - phases_wh(
             problem.layer_m(v))
         capacity.append(int(CAPACITY_FACTOR * max(usable, 0.0) * UNITS_PER_WH))
-    _check_reachable(problem, energy, capacity, uploads)
+    _check_reachable(problem, guess, capacity, uploads)
+    limit = min(problem.routing_time_limit_s, 0.3 + 0.02 * n)
+    # the upper bound first (a plan that surely fits); the estimates when it fits nothing
+    for tier, spend in (("bound", bound), ("estimate", guess)):
+        found = _search(problem, spend, guess, seconds, capacity, uploads, makespan_weight,
+                        cost, limit)
+        if found is not None:
+            order, e_wh, t_s, status = found
+            return Routes(order, e_wh, t_s, time.perf_counter() - t0, status, tier)
+    need = sum(int(guess[0][0, k + j]) + int(guess[0][k + j, 0]) for j in range(n))
+    raise CollectionError(
+        f"no assignment of the {n} sensors fits the vehicles' batteries within "
+        f"{limit:.1f} s of search (usable {sum(capacity) / UNITS_PER_WH:.1f} Wh in all; "
+        f"the sensors one by one from the first home would need {need / UNITS_PER_WH:.1f} "
+        "Wh)", field="vehicles")
 
+
+def _units(x: np.ndarray, per: int) -> np.ndarray:
+    return np.rint(x * per).astype(np.int64)
+
+
+def _search(problem: CollectionProblem, spend: list[np.ndarray], guess: list[np.ndarray],
+            seconds: list[np.ndarray], capacity: list[int], uploads: list[np.ndarray],
+            makespan_weight: float, cost: CostModel, limit_s: float):
+    """One OR-Tools model and search: ``spend`` per vehicle against its ``capacity`` (the
+    "energy" dimension), ``guess`` the arc cost, ``seconds`` the "time" dimension whose
+    global span is priced. (order, energy Wh, time s, status) or None when nothing fits."""
+    k, n = len(problem.vehicles), len(problem.sensors)
     manager = pywrapcp.RoutingIndexManager(k + n, k, list(range(k)), list(range(k)))
     routing = pywrapcp.RoutingModel(manager)
 
-    def callback(matrix: list[list[int]]):
-        return lambda a, b: matrix[manager.IndexToNode(a)][manager.IndexToNode(b)]
-
-    e_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in energy]
-    g_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in guess]
-    t_idx = [routing.RegisterTransitCallback(callback(m.tolist())) for m in seconds]
+    # matrices, not Python callbacks: the search reads them in C++ (10× the moves per second)
+    e_idx = [routing.RegisterTransitMatrix(m.tolist()) for m in spend]
+    g_idx = [routing.RegisterTransitMatrix(m.tolist()) for m in guess]
+    t_idx = [routing.RegisterTransitMatrix(m.tolist()) for m in seconds]
     for v in range(k):
         routing.SetArcCostEvaluatorOfVehicle(g_idx[v], v)
     routing.AddDimensionWithVehicleTransitAndCapacity(e_idx, 0, capacity, True, "energy")
@@ -138,24 +165,18 @@ def solve_routes(problem: CollectionProblem, cost: CostModel,
         banned = [v for v in range(k) if not np.isfinite(uploads[v][j])]
         if banned:
             routing.VehicleVar(manager.NodeToIndex(k + j)).RemoveValues(banned)
-    limit = min(problem.routing_time_limit_s, 0.3 + 0.02 * n)
     solution = None
     for first in FIRST_SOLUTIONS:  # the next only when the previous finds no first solution
         params = pywrapcp.DefaultRoutingSearchParameters()
         params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first)
         params.local_search_metaheuristic = (
             routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
-        params.time_limit.FromMilliseconds(max(int(limit * 1000), 50))
+        params.time_limit.FromMilliseconds(max(int(limit_s * 1000), 50))
         solution = routing.SolveWithParameters(params)
         if solution is not None:
             break
     if solution is None:
-        need = sum(int(energy[0][0, k + j]) + int(energy[0][k + j, 0]) for j in range(n))
-        raise CollectionError(
-            f"no assignment of the {n} sensors fits the vehicles' batteries within "
-            f"{limit:.1f} s of search (usable {sum(capacity) / UNITS_PER_WH:.1f} Wh in all; "
-            f"the sensors one by one from the first home would need {need / UNITS_PER_WH:.1f} "
-            "Wh)", field="vehicles")
+        return None
     order, e_wh, t_s = [], [], []
     ed, td = routing.GetDimensionOrDie("energy"), routing.GetDimensionOrDie("time")
     for v in range(k):
@@ -168,8 +189,7 @@ def solve_routes(problem: CollectionProblem, cost: CostModel,
         order.append(tuple(seq))
         e_wh.append(solution.Value(ed.CumulVar(idx)) / UNITS_PER_WH)
         t_s.append(solution.Value(td.CumulVar(idx)) / UNITS_PER_S)
-    return Routes(tuple(order), tuple(e_wh), tuple(t_s), time.perf_counter() - t0,
-                  _status(routing.status()))
+    return tuple(order), tuple(e_wh), tuple(t_s), _status(routing.status())
 
 
 def _estimates(problem: CollectionProblem, cost: CostModel, dist: np.ndarray,
@@ -203,7 +223,8 @@ def _status(code: int) -> str:
 
 def _check_reachable(problem: CollectionProblem, energy: list[np.ndarray],
                      capacity: list[int], uploads: list[np.ndarray]) -> None:
-    """Each sensor alone, out and back from some home that can take it, must fit."""
+    """Each sensor alone, out and back from some home that can take it, must fit (at the
+    estimated energy: the priced plan's reserve check has the last word)."""
     k = len(problem.vehicles)
     for j, s in enumerate(problem.sensors):
         needs = [(int(energy[v][v, k + j]) + int(energy[v][k + j, v]), v) for v in range(k)

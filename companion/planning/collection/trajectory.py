@@ -12,6 +12,11 @@ the cruise, the acceleration along the path within ``a_max``; at a corner crosse
 stopping the direction of the velocity turns at once (the autopilot rounds it, within the
 plan's tracking margin).
 
+Speed caps (``caps``: vertex, half-length h, speed u) hold the reference to at most u along h
+metres of path on either side of the vertex — a slow pass through a sensor's disk
+(``passes.slow_credit_s``): the legs are split where the capped stretch begins and ends, and
+each piece flies at most at its cap, entering it already slowed.
+
 ``Timeline`` keeps when each vertex is reached and left, for the visits.
 """
 
@@ -48,10 +53,14 @@ class Timeline:
         return float(np.sum(np.linalg.norm(np.diff(self.vertices_m, axis=0), axis=1)))
 
 
-def junction_speeds(pts: np.ndarray, stop: np.ndarray, speed: float, accel: float) -> np.ndarray:
-    """Speed (m/s) at each vertex: 0 where ``stop``, the junction rule elsewhere, reachable."""
+def junction_speeds(pts: np.ndarray, stop: np.ndarray, speed: float | np.ndarray,
+                    accel: float) -> np.ndarray:
+    """Speed (m/s) at each vertex: 0 where ``stop``, the junction rule elsewhere, within the
+    adjacent legs' speeds (``speed``: one for all, or (n − 1,) per leg), reachable."""
     n = len(pts)
-    v = np.full(n, speed)
+    leg_v = np.broadcast_to(np.asarray(speed, float), (n - 1,))
+    v = np.empty(n)
+    v[1:-1] = np.minimum(leg_v[:-1], leg_v[1:])
     v[0] = v[-1] = 0.0
     seg = np.diff(pts, axis=0)
     length = np.linalg.norm(seg, axis=1)
@@ -63,8 +72,8 @@ def junction_speeds(pts: np.ndarray, stop: np.ndarray, speed: float, accel: floa
         cos_turn = float(np.clip(u[i - 1] @ u[i], -1.0, 1.0))
         sin_half = math.sqrt(max((1.0 + cos_turn) / 2.0, 0.0))  # θ = π − turn
         if sin_half < 1.0 - 1e-9:
-            v[i] = min(speed, math.sqrt(accel * JUNCTION_DEVIATION_M * sin_half
-                                        / (1.0 - sin_half)))
+            v[i] = min(v[i], math.sqrt(accel * JUNCTION_DEVIATION_M * sin_half
+                                       / (1.0 - sin_half)))
     for i in range(n - 1):  # forward: reachable from the previous vertex
         v[i + 1] = min(v[i + 1], math.sqrt(v[i] ** 2 + 2 * accel * length[i]))
     for i in range(n - 2, -1, -1):  # backward: can brake to the next
@@ -72,7 +81,7 @@ def junction_speeds(pts: np.ndarray, stop: np.ndarray, speed: float, accel: floa
     return v
 
 
-def _pieces(pts, dwell, vj, speed, accel):
+def _pieces(pts, dwell, vj, leg_speed, accel):
     """Constant-acceleration pieces (t0, duration, p0, u, s0, v0, a) and vertex times."""
     pieces, t = [], 0.0
     arrive, leave = np.zeros(len(pts)), np.zeros(len(pts))
@@ -89,7 +98,8 @@ def _pieces(pts, dwell, vj, speed, accel):
         length = float(np.linalg.norm(d))
         u = d / length
         u0, u1 = vj[i], vj[i + 1]
-        peak = min(speed, math.sqrt(max((2 * accel * length + u0**2 + u1**2) / 2, 0.0)))
+        peak = min(float(leg_speed[i]),
+                   math.sqrt(max((2 * accel * length + u0**2 + u1**2) / 2, 0.0)))
         peak = max(peak, u0, u1)
         d1 = (peak**2 - u0**2) / (2 * accel)
         d3 = (peak**2 - u1**2) / (2 * accel)
@@ -103,10 +113,40 @@ def _pieces(pts, dwell, vj, speed, accel):
     return pieces, arrive, leave
 
 
+def _split_caps(pts, dwell, halt, caps, speed):
+    """The vertices with the capped stretches' ends inserted; the speed of each leg; each
+    given vertex's index among the new ones. ``caps``: (vertex, half-length m, m/s)."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
+    spans = [(max(arc[i] - h, 0.0), min(arc[i] + h, arc[-1]), c) for i, h, c in caps]
+    cuts = sorted({x for a, b, _ in spans for x in (a, b)} - set(arc.tolist()))
+    at = np.concatenate([arc, cuts])
+    order = np.argsort(at, kind="stable")
+    at = at[order]
+    keep = np.concatenate([[True], np.diff(at) > MERGE_M])  # cuts on a vertex: the vertex
+    new_of = np.empty(len(at), int)
+    new_of[order] = np.cumsum(keep) - 1
+    orig = new_of[:len(arc)]
+    ext_at = at[keep]
+    leg = np.searchsorted(arc, ext_at, side="right").clip(1, len(arc) - 1) - 1
+    f = ((ext_at - arc[leg]) / np.maximum(arc[leg + 1] - arc[leg], 1e-12))[:, None]
+    ext = pts[leg] + f * (pts[leg + 1] - pts[leg])
+    ext[orig] = pts
+    ext_dwell, ext_halt = np.zeros(len(ext)), np.zeros(len(ext), bool)
+    ext_dwell[orig], ext_halt[orig] = dwell, halt
+    mid = (ext_at[:-1] + ext_at[1:]) / 2.0
+    leg_speed = np.full(len(ext) - 1, float(speed))
+    for a, b, c in spans:
+        inside = (mid > a) & (mid < b)
+        leg_speed[inside] = np.minimum(leg_speed[inside], c)
+    return ext, ext_dwell, ext_halt, leg_speed, orig
+
+
 def timeline(vertices_m: np.ndarray, dwell_s: np.ndarray, speed_m_s: float,
-             accel_m_s2: float, stop: np.ndarray | None = None) -> Timeline:
+             accel_m_s2: float, stop: np.ndarray | None = None,
+             caps: tuple[tuple[int, float, float], ...] = ()) -> Timeline:
     """The reference of the module docstring through ``vertices_m`` (K, 3) with ``dwell_s``;
-    it comes to rest where ``stop`` (default: where it dwells)."""
+    it comes to rest where ``stop`` (default: where it dwells); ``caps`` (vertex index,
+    half-length m, speed m/s) are its slow stretches."""
     pts = np.asarray(vertices_m, float)
     dwell = np.asarray(dwell_s, float).copy()
     halt = (dwell > 0.0) if stop is None else (np.asarray(stop, bool) | (dwell > 0.0))
@@ -121,8 +161,12 @@ def timeline(vertices_m: np.ndarray, dwell_s: np.ndarray, speed_m_s: float,
     if len(pts) < 2:
         pts = np.vstack([pts, pts + np.array([MERGE_M * 10, 0.0, 0.0])])
         dwell, halt = np.append(dwell, 0.0), np.append(halt, True)
-    vj = junction_speeds(pts, halt, speed_m_s, accel_m_s2)
-    pieces, arrive, leave = _pieces(pts, dwell, vj, speed_m_s, accel_m_s2)
+    group = np.searchsorted(keep, np.arange(len(vertices_m)), side="right") - 1
+    ext, ext_dwell, ext_halt, leg_speed, orig = _split_caps(
+        pts, dwell, halt, [(int(group[i]), h, c) for i, h, c in caps if h > 0.0], speed_m_s)
+    vj = junction_speeds(ext, ext_halt, leg_speed, accel_m_s2)
+    pieces, ext_arrive, ext_leave = _pieces(ext, ext_dwell, vj, leg_speed, accel_m_s2)
+    arrive, leave = ext_arrive[orig], ext_leave[orig]
     total = pieces[-1][0] + pieces[-1][1]
     t = np.append(np.arange(0.0, total, 1.0 / SAMPLE_HZ), total)
     t0 = np.array([p[0] for p in pieces])
