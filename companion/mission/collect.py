@@ -35,7 +35,7 @@ from companion.planner import MissionPlan, MissionSpec, VehiclePlan
 from companion.planning import flight_phases
 from companion.planning.collection.cost import CostModel
 from companion.planning.collection.detour import corners
-from companion.planning.collection.passes import solve_passes
+from companion.planning.collection.passes import Passes, solve_passes
 from companion.planning.collection.plan import (
     MAKESPAN_WEIGHT,
     TIME_WEIGHT,
@@ -43,6 +43,7 @@ from companion.planning.collection.plan import (
     Visit,
     plan_collection,
     route_vertices,
+    slow_caps,
 )
 from companion.planning.collection.problem import (
     CollectionError,
@@ -157,7 +158,7 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
                    layers=tuple(problem.layer_m(k) for k, _ in flying))
     sub = replace(sub, vehicles=tuple(vehicles), reserve=Reserve(wh=common))
     orders: list[tuple[int, ...]] = [() for _ in vehicles]
-    cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2)
+    cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2, TIME_WEIGHT)
     uncollected: list[str] = []
     if left:
         sub, left, uncollected, routes = _fit(sub, left, remaining_kb, cost)
@@ -176,9 +177,10 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
                                   TIME_WEIGHT)
             points, dwell, stops = passes.points_m, passes.dwell_s, passes.stop
         else:
+            passes = None
             points, dwell, stops = np.zeros((0, 2)), np.zeros(0), np.zeros(0, bool)
         tl, where = _route(sub, np.asarray(here[v.sysid], float), homes[v.sysid], points,
-                           dwell, stops, layer, cost, corner_pts)
+                           dwell, stops, layer, cost, corner_pts, passes)
         visits[v.sysid] = tuple(
             Visit(sub.sensors[j].name, left[j][0], float(points[n, 0]), float(points[n, 1]),
                   float(dwell[n]), sub.sensors[j].data_kb, float(tl.arrive_s[where[n]]),
@@ -247,16 +249,17 @@ class _Layered(CollectionProblem):
 
 def _route(problem: CollectionProblem, start_m: np.ndarray, home_m: np.ndarray,
            points_m: np.ndarray, dwell_s: np.ndarray, stop: np.ndarray, layer_m: float,
-           cost: CostModel,
-           corner_pts: np.ndarray | None) -> tuple[Timeline, list[int]]:
-    """start (3-D) → pass points → over home at the layer, around obstacles; the timeline and
-    each pass point's vertex index."""
+           cost: CostModel, corner_pts: np.ndarray | None,
+           passes: Passes | None = None) -> tuple[Timeline, list[int]]:
+    """start (3-D) → pass points → over home at the layer, around obstacles (slowed through
+    the disks ``passes`` passes slowly); the timeline and each pass point's vertex index."""
     verts, where = route_vertices(problem, home_m, points_m, corner_pts, start=start_m)
     v3 = np.column_stack([verts, np.full(len(verts), layer_m)])
     v3[0, 2] = start_m[2]
     dwell, stops = np.zeros(len(v3)), np.zeros(len(v3), bool)
     dwell[where], stops[where] = dwell_s, stop
-    return timeline(v3, dwell, cost.speed_m_s, problem.a_max_m_s2, stops), where
+    caps = () if passes is None else slow_caps(passes, where, cost)
+    return timeline(v3, dwell, cost.speed_m_s, problem.a_max_m_s2, stops, caps), where
 
 
 def _min_separation(vehicles: list[VehiclePlan]) -> float | None:

@@ -170,7 +170,7 @@ def test_what_the_batteries_cannot_carry_is_left_out_and_named() -> None:
     here = {v.sysid: np.asarray(v.reference.sample(2.0).position_m) for v in plan.vehicles
             if v.sysid != gone}
     remaining = {i: 60.0 for i in range(30)}  # nothing collected yet, one vehicle less
-    new = replan_collection(plan, here, remaining, {s: 6.0 for s in here})
+    new = replan_collection(plan, here, remaining, {s: 5.0 for s in here})
     left_out = set(new.info["uncollected"])
     got = {v.sensor for vs in new.info["visits"].values() for v in vs}
     assert left_out and got and not left_out & got
@@ -182,7 +182,9 @@ def test_a_sensor_left_incomplete_after_its_pass_asks_for_one_replan() -> None:
     sysid, visits = next(iter(plan.info["visits"].items()))
     v = visits[0]
     reports = SensorReports()
-    reports.fold(report_name("D", v.sensor_index), 60.0)
+    for j in range(30):  # every other sensor complete
+        reports.fold(report_name("D", j), 60.0)
+        reports.fold(report_name("C", j), 60.0)
     reports.fold(report_name("C", v.sensor_index), 45.0)  # 15 kB short
     watch = CollectWatch(spec, {sysid: SimpleNamespace(sensors=reports)})  # type: ignore[dict-item]
     assert watch.incomplete(plan, v.leave_s) is None  # still crossing its disk: not judged

@@ -120,7 +120,7 @@ class _Pilot:
         self.holds = [(v.arrive_s, v.leave_s, v.sensor_index, v.dwell_s)
                       for v in vp.visits if v.dwell_s > 0.0]
         self.next_hold, self.held_s = 0, 0.0
-        self.t_arm = self.t_track = self.t_land = self.t_done = math.nan
+        self.t_arm = self.t_done = math.nan
         self.e_arm, self.energy_wh, self.max_err = 0.0, math.nan, 0.0
 
     def enu(self) -> np.ndarray:
@@ -210,7 +210,7 @@ def fly_plan(plan: CollectionPlan) -> Flight:
                 p.advance(dt, progress)
                 if p.tau >= p.plan.timeline.duration_s + END_SETTLE_S:
                     p.command("LAND", cmd.set_mode(FlightMode.LAND))
-                    p.stage, p.t_land = "land", t
+                    p.stage = "land"
             elif p.stage == "land" and not p.v.armed:
                 p.energy_wh = p.v.battery.state.energy_used_wh - p.e_arm
                 p.t_done, p.stage = t, "done"
@@ -223,7 +223,7 @@ def fly_plan(plan: CollectionPlan) -> Flight:
         if t_track is not None and t >= t_track:
             for p in pilots:
                 if p.stage == "climb":
-                    p.stage, p.t_track = "track", t
+                    p.stage = "track"
         if step % RECORD_EVERY == 0 and len(pilots) > 1:
             up = [p.enu() for p in pilots if p.stage in ("climb", "track", "land")]
             for i in range(len(up)):
