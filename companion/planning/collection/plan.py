@@ -38,7 +38,7 @@ from companion.planning.energy import TrajectorySamples
 from companion.planning.flight_phases import PhaseEnergy
 from companion.reference import SampledReference
 
-MAKESPAN_WEIGHT = 10.0  # the router's makespan price, × hover energy of the same time
+MAKESPAN_WEIGHT = 6.0  # the router's makespan price, × hover energy of the same time
 TIME_WEIGHT = 1.0  # the price of each route's time (cruise speed, SOCP), × hover energy
 PRICE_EVERY = 10  # the pass candidates are compared on every 10th sample (5 Hz)
 
