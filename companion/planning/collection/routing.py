@@ -42,6 +42,7 @@ UNITS_PER_S = 10  # time dimension: 0.1 s
 CAPACITY_FACTOR = 0.95  # the router keeps 5 % of the usable energy for what it does not price
 ESTIMATE_CUT = 0.5  # of each disk radius, off the centre-to-centre legs in the estimates
 CORNER_STOPS = 0.5  # a pass without stopping slows for its corner: half a stop, guessed
+PROBE_SHARE = 0.25  # of the routing time limit, for each tier's first solution
 FIRST_SOLUTIONS = ("PATH_CHEAPEST_ARC", "PARALLEL_CHEAPEST_INSERTION", "LOCAL_CHEAPEST_INSERTION")
 
 
@@ -121,10 +122,16 @@ def solve_routes(problem: CollectionProblem, cost: CostModel,
         capacity.append(int(CAPACITY_FACTOR * max(usable, 0.0) * UNITS_PER_WH))
     _check_reachable(problem, guess, capacity, uploads)
     limit = min(problem.routing_time_limit_s, 0.3 + 0.02 * n)
-    # the upper bound first (a plan that surely fits); the estimates when it fits nothing
+    deadline = time.perf_counter() + limit
+    # the upper bound first (a plan that surely fits); the estimates when it fits nothing.
+    # A first solution only, within PROBE_SHARE of the limit, says whether a tier fits; the
+    # search of the tier that fits has what is left of the limit.
+    args = (problem, guess, seconds, capacity, uploads, makespan_weight, cost)
     for tier, spend in (("bound", bound), ("estimate", guess)):
-        found = _search(problem, spend, guess, seconds, capacity, uploads, makespan_weight,
-                        cost, limit)
+        left = deadline - time.perf_counter()
+        if _search(spend, *args, min(PROBE_SHARE * limit, left), first_only=True) is None:
+            continue
+        found = _search(spend, *args, max(deadline - time.perf_counter(), 0.05))
         if found is not None:
             order, e_wh, t_s, status = found
             return Routes(order, e_wh, t_s, time.perf_counter() - t0, status, tier)
@@ -140,12 +147,13 @@ def _units(x: np.ndarray, per: int) -> np.ndarray:
     return np.rint(x * per).astype(np.int64)
 
 
-def _search(problem: CollectionProblem, spend: list[np.ndarray], guess: list[np.ndarray],
+def _search(spend: list[np.ndarray], problem: CollectionProblem, guess: list[np.ndarray],
             seconds: list[np.ndarray], capacity: list[int], uploads: list[np.ndarray],
-            makespan_weight: float, cost: CostModel, limit_s: float):
-    """One OR-Tools model and search: ``spend`` per vehicle against its ``capacity`` (the
-    "energy" dimension), ``guess`` the arc cost, ``seconds`` the "time" dimension whose
-    global span is priced. (order, energy Wh, time s, status) or None when nothing fits."""
+            makespan_weight: float, cost: CostModel, limit_s: float, first_only: bool = False):
+    """One OR-Tools model and search within ``limit_s`` in all: ``spend`` per vehicle against
+    its ``capacity`` (the "energy" dimension), ``guess`` the arc cost, ``seconds`` the "time"
+    dimension whose global span is priced; ``first_only``: stop at the first solution. (order,
+    energy Wh, time s, status) or None when nothing fits."""
     k, n = len(problem.vehicles), len(problem.sensors)
     manager = pywrapcp.RoutingIndexManager(k + n, k, list(range(k)), list(range(k)))
     routing = pywrapcp.RoutingModel(manager)
@@ -165,13 +173,18 @@ def _search(problem: CollectionProblem, spend: list[np.ndarray], guess: list[np.
         banned = [v for v in range(k) if not np.isfinite(uploads[v][j])]
         if banned:
             routing.VehicleVar(manager.NodeToIndex(k + j)).RemoveValues(banned)
-    solution = None
+    solution, deadline = None, time.perf_counter() + limit_s
     for first in FIRST_SOLUTIONS:  # the next only when the previous finds no first solution
+        left = deadline - time.perf_counter()
+        if left <= 0.0:
+            break
         params = pywrapcp.DefaultRoutingSearchParameters()
         params.first_solution_strategy = getattr(routing_enums_pb2.FirstSolutionStrategy, first)
         params.local_search_metaheuristic = (
             routing_enums_pb2.LocalSearchMetaheuristic.GUIDED_LOCAL_SEARCH)
-        params.time_limit.FromMilliseconds(max(int(limit_s * 1000), 50))
+        params.time_limit.FromMilliseconds(max(int(left * 1000), 20))
+        if first_only:
+            params.solution_limit = 1
         solution = routing.SolveWithParameters(params)
         if solution is not None:
             break
