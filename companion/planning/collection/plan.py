@@ -59,6 +59,12 @@ class Visit:
     leave_s: float
     vertex: int  # index in the route's vertices
     stop: bool  # comes to rest there (a dwell, or the braking ramps carry the upload)
+    exit_s: float | None = None  # leaves the credited ball around the pass (s; None: leave_s)
+
+    @property
+    def done_s(self) -> float:
+        """When the plan's counted collection of this sensor is over (s on the reference)."""
+        return self.leave_s if self.exit_s is None else max(self.exit_s, self.leave_s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -149,6 +155,14 @@ def slow_caps(passes: Passes, where: list[int], cost: CostModel
                  for i in np.flatnonzero(passes.slow_mask))
 
 
+def ball_exit_s(tl: Timeline, point_m: np.ndarray, radius_m: float, leave_s: float) -> float:
+    """First time (s) after ``leave_s`` the reference is farther than ``radius_m`` from the
+    pass ``point_m`` (2-D): the end of the stretch a slow pass is credited for."""
+    after = tl.t_s >= leave_s
+    out = after & (np.linalg.norm(tl.position_m[:, :2] - point_m, axis=1) > radius_m)
+    return float(tl.t_s[np.argmax(out)]) if out.any() else float(tl.t_s[-1])
+
+
 def route_timeline(problem: CollectionProblem, k: int, passes: Passes, cost: CostModel,
                    corner_pts: np.ndarray | None = None) -> tuple[Timeline, list[int]]:
     """Vehicle k's reference home → ``passes`` → home at its layer, around the obstacles;
@@ -182,7 +196,9 @@ def build_vehicle(problem: CollectionProblem, k: int, order: tuple[int, ...], pa
     visits = tuple(Visit(sensors[j].name, j, float(passes.points_m[i, 0]),
                          float(passes.points_m[i, 1]), float(passes.dwell_s[i]),
                          sensors[j].data_kb, float(tl.arrive_s[where[i]]),
-                         float(tl.leave_s[where[i]]), where[i], bool(passes.stop[i]))
+                         float(tl.leave_s[where[i]]), where[i], bool(passes.stop[i]),
+                         ball_exit_s(tl, passes.points_m[i], float(passes.credit_m[i]),
+                                     float(tl.leave_s[where[i]])))
                    for i, j in enumerate(order))
     phases = layer_phases(layer)
     return VehicleCollectionPlan(veh.sysid, layer, visits, tl, est.energy_wh, phases,
