@@ -81,14 +81,20 @@ def run_farm(seed: int, quick: bool = False) -> FarmRow:
 
 
 def solve_time_100x5(seeds: range = range(3)) -> list[float]:
-    """Planning time (s) of 100 sensors and 5 vehicles over 0.5-5 km² (no flight)."""
+    """Planning time (s) of 100 sensors and 5 vehicles over 0.5-5 km² (no flight); a farm
+    the planner refuses is +inf (and says why)."""
     from companion.planning.collection.plan import plan_collection
     from companion.planning.collection.random_farms import random_problem
+    from companion.planning.errors import PlanningError
 
     out = []
     for s in seeds:
         _, problem = random_problem(1000 + s, sensors=(100, 100), vehicles=(5, 5))
-        out.append(plan_collection(problem).solve_time_s)
+        try:
+            out.append(plan_collection(problem).solve_time_s)
+        except PlanningError as exc:
+            print(f"planning 100 x 5, seed {1000 + s}: refused: {exc.message}")
+            out.append(math.inf)
     return out
 
 

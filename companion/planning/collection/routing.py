@@ -124,12 +124,12 @@ def solve_routes(problem: CollectionProblem, cost: CostModel,
     limit = min(problem.routing_time_limit_s, 0.3 + 0.02 * n)
     deadline = time.perf_counter() + limit
     # the upper bound first (a plan that surely fits); the estimates when it fits nothing.
-    # A first solution only, within PROBE_SHARE of the limit, says whether a tier fits; the
-    # search of the tier that fits has what is left of the limit.
+    # A first solution only, within PROBE_SHARE of the limit, says whether the bound fits;
+    # the search of the tier that fits has what is left of the limit.
     args = (problem, guess, seconds, capacity, uploads, makespan_weight, cost)
     for tier, spend in (("bound", bound), ("estimate", guess)):
-        left = deadline - time.perf_counter()
-        if _search(spend, *args, min(PROBE_SHARE * limit, left), first_only=True) is None:
+        if tier == "bound" and _search(spend, *args, PROBE_SHARE * limit,
+                                       first_only=True) is None:
             continue
         found = _search(spend, *args, max(deadline - time.perf_counter(), 0.05))
         if found is not None:
