@@ -16,6 +16,12 @@ included.
   the vehicle left its pass point (the reports arrive within the SITL's 0.5 s change period;
   the grace also covers the time to cross the rest of the disk) asks for a replan, once per
   sensor and plan.
+
+One companion per vehicle (the mission's ``member_sensors``, ``gcs/members.py``): the watch
+flies only its assignment — every other sensor counts as done for its replans — and the
+farm's progress is the fold of its own vehicle's reports and the GCS's (``share``: the
+GCS pushes ``/farm/progress``'s remaining volumes), so a sensor another member completed is
+skipped. ``assign`` replaces the assignment (the GCS's handoff); the run then replans.
 """
 
 from __future__ import annotations
@@ -41,6 +47,10 @@ class CollectWatch:
         self.aps = dict(all_autopilots)  # every member, flying or not
         self.reserve_pct = 100.0 * spec.reserve_fraction
         self._judged: set[tuple[int, int]] = set()  # (plan id, sensor index)
+        # a member's sensors (farm indices); None: every sensor (one companion, all vehicles)
+        self.assigned: frozenset[int] | None = (
+            frozenset(spec.member_sensors) if spec.member_layer is not None else None)
+        self.shared_kb: dict[int, float] = {}  # the GCS's view (share), by farm index
         # spawned (not forked: this process has threads), its imports paid now, in take-off
         self._pool = ProcessPoolExecutor(max_workers=1, mp_context=mp.get_context("spawn"))
         self._pool.submit(_warm)
@@ -55,7 +65,19 @@ class CollectWatch:
             r = seen.get(i)
             got = r["collected_kb"] if r and r["collected_kb"] is not None else 0.0
             out[i] = max(s.data_kb - got, 0.0)
+            if i in self.shared_kb:
+                out[i] = min(out[i], self.shared_kb[i])
+            if self.assigned is not None and i not in self.assigned:
+                out[i] = 0.0  # another member's: not ours to collect
         return out
+
+    def share(self, remaining_kb: Mapping[int, float]) -> None:
+        """The farm's progress as the GCS folds every member's reports (kB left by index)."""
+        self.shared_kb = {int(i): max(float(kb), 0.0) for i, kb in remaining_kb.items()}
+
+    def assign(self, sensors: tuple[int, ...]) -> None:
+        """A new assignment from the GCS (farm indices); the caller asks for the replan."""
+        self.assigned = frozenset(sensors)
 
     def all_collected(self) -> bool:
         return all(complete(self.spec.sensors[i].data_kb, kb)

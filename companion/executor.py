@@ -380,6 +380,12 @@ class MissionRun(threading.Thread):
             self._update(event=f"operator {said}: {mode}", state="aborted",
                          reason=f"operator {said}: vehicles in {mode}")
             return "aborted"
+        elif cmd.kind == "assignment" and self.collect is not None:
+            self.collect.assign(cmd.sensors)
+            names = ", ".join(self.spec.sensors[i].name for i in cmd.sensors) or "none"
+            self.replanner.request(f"new assignment from the GCS: {names}")
+            if not self.replanner.busy:
+                self.replanner.start(now, warp, self._ramp_s(now, warp))
         elif cmd.kind == "obstacle" and cmd.obstacle is not None:
             self.obstacles = self.obstacles + (cmd.obstacle,)
             self._obstacle_shapes = planning_obstacles(self.obstacles, self.plan.frame, 2)

@@ -26,8 +26,9 @@ class ExecutorSettings:
 
 @dataclass(frozen=True)
 class Command:
-    kind: str  # pause | resume | abort | return_home | obstacle
+    kind: str  # pause | resume | abort | return_home | obstacle | assignment
     obstacle: ObstacleSpec | None = None
+    sensors: tuple[int, ...] = ()  # assignment: a member's new sensors (farm indices)
 
 
 class _Ended(MissionFailure):

@@ -108,6 +108,11 @@ class MissionSpec:
     kind: str = "waypoints"
     sensors: tuple[Sensor, ...] = ()
     reserve_fraction: float = 0.2
+    # a member's share of a formation's collect mission (one companion per vehicle, the GCS
+    # coordinator assigns: gcs/members.py): its layer index and its sensors (farm indices) in
+    # visiting order; None: this companion plans the whole formation itself
+    member_layer: int | None = None
+    member_sensors: tuple[int, ...] = ()
 
     @property
     def min_separation_m(self) -> float:

@@ -239,7 +239,15 @@ class CompanionService:
         self.store.update(mission_id, state="flying", phase="preflight")
         run.start()
 
-    def command(self, mission_id: str, kind: str, obstacle: ObstacleSpec | None = None) -> None:
+    def share_progress(self, mission_id: str, remaining_kb: dict[int, float]) -> None:
+        """The GCS's farm progress for a running collect mission (companion.collect_watch)."""
+        run = self.runs.get(mission_id)
+        if run is None or not run.is_alive() or run.collect is None:
+            raise ServiceError(f"mission {mission_id} is not a collect mission in flight")
+        run.collect.share(remaining_kb)
+
+    def command(self, mission_id: str, kind: str, obstacle: ObstacleSpec | None = None,
+                sensors: tuple[int, ...] = ()) -> None:
         rec = self.store.get(mission_id)
         run = self.runs.get(mission_id)
         if rec.state not in ACTIVE or run is None or not run.is_alive():
@@ -248,4 +256,4 @@ class CompanionService:
             raise ServiceError("mission is already paused")
         if kind == "resume" and rec.state != "paused":
             raise ServiceError("mission is not paused")
-        run.commands.put(Command(kind, obstacle))
+        run.commands.put(Command(kind, obstacle, sensors))

@@ -57,7 +57,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.state.hub = hub
         app.state.commander = Commander(hub, settings.command_timeout_s)
         app.state.executor = Executor(hub, app.state.commander, settings.companion_url,
-                                      companion_token=companion_token)
+                                      companion_token=companion_token,
+                                      companion_urls=settings.companion_urls)
         app.state.recorder = FlightRecorder(hub, settings.tlog_dir, app.state.sessions,
                                             TlogLimits.from_settings(settings), owner=owner)
         await app.state.recorder.start()

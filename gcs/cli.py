@@ -17,6 +17,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default udpin:127.0.0.1:14550)")
     p.add_argument("--companion", default=None, metavar="URL",
                    help="companion API, e.g. http://127.0.0.1:8100")
+    p.add_argument("--companion-member", action="append", default=None, metavar="URL",
+                   help="one companion per vehicle (repeatable): collect missions are "
+                        "assigned by the GCS and flown by these (gcs/members.py)")
     p.add_argument("--companion-token-file", default=None, metavar="FILE",
                    help="the companion API's bearer token, e.g. its <state dir>/api_token "
                         "(or ECOSWARM_GCS_COMPANION_TOKEN)")
@@ -49,6 +52,7 @@ def main(argv: list[str] | None = None) -> int:
     a = build_parser().parse_args(argv)
     overrides = {k: v for k, v in {"host": a.host, "port": a.port, "links": a.link,
                                    "companion_url": a.companion,
+                                   "companion_urls": a.companion_member,
                                    "companion_token_file": a.companion_token_file,
                                    "database_url": a.database_url,
                                    "state_dir": a.state_dir, "tile_url": a.tile_url,

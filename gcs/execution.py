@@ -6,6 +6,9 @@ MAVLink. Pause = LOITER (hold in place), resume = AUTO (continues the current it
 LOITER and forget, return-home = RTL; through the companion these are its own endpoints.
 A companion that stops answering turns a running mission ``lost`` (its vehicles are on their
 own failsafes); when it answers again its own verdict (e.g. ``failed`` after a restart) wins.
+
+With ``companion_urls`` (one companion per vehicle) a collect mission is flown ``via
+"companions"``: the GCS assigns the sensors and coordinates the members (``gcs.members``).
 """
 
 from __future__ import annotations
@@ -16,6 +19,7 @@ from dataclasses import dataclass, field
 import httpx
 
 from gcs.core.errors import CommandRejected, Conflict, GcsError, VehicleUnavailable
+from gcs.members import MembersCoordinator, MembersRun
 from gcs.missions.items import vehicle_items
 from gcs.telemetry.commands import Commander
 from gcs.telemetry.hub import TelemetryHub
@@ -40,6 +44,7 @@ class Run:
     # the figures measured once all have landed and disarmed (the companion measures its own)
     energy_start: dict[int, tuple[float, float]] = field(default_factory=dict)
     measured: dict[str, dict] = field(default_factory=dict)
+    members: MembersRun | None = None  # via "companions" (gcs.members)
 
 
 class CompanionError(GcsError):
@@ -49,13 +54,19 @@ class CompanionError(GcsError):
 
 class Executor:
     def __init__(self, hub: TelemetryHub, commander: Commander, companion_url: str = "",
-                 client: httpx.AsyncClient | None = None, companion_token: str = "") -> None:
+                 client: httpx.AsyncClient | None = None, companion_token: str = "",
+                 companion_urls: list[str] | None = None) -> None:
         self.hub, self.cmd = hub, commander
-        self.companion_url = companion_url.rstrip("/")
+        urls = list(companion_urls or ())
+        # one companion for every vehicle (as before), or the only one of companion_urls
+        self.companion_url = (companion_url or (urls[0] if len(urls) == 1 else "")).rstrip("/")
         self.client = client or httpx.AsyncClient(timeout=5.0)
         if companion_token:  # the companion API's bearer token (companion/api/auth.py)
             self.client.headers["Authorization"] = f"Bearer {companion_token}"
         self.runs: dict[int, Run] = {}
+        self.members = MembersCoordinator(
+            hub, urls, lambda base, path, body: self._post(path, body, PLAN_TIMEOUT_S, base),
+            self._get) if urls else None
 
     async def companion_available(self) -> bool:
         if not self.companion_url:
@@ -70,6 +81,8 @@ class Executor:
         current = self.runs.get(mission_id)
         if current and current.state in ("uploading", "running", "paused"):
             raise Conflict(f"mission {mission_id} is already {current.state}", field="id")
+        if self.members is not None and body.get("kind") == "collect" and via != "mavlink":
+            via = "companions"  # one companion per vehicle: gcs.members
         if via == "auto":
             via = "companion" if await self.companion_available() else "mavlink"
         if via == "companion" and not self.companion_url:
@@ -84,7 +97,10 @@ class Executor:
             raise VehicleUnavailable(f"vehicle(s) {missing} not connected", field="vehicles")
         run = self.runs[mission_id] = Run(mission_id, via, sysids)
         try:
-            if via == "companion":
+            if via == "companions":
+                assert self.members is not None
+                run.members = await self.members.start(mission_id, body)
+            elif via == "companion":
                 await self._start_companion(run, body)
             else:
                 await asyncio.gather(*(self._start_mavlink(run, body, s) for s in sysids))
@@ -118,9 +134,22 @@ class Executor:
         await self._post(f"/api/v1/missions/{run.companion_id}/start", {},
                          timeout_s=PLAN_TIMEOUT_S)  # plans again after a restart
 
-    async def _post(self, path: str, payload: dict, timeout_s: float | None = None) -> dict:
+    async def _get(self, base: str, path: str) -> dict:
+        """GET a companion's ``path`` (``base``: its URL); CompanionError when it fails."""
         try:
-            r = await self.client.post(f"{self.companion_url}{path}", json=payload,
+            r = await self.client.get(f"{base}{path}", timeout=2.0)
+        except httpx.HTTPError as exc:
+            raise CompanionError(f"companion {base} unreachable: {type(exc).__name__}") \
+                from None
+        if r.status_code >= 400:
+            raise CompanionError(f"companion {base} refused {path} ({r.status_code}): "
+                                 f"{r.text[:500]}")
+        return r.json()
+
+    async def _post(self, path: str, payload: dict, timeout_s: float | None = None,
+                    base: str | None = None) -> dict:
+        try:
+            r = await self.client.post(f"{base or self.companion_url}{path}", json=payload,
                                        timeout=timeout_s or self.client.timeout)
         except httpx.TimeoutException:
             raise CompanionError(f"companion did not answer {path} in time") from None
@@ -138,7 +167,10 @@ class Executor:
         run = self.runs.get(mission_id)
         if run is None or run.state in ("failed",):
             raise Conflict(f"mission {mission_id} is not running", field="id")
-        if run.via == "companion":
+        if run.members is not None:
+            assert self.members is not None
+            await self.members.act(run.members, action)
+        elif run.via == "companion":
             await self._post(f"/api/v1/missions/{run.companion_id}/{action}", {})
         else:
             mode = {"pause": "LOITER", "resume": "AUTO", "abort": "LOITER",
@@ -159,6 +191,11 @@ class Executor:
         run = self.runs.get(mission_id)
         if run is None:
             return {"mission_id": mission_id, "state": "idle", "via": None, "vehicles": []}
+        if run.members is not None:
+            assert self.members is not None
+            out = self.members.view(run.members)
+            run.state = out["state"]
+            return out
         if run.via == "companion" and run.state not in ("failed",):
             return await self._companion_progress(run)
         return self._mavlink_progress(run)
@@ -220,4 +257,6 @@ class Executor:
                 "message": run.message, "vehicles": vs, "measured": run.measured}
 
     async def close(self) -> None:
+        if self.members is not None:
+            await self.members.close()
         await self.client.aclose()

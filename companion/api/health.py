@@ -6,7 +6,8 @@ from fastapi import APIRouter, HTTPException
 
 from companion.api.auth import TokenRequired
 from companion.api.deps import ServiceDep
-from companion.api.schemas import HealthOut, VehicleOut
+from companion.api.schemas import BatteryOut, HealthOut, VehicleOut
+from companion.mission.collect import battery_wh
 
 router = APIRouter(prefix="/api/v1", tags=["health", "vehicles"])
 
@@ -33,3 +34,14 @@ async def vehicle(sysid: int, service: ServiceDep) -> dict:
     if ap is None:
         raise HTTPException(404, f"no vehicle with sysid {sysid}")
     return ap.summary()
+
+
+@router.get("/vehicles/{sysid}/battery", response_model=BatteryOut,
+            dependencies=[TokenRequired])
+def battery(sysid: int, service: ServiceDep) -> BatteryOut:
+    """Its pack as a collect mission counts it (blocking: reads BATT_CAPACITY)."""
+    ap = service.autopilot(sysid)
+    if ap is None:
+        raise HTTPException(404, f"no vehicle with sysid {sysid}")
+    mah = ap.read_param("BATT_CAPACITY") if ap.connected else None
+    return BatteryOut(sysid=sysid, capacity_mah=mah, battery_wh=battery_wh(mah))

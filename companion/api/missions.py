@@ -7,7 +7,14 @@ import time
 from fastapi import APIRouter, HTTPException, status
 
 from companion.api.deps import ServiceDep
-from companion.api.schemas import MissionIn, MissionOut, ObstacleIn, PlanOut
+from companion.api.schemas import (
+    AssignmentIn,
+    FarmShareIn,
+    MissionIn,
+    MissionOut,
+    ObstacleIn,
+    PlanOut,
+)
 from companion.mission.plan import TimedPlan, plan_out, vehicle_figures
 from companion.mission_store import MissionNotFound, MissionRecord
 from companion.planner import MissionPlan, MissionSpec
@@ -116,3 +123,26 @@ def return_home(mission_id: str, service: ServiceDep) -> MissionOut:
 def add_obstacle(mission_id: str, body: ObstacleIn, service: ServiceDep) -> MissionOut:
     """Add an obstacle in flight: the formation stops smoothly, replans and continues."""
     return _command(service, mission_id, "obstacle", body)
+
+
+@missions.post("/{mission_id}/assignment", response_model=MissionOut)
+def assignment(mission_id: str, body: AssignmentIn, service: ServiceDep) -> MissionOut:
+    """A collect mission flown by one companion per vehicle: replace its sensors (the GCS's
+    handoff); the vehicle stops smoothly and replans on board from where it is."""
+    rec = _get(service, mission_id)
+    n = len(rec.request.get("sensors") or ())
+    bad = [i for i in body.sensors if not 0 <= i < n]
+    if bad or rec.request.get("kind") != "collect":
+        raise HTTPException(422, f"sensor index {bad[0]} is not in the mission's {n} sensors"
+                            if bad else f"mission {mission_id} is not a collect mission")
+    before = rec
+    service.command(mission_id, "assignment", sensors=tuple(body.sensors))
+    return _out(_wait_change(service, mission_id, before))
+
+
+@missions.post("/{mission_id}/farm", status_code=status.HTTP_204_NO_CONTENT)
+def share(mission_id: str, body: FarmShareIn, service: ServiceDep) -> None:
+    """The farm's progress from the GCS (every member's reports): a sensor another member
+    completed is skipped by this one's replans."""
+    _get(service, mission_id)
+    service.share_progress(mission_id, body.remaining_kb)

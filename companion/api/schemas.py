@@ -33,6 +33,28 @@ __all__ = ["BoxObstacle", "CircleObstacle", "LatLon", "LimitsIn", "MissionIn", "
            "VehiclePlanOut", "WaypointIn"]
 
 
+class AssignmentIn(BaseModel):
+    """A running collect mission's new assignment (one companion per vehicle: the GCS's
+    handoff): the sensors (farm indices) this vehicle now collects, in the GCS's order."""
+
+    model_config = {"extra": "forbid"}
+    sensors: list[int] = Field(max_length=200)
+
+
+class FarmShareIn(BaseModel):
+    """The farm's progress as the GCS folds every member's reports: kB each sensor still
+    holds, by farm index (``GET /farm/progress``'s remaining_kb)."""
+
+    model_config = {"extra": "forbid", "allow_inf_nan": False}
+    remaining_kb: dict[int, float] = Field(max_length=200)
+
+
+class BatteryOut(BaseModel):
+    sysid: int
+    capacity_mah: float | None = Field(description="its BATT_CAPACITY (None: not read)")
+    battery_wh: float = Field(description="× its airframe's cells × 3.7 V (collect missions)")
+
+
 # -- outputs -------------------------------------------------------------------------------------
 class MissionOut(BaseModel):
     id: str

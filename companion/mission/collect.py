@@ -24,6 +24,7 @@ cause); a vehicle whose position and first waypoint are both unknown is an ``Inv
 from __future__ import annotations
 
 import math
+import time
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 
@@ -41,6 +42,8 @@ from companion.planning.collection.plan import (
     TIME_WEIGHT,
     CollectionPlan,
     Visit,
+    build_vehicle,
+    check_reserves,
     plan_collection,
     route_vertices,
 )
@@ -115,7 +118,46 @@ def plan_collect(spec: MissionSpec, frame: MissionFrame, starts: Mapping[int, np
     """Plan a collect mission from the vehicles' ``starts`` (mission frame). Raises
     PlanningError (CollectionError names the sensor or vehicle)."""
     problem = mission_problem(spec, frame, homes_from_starts(spec, frame, starts), batteries_wh)
+    if spec.member_layer is not None:
+        return to_mission_plan(plan_member(problem, spec.member_layer, spec.member_sensors))
     return to_mission_plan(plan_collection(problem))
+
+
+def plan_member(problem: CollectionProblem, layer: int, order: tuple[int, ...],
+                ) -> CollectionPlan:
+    """One member's plan on board (one companion per vehicle): ``problem``'s one vehicle at
+    the formation's layer ``layer`` through its assigned sensors (farm indices) in the GCS's
+    ``order`` — the pass points and dwells (``solve_passes``) and the reference for that fixed
+    order, as ``plan_collection`` makes them per route. CollectionError names a sensor the
+    layer's disk cannot reach, or the reserve the route would eat into."""
+    t0 = time.perf_counter()
+    (veh,) = problem.vehicles
+    layered = _Layered(**_problem_fields(problem),
+                       layers=(problem.altitude_m + layer * problem.separation_m,))
+    cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2, TIME_WEIGHT)
+    corner_pts = corners(problem.obstacles, problem.safety_distance_m) \
+        if problem.obstacles else None
+    idx = list(order)
+    radii = np.array([layered.disk_radius_m(layered.sensors[j], 0) for j in idx])
+    for j, r in zip(idx, radii, strict=True):
+        if not r > 0.0:
+            raise CollectionError(f"its radio does not reach layer {layer} "
+                                  f"({layered.layer_m(0):g} m) with the tracking margin",
+                                  sensor=layered.sensors[j].name, field="range_m")
+    plans = ()
+    if idx:
+        passes = solve_passes(veh.home_m, layered.sensor_xy_m()[idx], radii,
+                              upload_s(layered, 0)[idx], cost, layered.obstacles,
+                              layered.safety_distance_m, layered.socp_time_limit_s, TIME_WEIGHT)
+        plans = (build_vehicle(layered, 0, order, passes, cost, passes.status, corner_pts),)
+    plan = CollectionPlan(layered, plans, time.perf_counter() - t0, None)
+    check_reserves(plan)
+    return plan
+
+
+def _problem_fields(problem: CollectionProblem) -> dict:
+    """A problem's fields but a layered one's layers (so it can be layered anew)."""
+    return {f.name: getattr(problem, f.name) for f in fields(problem) if f.name != "layers"}
 
 
 def to_mission_plan(cplan: CollectionPlan) -> MissionPlan:
@@ -153,8 +195,7 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
         vehicles.append(CollectionVehicle(v.sysid, float(xy[0]), float(xy[1]),
                                           common + max(wh, 1e-6)))
     # only the flying vehicles, each at its own layer (nobody changes altitude)
-    sub = _Layered(**{f.name: getattr(problem, f.name) for f in fields(problem)},
-                   layers=tuple(problem.layer_m(k) for k, _ in flying))
+    sub = _Layered(**_problem_fields(problem), layers=tuple(problem.layer_m(k) for k, _ in flying))
     sub = replace(sub, vehicles=tuple(vehicles), reserve=Reserve(wh=common))
     orders: list[tuple[int, ...]] = [() for _ in vehicles]
     cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2)

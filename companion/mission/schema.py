@@ -147,6 +147,17 @@ class SensorIn(Strict):
                       self.link_rate_kb_s, self.falloff, self.edge_rate_fraction)
 
 
+class MemberIn(Strict):
+    """Collect, one companion per vehicle: this vehicle's share of the formation's mission,
+    as the GCS coordinator assigned it (``gcs/members.py``). The mission's one vehicle flies at
+    ``altitude_m + layer × separation`` and visits ``sensors`` (indices into ``sensors``)
+    in that order; the others' sensors are in the mission too (reports are by farm index)."""
+
+    layer: int = Field(ge=0, le=19, description="its altitude layer in the formation")
+    sensors: list[int] = Field(max_length=200, description="its sensors (indices into the "
+                               "mission's sensors), in visiting order")
+
+
 def _field_error(loc: tuple, message: str, value: object) -> ValidationError:
     """A validation error located at ``loc`` (raised from a model validator, whose own errors
     would only name the body): the 422's ``loc`` names the field."""
@@ -203,6 +214,8 @@ class MissionIn(Strict):
     sensors: list[SensorIn] = Field(default_factory=list, max_length=200)
     reserve_pct: float = Field(20.0, ge=0.0, lt=100.0, description="collect: battery each "
                                "vehicle must still hold on landing, % of its battery")
+    member: MemberIn | None = Field(None, description="collect, one companion per vehicle: "
+                                    "the one vehicle's share of the formation's mission")
 
     @model_validator(mode="after")
     def _kind_needs(self) -> MissionIn:
@@ -223,7 +236,20 @@ class MissionIn(Strict):
             if s.label(i) in names:
                 raise ValueError(f"sensors[{i}]: sensor {s.label(i)!r}: name used twice")
             names.add(s.label(i))
+        if self.member is not None:
+            self._member_fits(self.member)
         return self
+
+    def _member_fits(self, m: MemberIn) -> None:
+        if len(self.vehicles) != 1:
+            raise _field_error(("member",), "a member's share is for a mission of one "
+                               f"vehicle, not {len(self.vehicles)}", len(self.vehicles))
+        for n, i in enumerate(m.sensors):
+            if not 0 <= i < len(self.sensors):
+                raise _field_error(("member", "sensors", n), f"sensor index {i} is not in "
+                                   f"the mission's {len(self.sensors)} sensors", i)
+        if len(set(m.sensors)) != len(m.sensors):
+            raise _field_error(("member", "sensors"), "a sensor listed twice", m.sensors)
 
     @field_validator("vehicles")
     @classmethod
@@ -245,11 +271,13 @@ class MissionIn(Strict):
                            a_max_m_s2=self.limits.a_max_m_s2,
                            setpoint_rate_hz=self.setpoint_rate_hz or default_rate_hz,
                            vehicles=vehicles, obstacles=tuple(o.to_spec() for o in self.obstacles),
-                           sensors=sensors, reserve_fraction=self.reserve_pct / 100.0)
+                           sensors=sensors, reserve_fraction=self.reserve_pct / 100.0,
+                           member_layer=self.member.layer if self.member else None,
+                           member_sensors=tuple(self.member.sensors) if self.member else ())
 
 
 BUILT = frozenset({"vehicles", "obstacles", "setpoint_rate_hz", "limits", "sensors",
-                   "auto_estimate", "reserve_pct"})  # auto_estimate: an output option
+                   "auto_estimate", "reserve_pct", "member"})  # auto_estimate: an output option
 
 
 def spec_option_names() -> tuple[str, ...]:

@@ -37,6 +37,9 @@ class Settings(BaseSettings):
     gcs_sysid: int = Field(255, ge=1, le=255)
     gcs_compid: int = Field(190, ge=0, le=255)
     companion_url: str = ""  # e.g. http://127.0.0.1:8100; empty = plain MAVLink missions
+    # one companion per vehicle (each `ecoswarm companion` with one --autopilot): a collect
+    # mission's sensors are assigned by the GCS and its members coordinated (gcs.members)
+    companion_urls: list[str] = Field(default_factory=list)
     tile_url: str = "https://tile.openstreetmap.org/{z}/{x}/{y}.png"
     tile_attribution: str = "© OpenStreetMap contributors"
     fence_ceiling_m: float = Field(100.0, gt=0)  # ArduCopter FENCE_ALT_MAX default
