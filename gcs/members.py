@@ -216,7 +216,9 @@ class MembersCoordinator:
                 if now - m.unanswered_since > 3.0:
                     m.state = "lost"
                     m.record = {**m.record, "reason": f"companion not answering: {exc}"}
-            if not m.active:
+            if m.state == "done":
+                self._event(run, f"sysid {m.sysid} flew its share and landed")
+            elif not m.active:
                 self._event(run, f"sysid {m.sysid} leaves the formation: its mission "
                             f"{m.state}: {m.record.get('reason') or m.record.get('phase')}")
 
@@ -316,7 +318,9 @@ class MembersCoordinator:
                        "companion_mission": m.companion_id, "member_state": m.state,
                        "layer": m.share.layer, "sensors": list(m.share.sensors),
                        "reason": m.record.get("reason")})
-            measured.update(m.record.get("measured") or {})
+            mine = (m.record.get("measured") or {}).get(str(m.sysid))
+            if mine is not None:
+                measured[str(m.sysid)] = mine
             replans += int(m.record.get("replans") or 0)
         return {"mission_id": run.mission_id, "state": run.state, "via": "companions",
                 "message": run.message or (run.events[-1] if run.events else ""),

@@ -23,6 +23,7 @@ vehicle time, keep slack on a loaded box); a 120 m × 95 m field, 60 kB per sens
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import subprocess
@@ -118,35 +119,57 @@ def start_companion(autopilots: list[str], gcs_udp: int, state_dir: Path,
     return proc, url
 
 
-@pytest.fixture
-def stack(sitl_factory, tmp_path: Path) -> Iterator[dict]:
-    """Three SITL vehicles on one farm → a fault proxy each → one companion → the GCS."""
-    import uvicorn
-
-    from gcs.app import create_app
-    from gcs.core.config import Settings
-
+def farm_world(sitl_factory, tmp_path: Path) -> tuple[Farm, list, list[FaultProxy]]:  # noqa: ANN001
+    """The farm, one `ecoswarm sitl --farm` process with three vehicles on it, a fault proxy
+    in front of each (faultless until a test cuts it)."""
     f = farm()
     farm_path = tmp_path / "farm.json"
     farm_path.write_text(json.dumps(farm_to_mapping(f)))
     sitl = sitl_factory(instances=3, speedup=SPEEDUP, params=PARAMS,
                         extra_args=["--farm", str(farm_path), "--spacing", str(SPACING_M)])
-    proxies = [FaultProxy.tcp(target=(s.host, s.tcp_port)).__enter__() for s in sitl]
+    return f, sitl, [FaultProxy.tcp(target=(s.host, s.tcp_port)).__enter__() for s in sitl]
+
+
+@pytest.fixture
+def stack(sitl_factory, tmp_path: Path) -> Iterator[dict]:
+    """Three SITL vehicles on one farm → a fault proxy each → one companion → the GCS."""
+    from gcs.core.config import Settings
+
+    f, sitl, proxies = farm_world(sitl_factory, tmp_path)
     udp = free_udp_port()
     comp, comp_url = start_companion([p.uri for p in proxies], udp, tmp_path / "companion")
     token_file = tmp_path / "companion" / "api_token"
-    server = thread = None
     try:
         settings = Settings(state_dir=tmp_path / "gcs", links=[f"udpin:127.0.0.1:{udp}"],
                             companion_url=comp_url, companion_token_file=token_file,
                             heartbeat_hz=10.0, tile_url="")
-        port = free_tcp_port()
-        server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1",
-                                               port=port, log_level="error"))
-        thread = threading.Thread(target=server.run, daemon=True)
-        thread.start()
-        gcs = httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=90.0)
+        with running_gcs(settings) as gcs:
+            companion = httpx.Client(base_url=comp_url + "/api/v1", timeout=30.0, headers={
+                "Authorization": f"Bearer {token_file.read_text().strip()}"})
+            yield {"gcs": gcs, "companion": companion, "sitl": sitl, "proxies": proxies,
+                   "farm": f, "log": tmp_path / "companion" / "companion.log"}
+            companion.close()
+    finally:
+        stop_process(comp)
+        for p in proxies:
+            p.__exit__(None, None, None)
 
+
+@contextlib.contextmanager
+def running_gcs(settings) -> Iterator[httpx.Client]:  # noqa: ANN001 - gcs Settings
+    """The GCS (uvicorn in a thread of this process) on ``settings``: a client logged in as
+    the first admin, its password changed."""
+    import uvicorn
+
+    from gcs.app import create_app
+
+    port = free_tcp_port()
+    server = uvicorn.Server(uvicorn.Config(create_app(settings), host="127.0.0.1",
+                                           port=port, log_level="error"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    gcs = httpx.Client(base_url=f"http://127.0.0.1:{port}/api/v1", timeout=90.0)
+    try:
         def up() -> bool:
             try:
                 return gcs.get("/health").status_code == 200
@@ -159,19 +182,11 @@ def stack(sitl_factory, tmp_path: Path) -> Iterator[dict]:
         r = gcs.post("/auth/password", json={"old_password": "admin",
                                              "new_password": "collect-pass-1"})
         assert r.status_code == 200, r.text
-        companion = httpx.Client(base_url=comp_url + "/api/v1", timeout=30.0, headers={
-            "Authorization": f"Bearer {token_file.read_text().strip()}"})
-        yield {"gcs": gcs, "companion": companion, "sitl": sitl, "proxies": proxies,
-               "farm": f, "log": tmp_path / "companion" / "companion.log"}
-        gcs.close()
-        companion.close()
+        yield gcs
     finally:
-        if server is not None:
-            server.should_exit = True
-            thread.join(15)
-        stop_process(comp)
-        for p in proxies:
-            p.__exit__(None, None, None)
+        gcs.close()
+        server.should_exit = True
+        thread.join(15)
 
 
 def wait_vehicles(gcs: httpx.Client) -> dict[int, dict]:
