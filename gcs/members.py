@@ -19,6 +19,10 @@
   (``handoff_assignment``: ``replan_collection`` from where they are, with what their
   batteries hold) and each its new share (``POST /missions/{id}/assignment``: it replans on
   board from where it is). The events say who left and who took what.
+- **Common start**: each member holds at its layer after its take-off (paused as soon as it
+  tracks) until every member is up, then all go together (a single companion's formation
+  waits for its highest layer the same way: the layers keep the separation only once all are
+  up).
 - **Separation**: no companion sees the others' vehicles, so the GCS measures it from the
   telemetry (both armed and above ``AIRBORNE_M``).
 
@@ -92,6 +96,7 @@ class MembersRun:
     task: asyncio.Task | None = None
     state: str = "running"
     message: str = ""
+    released: bool = False  # the common start: every member at its layer, then all go
 
 
 class MembersCoordinator:
@@ -150,6 +155,10 @@ class MembersCoordinator:
             m.companion_id = str(r["id"])
         await asyncio.gather(*(self._post(m.url, f"/api/v1/missions/{m.companion_id}/start",
                                           {}) for m in members.values()))
+        # the common start: each holds at its layer once up (the pause waits for tracking)
+        # until every member is there (_release), as a single companion's formation does
+        await asyncio.gather(*(self._post(m.url, f"/api/v1/missions/{m.companion_id}/pause",
+                                          {}) for m in members.values()))
         self._event(run, "assigned: " + "; ".join(
             f"sysid {m.sysid} (layer {m.share.layer}): {self._names(run, m.share.sensors)}"
             for m in members.values()))
@@ -183,6 +192,7 @@ class MembersCoordinator:
             last_share = time.monotonic()
             try:
                 await self._share_and_read(run)
+                await self._release(run)
                 await self._handoff(run)
                 self._conclude(run)
             except Exception as exc:  # noqa: BLE001 - the watch must outlive one bad tick
@@ -221,6 +231,20 @@ class MembersCoordinator:
             elif not m.active:
                 self._event(run, f"sysid {m.sysid} leaves the formation: its mission "
                             f"{m.state}: {m.record.get('reason') or m.record.get('phase')}")
+
+    async def _release(self, run: MembersRun) -> None:
+        """Every active member up at its layer and holding: all go at once (a member that
+        ended before is not waited for)."""
+        if run.released:
+            return
+        active = [m for m in run.members.values() if m.active]
+        if not active or not all(m.state == "paused" and m.record.get("phase") == "tracking"
+                                 for m in active):
+            return
+        run.released = True
+        await asyncio.gather(*(self._post(m.url, f"/api/v1/missions/{m.companion_id}/resume",
+                                          {}) for m in active), return_exceptions=True)
+        self._event(run, f"sysid {[m.sysid for m in active]} at their layers: go")
 
     async def _handoff(self, run: MembersRun) -> None:
         left = self.remaining_kb(run)

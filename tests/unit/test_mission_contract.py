@@ -194,7 +194,8 @@ def test_every_mission_option_reaches_the_planner_spec() -> None:
     """Adding a planner option = a MissionIn field and a same-named MissionSpec field."""
     spec_fields = {f.name for f in dataclasses.fields(MissionSpec)}
     built = {"limits", "sensors", "vehicles", "obstacles", "setpoint_rate_hz", "auto_estimate",
-             "reserve_pct"}  # reserve_pct: MissionSpec.reserve_fraction
+             "reserve_pct", "member"}  # reserve_pct: MissionSpec.reserve_fraction; member:
+    # its member_layer and member_sensors
     assert set(MissionIn.model_fields) - built <= spec_fields
     spec = MissionIn.model_validate(FORMATION).to_spec()
     for name in spec_option_names():

@@ -139,7 +139,7 @@ function bindActions() {
       const body = missionBody();
       const m = await saveMission();
       const run = await api('POST', `/missions/${m.id}/start`, { via: 'auto' });
-      showInfo('Mission started', `#${m.id} via ${run.via === 'mavlink' ? 'MAVLink (AUTO)' : 'companion'}`);
+      showInfo('Mission started', `#${m.id} via ${run.via === 'mavlink' ? 'MAVLink (AUTO)' : run.via === 'companions' ? 'one companion per vehicle' : 'companion'}`);
       watchProgress(m.id, run.state);
       // planned next to measured: the preview of exactly this body, planned now if not on screen
       if (shown.key !== JSON.stringify(body)) await runPreview(body).catch(() => {});
@@ -188,7 +188,7 @@ function watchProgress(id, state = 'running') {
       const v = p.vehicles[0] || {};
       const fr = p.vehicles.map((x) => x.fraction).filter((x) => x != null);
       const pct = fr.length ? Math.round((100 * fr.reduce((a, b) => a + b, 0)) / fr.length) : 0;
-      const where = p.via === 'companion' ? `${pct} %${p.message ? ` · ${p.message}` : ''}`
+      const where = p.via !== 'mavlink' ? `${pct} %${p.message ? ` · ${p.message}` : ''}`
         : `item ${v.current_item ?? '–'} / ${v.items ? v.items - 1 : '–'}`;
       const meas = Object.entries(p.measured || {}).filter(([k, x]) => /^\d+$/.test(k) && x && x.energy_wh != null)
         .map(([k, x]) => `vehicle ${k}: <b data-k="measured-${k}">${f(x.energy_wh, 2, 'Wh')}</b> · ${f(x.duration_s, 1, 's')}`).join('<br>');
