@@ -26,6 +26,8 @@ class FarmSensorOut(BaseModel):
     collected_kb: float | None  # the largest total any vehicle reported
     remaining_kb: float | None
     by_sysid_kb: dict[str, float]  # what each vehicle says it collected (kB), by sysid
+    # one companion per vehicle (the GCS's gcs.members): the member whose share it is now
+    assigned_sysid: int | None = None
 
 
 class FarmProgressOut(BaseModel):

@@ -256,6 +256,15 @@ class Executor:
         return {"mission_id": mission_id, "state": run.state, "via": run.via,
                 "message": run.message, "vehicles": vs, "measured": run.measured}
 
+    def member_shares(self) -> dict[int, int]:
+        """Sensor index → the member whose share it is now, of the latest run via
+        "companions" (empty without one)."""
+        for run in reversed(list(self.runs.values())):
+            if run.members is not None:
+                return {i: m.sysid for m in run.members.members.values()
+                        for i in m.share.sensors}
+        return {}
+
     async def close(self) -> None:
         if self.members is not None:
             await self.members.close()

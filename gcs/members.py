@@ -273,6 +273,10 @@ class MembersCoordinator:
         took = []
         for sh in new.shares:
             m = run.members[sh.sysid]
+            if set(sh.sensors) == {i for i in m.share.sensors if left[i] > 1e-3}:
+                m.share = sh  # what it still has to do: no stop, no replan on board
+                took.append(f"sysid {sh.sysid} keeps its own")
+                continue
             try:
                 await self._post(m.url, f"/api/v1/missions/{m.companion_id}/assignment",
                                  {"sensors": list(sh.sensors)})

@@ -16,6 +16,9 @@ hands a leaving member's sensors to the others.
 2. ``test_a_member_that_loses_its_link_hands_its_sensors_over``: the member with the most
    sensors loses its autopilot link with sensors still to collect; its mission ends, the GCS
    reassigns what it left to the other two, who replan on board, and everything is collected.
+3. ``test_a_member_at_its_battery_reserve_goes_home_and_the_others_finish``: that member's
+   pack is really smaller than the mission says (set in flight): its companion sends it home
+   at the reserve, the GCS hands over what it left, everything is collected.
 """
 
 from __future__ import annotations
@@ -37,7 +40,9 @@ from test_collect_mission import (
     mission,
     plan_and_start,
     running_gcs,
+    set_params,
     start_companion,
+    wait_vehicles,
 )
 
 from companion.testing import wait_for
@@ -124,8 +129,10 @@ def test_thirty_sensors_one_companion_per_vehicle(members: dict) -> None:
         rec = c.get(f"/missions/{flown[sysid]['companion_mission']}").json()
         assert [v["sysid"] for v in rec["vehicles"]] == [sysid], rec["vehicles"]
         assert rec["state"] == "done", rec
+        print(f"sysid {sysid} on board:", [e for e in rec["events"] if "replan" in e])
     farm_now = all_collected(gcs)
     assert farm_now["collected_kb"] == pytest.approx(30 * 60.0, abs=0.1)
+    assert all(r["assigned_sysid"] in (1, 2, 3) for r in farm_now["sensors"]), farm_now
     by = {int(s) for row in farm_now["sensors"] for s, kb in row["by_sysid_kb"].items()
           if kb > 0}
     assert by == {1, 2, 3}, by
@@ -171,6 +178,8 @@ def test_a_member_that_loses_its_link_hands_its_sensors_over(members: dict) -> N
         assert handoff and f"from sysid [{sysid}]" in handoff[0], events
         farm_now = all_collected(gcs)
         final = {r["index"]: r for r in farm_now["sensors"]}
+        # /farm/progress names the new owners: nothing is the cut member's any more
+        assert all(r["assigned_sysid"] != sysid for r in farm_now["sensors"]), farm_now
 
         def others_kb(row: dict | None) -> float:
             return 0.0 if row is None else sum(kb for s, kb in row["by_sysid_kb"].items()
@@ -188,5 +197,46 @@ def test_a_member_that_loses_its_link_hands_its_sensors_over(members: dict) -> N
         assert progress["min_separation_m"] >= SEPARATION_M - FLOWN_TOLERANCE_M, progress
         wait_for(lambda: "RTL" in watch.modes and watch.disarmed_after_rtl, 60.0,
                  f"sysid {sysid} RTL and disarmed", 0.5)
+    finally:
+        watch.close()
+
+
+def test_a_member_at_its_battery_reserve_goes_home_and_the_others_finish(members: dict) -> None:
+    gcs = members["gcs"]
+    body = mission(members["farm"])
+    for v in body["vehicles"]:
+        v["battery_wh"] = 8.9  # what the operator believes: the 800 mAh pack
+    wait_vehicles(gcs)
+    r = gcs.post("/missions", json=body)
+    assert r.status_code == 201, r.text
+    mid = r.json()["id"]
+    r = gcs.post(f"/missions/{mid}/start", json={"via": "companion"})
+    assert r.status_code == 200, r.text
+    start = gcs.get(f"/missions/{mid}/progress").json()
+    small = max(start["vehicles"], key=lambda v: len(v["sensors"]))
+    sysid = small["sysid"]
+    inst = next(s for s in members["sitl"] if s.sysid == sysid)
+    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 240, "BATT_LOW_MAH": 30,
+                                           "BATT_CRT_MAH": 15, "BATT_LOW_VOLT": 0,
+                                           "BATT_CRT_VOLT": 0})
+    watch = Watch(inst.pymavlink_url)
+    try:
+        progress = wait_done(members, mid)
+        assert progress["state"] == "done", progress
+        gone = next(v for v in progress["vehicles"] if v["sysid"] == sysid)
+        assert gone["member_state"] == "failed" and "≤ the reserve 20%: RTL" in gone["reason"], \
+            gone
+        events = progress["events"]
+        left = [e for e in events if e.startswith(f"sysid {sysid} leaves the formation")]
+        assert left and "reserve" in left[0], events
+        handoff = [e for e in events if e.startswith("handoff of ")]
+        print("reserve:", left[0], "| handoff:", handoff)
+        if handoff:  # it had sensors left (else they were complete when it went home)
+            assert f"from sysid [{sysid}]" in handoff[0], handoff
+        assert "RTL" in watch.modes, watch.modes
+        farm_now = all_collected(gcs)
+        assert farm_now["collected_kb"] == pytest.approx(30 * 60.0, abs=0.1)
+        landed_home_with_reserve(gcs, [s for s in (1, 2, 3) if s != sysid])
+        assert progress["min_separation_m"] >= SEPARATION_M - FLOWN_TOLERANCE_M, progress
     finally:
         watch.close()
