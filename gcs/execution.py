@@ -18,7 +18,13 @@ from dataclasses import dataclass, field
 
 import httpx
 
-from gcs.core.errors import CommandRejected, Conflict, GcsError, VehicleUnavailable
+from gcs.core.errors import (
+    CommandRejected,
+    CompanionError,
+    Conflict,
+    GcsError,
+    VehicleUnavailable,
+)
 from gcs.members import MembersCoordinator, MembersRun
 from gcs.missions.items import vehicle_items
 from gcs.telemetry.commands import Commander
@@ -45,11 +51,6 @@ class Run:
     energy_start: dict[int, tuple[float, float]] = field(default_factory=dict)
     measured: dict[str, dict] = field(default_factory=dict)
     members: MembersRun | None = None  # via "companions" (gcs.members)
-
-
-class CompanionError(GcsError):
-    status_code = 502
-    cause = "companion_error"
 
 
 class Executor:

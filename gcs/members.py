@@ -43,7 +43,7 @@ import numpy as np
 
 from companion.mission.plan import Fix
 from ecoswarm_common.sensor_report import farm_progress
-from gcs.core.errors import Conflict, GcsError, PlanFailed
+from gcs.core.errors import CompanionError, Conflict, GcsError, PlanFailed
 from gcs.member_plan import (
     Assignment,
     Refused,
@@ -141,6 +141,11 @@ class MembersCoordinator:
         if missing:
             raise Conflict(f"no companion of companion_urls drives sysid {missing} "
                            f"(they drive {sorted(drivers)})", field="vehicles")
+        for i, s in enumerate(sysids):  # a companion flies one mission at a time
+            other = next((t for t in sysids[:i] if drivers[t] == drivers[s]), None)
+            if other is not None:
+                raise Conflict(f"sysid {other} and {s} are both driven by {drivers[s]}: one "
+                               "companion per vehicle (companion_urls)", field="vehicles")
         batteries = {}
         for v in body["vehicles"]:
             batteries[v["sysid"]] = v.get("battery_wh") or (await self._get(
@@ -153,12 +158,28 @@ class MembersCoordinator:
         for m in members.values():  # each plans its share on board
             r = await self._post(m.url, "/api/v1/missions", self._member_body(body, m))
             m.companion_id = str(r["id"])
-        await asyncio.gather(*(self._post(m.url, f"/api/v1/missions/{m.companion_id}/start",
-                                          {}) for m in members.values()))
+        started = await asyncio.gather(*(
+            self._post(m.url, f"/api/v1/missions/{m.companion_id}/start", {})
+            for m in members.values()), return_exceptions=True)
+        failed = [(m, r) for m, r in zip(members.values(), started, strict=True)
+                  if isinstance(r, BaseException)]
+        if failed:  # nobody flies a part of a formation that did not start
+            await asyncio.gather(*(
+                self._post(m.url, f"/api/v1/missions/{m.companion_id}/abort", {})
+                for m, r in zip(members.values(), started, strict=True)
+                if not isinstance(r, BaseException)), return_exceptions=True)
+            m, exc = failed[0]
+            raise CompanionError(f"sysid {m.sysid}'s companion did not start its share: "
+                                 f"{getattr(exc, 'message', exc)}")
         # the common start: each holds at its layer once up (the pause waits for tracking)
         # until every member is there (_release), as a single companion's formation does
-        await asyncio.gather(*(self._post(m.url, f"/api/v1/missions/{m.companion_id}/pause",
-                                          {}) for m in members.values()))
+        held = await asyncio.gather(*(
+            self._post(m.url, f"/api/v1/missions/{m.companion_id}/pause", {})
+            for m in members.values()), return_exceptions=True)
+        for m, r in zip(members.values(), held, strict=True):
+            if isinstance(r, BaseException):
+                self._event(run, f"sysid {m.sysid} not held at its layer: "
+                            f"{getattr(r, 'message', r)}")
         self._event(run, "assigned: " + "; ".join(
             f"sysid {m.sysid} (layer {m.share.layer}): {self._names(run, m.share.sensors)}"
             for m in members.values()))

@@ -93,6 +93,13 @@ class PlanFailed(GcsError):
     cause = "plan_failed"
 
 
+class CompanionError(GcsError):
+    """A companion did not answer, or refused what the GCS forwarded."""
+
+    status_code = 502
+    cause = "companion_error"
+
+
 class DatabaseUnavailable(GcsError):
     """The database server does not answer (PostgreSQL down or unreachable): try again."""
 
