@@ -42,9 +42,9 @@ from companion.planning.collection.plan import (
     TIME_WEIGHT,
     CollectionPlan,
     Visit,
-    build_vehicle,
     check_reserves,
     plan_collection,
+    plan_route,
     route_vertices,
     slow_caps,
 )
@@ -128,11 +128,10 @@ def plan_member(problem: CollectionProblem, layer: int, order: tuple[int, ...],
                 ) -> CollectionPlan:
     """One member's plan on board (one companion per vehicle): ``problem``'s one vehicle at
     the formation's layer ``layer`` through its assigned sensors (farm indices) in the GCS's
-    ``order`` — the pass points and dwells (``solve_passes``) and the reference for that fixed
-    order, as ``plan_collection`` makes them per route. CollectionError names a sensor the
-    layer's disk cannot reach, or the reserve the route would eat into."""
+    ``order`` — the pass points, speeds and dwells and the reference for that fixed order,
+    as ``plan_collection`` makes them per route (``plan.plan_route``). CollectionError names
+    a sensor the layer's disk cannot reach, or the reserve the route would eat into."""
     t0 = time.perf_counter()
-    (veh,) = problem.vehicles
     layered = _Layered(**_problem_fields(problem),
                        layers=(problem.altitude_m + layer * problem.separation_m,))
     cost = CostModel.of(problem.v_max_m_s, problem.a_max_m_s2, TIME_WEIGHT)
@@ -145,12 +144,7 @@ def plan_member(problem: CollectionProblem, layer: int, order: tuple[int, ...],
             raise CollectionError(f"its radio does not reach layer {layer} "
                                   f"({layered.layer_m(0):g} m) with the tracking margin",
                                   sensor=layered.sensors[j].name, field="range_m")
-    plans = ()
-    if idx:
-        passes = solve_passes(veh.home_m, layered.sensor_xy_m()[idx], radii,
-                              upload_s(layered, 0)[idx], cost, layered.obstacles,
-                              layered.safety_distance_m, layered.socp_time_limit_s, TIME_WEIGHT)
-        plans = (build_vehicle(layered, 0, order, passes, cost, passes.status, corner_pts),)
+    plans = (plan_route(layered, 0, order, cost, TIME_WEIGHT, corner_pts),) if idx else ()
     plan = CollectionPlan(layered, plans, time.perf_counter() - t0, None)
     check_reserves(plan)
     return plan
