@@ -13,9 +13,9 @@ included.
   run replans the others over everything still incomplete (``companion.mission.collect.
   replan_collection``) — the handoff.
 - ``incomplete``: a sensor the plan passes whose data are not all in ``LEAVE_GRACE_S`` after
-  the vehicle left its pass point (the reports arrive within the SITL's 0.5 s change period;
-  the grace also covers the time to cross the rest of the disk) asks for a replan, once per
-  sensor and plan.
+  the vehicle left its pass point and the stretch around it the plan counts on
+  (``Visit.done_s``: a slow pass is credited for its whole slowed stretch; the reports arrive
+  within the SITL's 0.5 s change period) asks for a replan, once per sensor and plan.
 
 One companion per vehicle (the mission's ``member_sensors``, ``gcs/members.py``): the watch
 flies only its assignment — every other sensor counts as done for its replans — and the
@@ -100,12 +100,14 @@ class CollectWatch:
         return out
 
     def incomplete(self, plan: MissionPlan, tau_s: float) -> str | None:
-        """Why to replan: the first sensor passed ``LEAVE_GRACE_S`` ago and not complete."""
+        """Why to replan: the first sensor whose counted stretch (``Visit.done_s``: past its
+        pass point, out of the ball a slow pass is credited for) ended ``LEAVE_GRACE_S`` ago
+        and that is not complete."""
         left = None
         for sysid, visits in plan.info.get("visits", {}).items():
             for v in visits:
                 key = (id(plan), v.sensor_index)
-                if key in self._judged or tau_s < v.leave_s + LEAVE_GRACE_S:
+                if key in self._judged or tau_s < v.done_s + LEAVE_GRACE_S:
                     continue
                 self._judged.add(key)
                 left = self.remaining_kb() if left is None else left

@@ -42,6 +42,7 @@ from companion.planning.collection.plan import (
     TIME_WEIGHT,
     CollectionPlan,
     Visit,
+    ball_exit_s,
     check_reserves,
     plan_collection,
     plan_route,
@@ -219,7 +220,9 @@ def replan_collection(plan: MissionPlan, here: Mapping[int, np.ndarray],
         visits[v.sysid] = tuple(
             Visit(sub.sensors[j].name, left[j][0], float(points[n, 0]), float(points[n, 1]),
                   float(dwell[n]), sub.sensors[j].data_kb, float(tl.arrive_s[where[n]]),
-                  float(tl.leave_s[where[n]]), where[n], bool(stops[n]))
+                  float(tl.leave_s[where[n]]), where[n], bool(stops[n]),
+                  ball_exit_s(tl, points[n], float(passes.credit_m[n]),
+                              float(tl.leave_s[where[n]])))
             for n, j in enumerate(idx))
         est = TrajectorySamples(tl.t_s, tl.position_m, tl.velocity_m_s,
                                 tl.acceleration_m_s2).fast(wind_m_s=problem.wind_enu_m_s)

@@ -187,10 +187,11 @@ def test_a_sensor_left_incomplete_after_its_pass_asks_for_one_replan() -> None:
         reports.fold(report_name("C", j), 60.0)
     reports.fold(report_name("C", v.sensor_index), 45.0)  # 15 kB short
     watch = CollectWatch(spec, {sysid: SimpleNamespace(sensors=reports)})  # type: ignore[dict-item]
-    assert watch.incomplete(plan, v.leave_s) is None  # still crossing its disk: not judged
-    why = watch.incomplete(plan, v.leave_s + 3.5)
+    assert v.done_s >= v.leave_s
+    assert watch.incomplete(plan, v.done_s) is None  # still crossing its disk: not judged
+    why = watch.incomplete(plan, v.done_s + 3.5)
     assert why == f"sensor {v.sensor!r}: 15.0 kB left after sysid {sysid}'s pass"
-    assert watch.incomplete(plan, v.leave_s + 3.5) is None  # once per sensor and plan
+    assert watch.incomplete(plan, v.done_s + 3.5) is None  # once per sensor and plan
 
 
 def test_the_watch_replans_in_a_process_of_its_own() -> None:
