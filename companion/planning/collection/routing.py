@@ -12,6 +12,7 @@ one of its feasible points), so the capacity is never optimistic:
   (a wide farm whose out-and-back legs fill the batteries) the search is run again spending
   the estimates below ("estimate" tier, ``Routes.capacity``): the plan's priced reserve
   check (``plan.check_reserves``) then has the last word;
+- each vehicle that flies pays its take-off and landing once (a fixed cost of the vehicle);
 - the search's arc cost and the dimension "time" (0.1 s) are estimates of what the SOCP makes
   of an arc (``_estimates``: legs shortened by half the disks' radii, no stop where a disk
   holds its upload in passing); the time's global span (the makespan) is priced at
@@ -164,6 +165,10 @@ def _search(spend: list[np.ndarray], problem: CollectionProblem, guess: list[np.
     t_idx = [routing.RegisterTransitMatrix(m.tolist()) for m in seconds]
     for v in range(k):
         routing.SetArcCostEvaluatorOfVehicle(g_idx[v], v)
+        # a vehicle that flies pays its take-off and landing once (a route with no sensor
+        # stays on the ground)
+        routing.SetFixedCostOfVehicle(int(round(phases_wh(problem.layer_m(v)) * UNITS_PER_WH)),
+                                      v)
     routing.AddDimensionWithVehicleTransitAndCapacity(e_idx, 0, capacity, True, "energy")
     horizon = int(max(int(m.max()) for m in seconds) * (n + 2))
     routing.AddDimensionWithVehicleTransitAndCapacity(t_idx, 0, [horizon] * k, True, "time")
