@@ -49,7 +49,8 @@ def test_the_member_plans_its_share_on_board_in_the_gcs_order_at_its_layer() -> 
     a = formation_assignment(COLLECT, _fixes(), {1: 11.1, 2: 11.1, 3: 11.1})
     assert sorted(i for sh in a.shares for i in sh.sensors) == list(range(30))
     formation = {vp.sysid: vp for vp in a.plan.vehicles}
-    for sh in a.shares:
+    assert {sh.sysid for sh in a.shares if sh.sensors} == set(formation)  # empty: on the ground
+    for sh in (sh for sh in a.shares if sh.sensors):
         spec = MissionIn.model_validate(_member(sh.sysid, sh.layer, list(sh.sensors))).to_spec()
         plan = plan_collect(spec, mission_frame(spec), {}, {})
         (vp,) = plan.vehicles
