@@ -40,7 +40,8 @@ from test_collect_mission import (
     mission,
     plan_and_start,
     running_gcs,
-    set_params,
+    save_and_start,
+    shrink_pack,
     start_companion,
     wait_vehicles,
 )
@@ -207,18 +208,12 @@ def test_a_member_at_its_battery_reserve_goes_home_and_the_others_finish(members
     for v in body["vehicles"]:
         v["battery_wh"] = 8.9  # what the operator believes: the 800 mAh pack
     wait_vehicles(gcs)
-    r = gcs.post("/missions", json=body)
-    assert r.status_code == 201, r.text
-    mid = r.json()["id"]
-    r = gcs.post(f"/missions/{mid}/start", json={"via": "companion"})
-    assert r.status_code == 200, r.text
+    mid = save_and_start(gcs, body)
     start = gcs.get(f"/missions/{mid}/progress").json()
     small = max(start["vehicles"], key=lambda v: len(v["sensors"]))
     sysid = small["sysid"]
     inst = next(s for s in members["sitl"] if s.sysid == sysid)
-    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 240, "BATT_LOW_MAH": 30,
-                                           "BATT_CRT_MAH": 15, "BATT_LOW_VOLT": 0,
-                                           "BATT_CRT_VOLT": 0})
+    shrink_pack(inst.pymavlink_url, sysid)
     watch = Watch(inst.pymavlink_url)
     try:
         progress = wait_done(members, mid)

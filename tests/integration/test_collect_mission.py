@@ -55,6 +55,13 @@ FLIGHT_WALL_S = 170.0
 # an 800 mAh pack (8.9 Wh; the companion reads BATT_CAPACITY): two vehicles cannot carry the
 # field with the 20 % reserve, three can; the autopilot's own low/critical levels below it
 PARAMS = {"FS_GCS_ENABLE": 1, "BATT_CAPACITY": 800, "BATT_LOW_MAH": 100, "BATT_CRT_MAH": 50}
+SMALL_PACK = {"BATT_CAPACITY": 240, "BATT_LOW_MAH": 30, "BATT_CRT_MAH": 15, "BATT_LOW_VOLT": 0,
+              "BATT_CRT_VOLT": 0}  # a pack smaller than the mission says, set in flight
+
+
+def shrink_pack(url: str, sysid: int) -> None:
+    """Give vehicle ``sysid`` the ``SMALL_PACK`` in flight: it reaches its reserve early."""
+    set_params(url, sysid, SMALL_PACK)
 
 
 def geo(east_m: float, north_m: float) -> tuple[float, float]:
@@ -208,12 +215,17 @@ def plan_and_start(stack: dict) -> tuple[dict, int]:
     preview = r.json()
     assigned = sorted(v["index"] for vp in preview["vehicles"] for v in vp["visits"])
     assert assigned == list(range(30)), assigned  # every sensor, once
+    return preview, save_and_start(gcs, body)
+
+
+def save_and_start(gcs: httpx.Client, body: dict) -> int:
+    """Save the mission ``body`` at the GCS and start it via the companion(s): its GCS id."""
     r = gcs.post("/missions", json=body)
     assert r.status_code == 201, r.text
     mid = r.json()["id"]
     r = gcs.post(f"/missions/{mid}/start", json={"via": "companion"})
     assert r.status_code == 200, r.text
-    return preview, mid
+    return mid
 
 
 def wait_end(stack: dict, mid: int) -> tuple[dict, dict]:
@@ -403,19 +415,13 @@ def test_a_vehicle_at_its_battery_reserve_hands_its_sensors_over(stack: dict) ->
     for v in body["vehicles"]:
         v["battery_wh"] = 8.9
     wait_vehicles(gcs)
-    r = gcs.post("/missions", json=body)
-    assert r.status_code == 201, r.text
-    mid = r.json()["id"]
-    r = gcs.post(f"/missions/{mid}/start", json={"via": "companion"})
-    assert r.status_code == 200, r.text
+    mid = save_and_start(gcs, body)
     first = wait_for(lambda: stack["companion"].get("/missions").json(), 30.0,
                      "the companion's mission")[0]
     small = max(first["vehicles"], key=lambda v: len(v["visits"]))
     sysid = small["sysid"]
     inst = next(s for s in stack["sitl"] if s.sysid == sysid)
-    set_params(inst.pymavlink_url, sysid, {"BATT_CAPACITY": 240, "BATT_LOW_MAH": 30,
-                                           "BATT_CRT_MAH": 15, "BATT_LOW_VOLT": 0,
-                                           "BATT_CRT_VOLT": 0})
+    shrink_pack(inst.pymavlink_url, sysid)
     watch = Watch(inst.pymavlink_url)
 
     def leaving() -> tuple[dict, dict] | None:  # its assignment and the farm as it leaves
