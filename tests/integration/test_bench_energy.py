@@ -44,8 +44,10 @@ def test_bench_energy_quick_square40(tmp_path, capsys) -> None:
 
 
 def test_bench_energy_minenergy_rtk_true_position_bounds(tmp_path) -> None:
+    # 3x, not 6x: the companion streams in real time, and at 6x a 0.5 s wall stall of a
+    # loaded CI box is the autopilot's 3 s GUID_TIMEOUT (it fell to LOITER once in CI)
     code = main(["--only", "square40,auto,minenergy,calm", "--gps", "zed_f9p_rtk",
-                 "--out", str(tmp_path), "--speedup", "6"])
+                 "--out", str(tmp_path), "--speedup", "3"])
     assert code == 0
     report = json.loads((tmp_path / "energy.json").read_text())
     assert report["settings"]["gps"] == "zed_f9p_rtk"
