@@ -264,7 +264,16 @@ class MissionRun(threading.Thread):
                 outcome = self._collect_tick(w.tau_s)
                 if outcome:
                     return outcome
-            for sysid, ap in self.aps.items():
+            for sysid, ap in list(self.aps.items()):
+                if sysid not in self.aps:  # left the flight in this tick
+                    continue
+                if self.collect is not None and (not ap.connected or ap.mode != "GUIDED"):
+                    # lost since the watch looked (its link monitor runs in another thread):
+                    # it leaves the flight and hands its sensors over, as the watch would
+                    outcome = self._collect_tick(w.tau_s)
+                    if outcome:
+                        return outcome
+                    continue
                 if not ap.connected:
                     return self._end("failed", link_lost_reason(self.aps, sysid, self.mission))
                 if ap.mode != "GUIDED":
