@@ -55,13 +55,18 @@ def _empty_row(task: Task) -> dict[str, Any]:
     return empty_row(task, worker_name())
 
 
-def _fail(row: dict[str, Any], exc: BaseException) -> None:
+def _fail(row: dict[str, Any], exc: BaseException,
+          expected: tuple[type[BaseException], ...]) -> None:
+    """The row of a task that raised ``exc``; one not of the ``expected`` kinds is named an
+    internal error (a task is a row, whatever went wrong)."""
     row["status"] = "timeout" if isinstance(exc, FlightTimeout) else "failed"
     if isinstance(exc, PlanningError):
         where = f" ({exc.field})" if exc.field else ""
         row["failure"] = f"planning{where}: {type(exc).__name__}: {exc.message}"
     else:
         row["failure"] = f"{type(exc).__name__}: {exc}"[:600]
+    if not isinstance(exc, expected):
+        row["failure"] = "internal error: " + row["failure"]
 
 
 def _option(task: Task, name: str, default: Any) -> Any:
@@ -135,11 +140,8 @@ def fly_task(task: Task, spec: MissionSpec) -> dict[str, Any]:
             _plan_figures(row, plan, spec.planner)
             flight = fly_plan(spec, plan, seed, noise, turb)
         row.update(flight_figures(spec, flight))
-    except (PlanningError, FlightError, ValueError, ArithmeticError) as exc:
-        _fail(row, exc)
     except Exception as exc:  # noqa: BLE001 - a task is a row, whatever went wrong
-        _fail(row, exc)
-        row["failure"] = "internal error: " + row["failure"]
+        _fail(row, exc, (PlanningError, FlightError, ValueError, ArithmeticError))
     row["wall_time_s"] = time.perf_counter() - t_wall
     return row
 
@@ -215,11 +217,9 @@ def fly_mavlink_task(task: Task, spec: MissionSpec) -> dict[str, Any]:
                    tracking_rms_m=m.track_rms_m, tracking_max_m=None)
         if out.companion.get("tracking_max_m") is not None:
             row["tracking_max_m"] = float(out.companion["tracking_max_m"])
-    except (bench_fly.FlightError, MetricsError, ValueError, TimeoutError, OSError) as exc:
-        _fail(row, exc)
     except Exception as exc:  # noqa: BLE001 - a task is a row, whatever went wrong
-        _fail(row, exc)
-        row["failure"] = "internal error: " + row["failure"]
+        _fail(row, exc, (bench_fly.FlightError, MetricsError, ValueError, TimeoutError,
+                         OSError))
     row["wall_time_s"] = time.perf_counter() - t_wall
     return row
 
